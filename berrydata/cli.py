@@ -1,0 +1,155 @@
+"""The ``berrydata`` command line: thin over the library; user errors are one line and exit status 2."""
+
+from __future__ import annotations
+
+import functools
+import sys
+import time
+
+import click
+
+from . import __version__
+from .errors import BerryError
+
+
+def usable_cores() -> int:
+    import os
+
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def _one_line_errors(fn):
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        try:
+            return fn(*args, **kwargs)
+        except BerryError as e:
+            click.echo(f"error: {e}", err=True)
+            sys.exit(2)
+    return wrapper
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="berrydata")
+def main():
+    """Procedural strawberry plants rendered in pybullet, annotated as COCO datasets.
+
+    Start with `berrydata collect --out datasets/demo` (the embedded demo recipe, 200 images).
+    """
+
+
+@main.command()
+@click.option("--recipe", "recipe_path", type=click.Path(dir_okay=False), default=None,
+              help="TOML recipe (default: the embedded demo recipe, as datasets/demo.toml).")
+@click.option("--out", required=True, type=click.Path(file_okay=False), help="Output folder of the dataset.")
+@click.option("--plants", type=int, default=None, help="Override dataset.num_plants.")
+@click.option("--views", type=int, default=None, help="Override dataset.num_views (images per plant).")
+@click.option("--seed", type=int, default=None, help="Override dataset.seed.")
+@click.option("--image-size", type=int, default=None, help="Override camera.image_size (pixels, square).")
+@click.option("--filter", "filter_", type=click.Choice(["visible", "hue"]), default=None,
+              help="Override annotate.filter: exact visibility or the paper's hue heuristic.")
+@click.option("--format", "image_format", type=click.Choice(["jpg", "png"]), default=None,
+              help="Override dataset.image_format.")
+@click.option("--workers", type=int, default=None,
+              help="Rendering processes (default: the usable cores). The output does not depend on it.")
+@click.option("--overwrite", is_flag=True, help="Replace a complete dataset already in --out.")
+@click.option("--quiet", is_flag=True, help="No progress bar.")
+@_one_line_errors
+def collect(recipe_path, out, plants, views, seed, image_size, filter_, image_format, workers, overwrite, quiet):
+    """Collect a dataset (Algorithm 1): render plants from random viewpoints and write COCO.
+
+    Flags override the recipe; the resolved recipe is saved in DIR/dataset.json.
+    """
+    from tqdm import tqdm
+
+    from .collect import collect as run
+    from .recipe import Recipe, load_recipe
+
+    recipe = load_recipe(recipe_path) if recipe_path else Recipe()
+    recipe = recipe.override(**{
+        "dataset.num_plants": plants, "dataset.num_views": views, "dataset.seed": seed,
+        "camera.image_size": image_size, "annotate.filter": filter_, "dataset.image_format": image_format,
+    })
+    ds = recipe.dataset
+    if workers is None:
+        workers = usable_cores()
+    t0 = time.perf_counter()
+    bar = tqdm(total=ds.num_images, unit="view", desc=f"collect {ds.name}", disable=quiet, dynamic_ncols=True)
+
+    def progress(res):
+        bar.update(len(res.images))
+        bar.set_postfix(plants=f"{res.plant_id + 1}/{ds.num_plants}")
+
+    try:
+        manifest = run(recipe, out, workers=workers, overwrite=overwrite, progress=progress)
+    finally:
+        bar.close()
+    dt = time.perf_counter() - t0
+    c = manifest["counts"]
+    parts = ", ".join(f"{s} {v['images']} images / {v['annotations']} boxes" for s, v in c.items())
+    click.echo(f"wrote {out}: {manifest['num_images']} images ({parts}) in {dt:.1f} s "
+               f"({manifest['num_images'] / dt:.1f} views/s)")
+
+
+@main.command()
+@click.argument("dataset", type=click.Path(file_okay=False))
+@click.option("--out", required=True, type=click.Path(dir_okay=False), help="PNG file to write.")
+@click.option("--split", default="train", show_default=True, help="Split to show.")
+@click.option("--n", "n", type=int, default=12, show_default=True, help="Number of images.")
+@click.option("--cols", type=int, default=4, show_default=True, help="Images per row.")
+@_one_line_errors
+def show(dataset, out, split, n, cols):
+    """Write a contact sheet of DATASET's images with boxes drawn.
+
+    Ripe boxes red, unripe yellow, ignore regions (iscrowd) dashed, visible fraction written.
+    """
+    from .errors import RecipeError
+    from .show import contact_sheet
+
+    if n < 1 or cols < 1:
+        raise RecipeError("--n and --cols must be >= 1")
+    click.echo(f"wrote {contact_sheet(dataset, out, split=split, n=n, cols=cols)}")
+
+
+@main.command("calibrate-hue")
+@click.option("--recipe", "recipe_path", type=click.Path(dir_okay=False), default=None,
+              help="TOML recipe (default: the embedded demo recipe).")
+@click.option("--plants", type=int, default=40, show_default=True, help="Plants to render.")
+@click.option("--views", type=int, default=None, help="Views per plant (default: the recipe's).")
+@click.option("--json", "as_json", is_flag=True, help="Print the result as JSON.")
+@_one_line_errors
+def calibrate_hue_cmd(recipe_path, plants, views, as_json):
+    """Measure the hue heuristic's HSV ranges per stage and its best threshold against exact visibility.
+
+    Nothing is written; paste the ranges into berrydata/annotate.py's HUE_RANGES to adopt them.
+    """
+    import json
+
+    from tqdm import tqdm
+
+    from .calibrate import calibrate_hue
+    from .errors import RecipeError
+    from .recipe import Recipe, load_recipe
+
+    if plants < 1:
+        raise RecipeError(f"--plants must be >= 1, got {plants}")
+    recipe = load_recipe(recipe_path) if recipe_path else Recipe()
+    recipe = recipe.override(**{"dataset.num_views": views})
+    with tqdm(total=plants, unit="plant", desc="calibrate", disable=as_json) as bar:
+        res = calibrate_hue(recipe, plants, progress=lambda _: bar.update(1))
+    if as_json:
+        click.echo(json.dumps(res, indent=2))
+        return
+    click.echo(f"{res['berries']} in-frame berries; HSV ranges (hue_low_deg, hue_high_deg, sat_low, sat_high):")
+    for name, r in res["ranges"].items():
+        click.echo(f"    {name!r}: {r},   # {res['unoccluded_pixels'][name]} unoccluded pixels")
+    b = res["best"]
+    click.echo(f"best min_hue against visible_fraction >= {res['min_visible']}: {b['min_hue']} "
+               f"(precision {b['precision']}, recall {b['recall']}, F1 {b['f1']})")
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()

@@ -1,0 +1,450 @@
+"""Procedural meshes and textures of the plant and the world (trimesh + numpy, nothing downloaded).
+
+Every builder returns a ``trimesh.Trimesh`` in local coordinates (metres) whose
+``visual.uv`` (N, 2) addresses a texture atlas; textures are ``(H, W, 3) uint8`` RGB arrays in
+*v-up* order (row 0 is v = 0, the OpenGL convention pybullet uses; flip before writing a PNG).
+
+Atlases:
+* the berry atlas of one stage: flesh with achenes for v in [0, 0.8], calyx green above 0.85;
+* the plant atlas: leaf top, leaf underside, stem and crown in four quadrants (``PLANT_REGIONS``).
+
+Triangle budget (TinyRenderer's cost grows with it): a berry ~ 450 triangles, a leaflet 96
+(both sides), a petiole 50; a plant of 10 berries and 40 leaf stems ~ 20 k triangles.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import trimesh
+from trimesh.visual import TextureVisuals
+
+from .plant import STAGES, Berry, LeafStem, Plant, quat_to_matrix
+
+__all__ = [
+    "PLANT_REGIONS",
+    "berry_mesh",
+    "leaflet_mesh",
+    "tube_mesh",
+    "crown_mesh",
+    "plant_static_mesh",
+    "berry_world_mesh",
+    "merge",
+    "berry_texture",
+    "plant_texture",
+    "dirt_texture",
+    "mulch_texture",
+    "box_mesh",
+    "quad_mesh",
+    "disc_mesh",
+]
+
+#: Quadrants of the plant atlas: (u0, v0, u1, v1).
+PLANT_REGIONS = {
+    "leaf_top": (0.0, 0.0, 0.5, 0.5),
+    "leaf_bottom": (0.5, 0.0, 1.0, 0.5),
+    "stem": (0.0, 0.5, 0.5, 1.0),
+    "crown": (0.5, 0.5, 1.0, 1.0),
+}
+BERRY_FLESH_V = (0.0, 0.8)
+BERRY_CALYX_V = (0.86, 0.99)
+
+
+def _mesh(vertices, faces, uv) -> trimesh.Trimesh:
+    m = trimesh.Trimesh(np.asarray(vertices, float), np.asarray(faces, np.int64), process=False)
+    m.visual = TextureVisuals(uv=np.asarray(uv, float))
+    return m
+
+
+def _region_uv(region, u, v):
+    u0, v0, u1, v1 = PLANT_REGIONS[region] if isinstance(region, str) else region
+    # keep half a texel-ish margin away from the quadrant borders
+    mu, mv = 0.02 * (u1 - u0), 0.02 * (v1 - v0)
+    return np.stack([u0 + mu + (u1 - u0 - 2 * mu) * np.asarray(u), v0 + mv + (v1 - v0 - 2 * mv) * np.asarray(v)], -1)
+
+
+def merge(meshes) -> trimesh.Trimesh:
+    """Concatenate textured meshes that share one atlas (keeps uv, no vertex merging)."""
+    verts, faces, uvs, off = [], [], [], 0
+    for m in meshes:
+        verts.append(m.vertices)
+        faces.append(m.faces + off)
+        uvs.append(m.visual.uv)
+        off += len(m.vertices)
+    return _mesh(np.concatenate(verts), np.concatenate(faces), np.concatenate(uvs))
+
+
+def transformed(mesh: trimesh.Trimesh, R: np.ndarray, t) -> trimesh.Trimesh:
+    """A copy of ``mesh`` rotated by R (3, 3) and translated by t (3,)."""
+    return _mesh(mesh.vertices @ np.asarray(R).T + np.asarray(t), mesh.faces, mesh.visual.uv)
+
+
+# ---------------------------------------------------------------------------------------------
+# berries
+# ---------------------------------------------------------------------------------------------
+def berry_mesh(radius: float, elongation: float = 1.2, shoulder: float = 0.32, n_around: int = 16,
+               n_along: int = 12, n_sepals: int = 8) -> trimesh.Trimesh:
+    """A conical strawberry with a calyx of sepals, local z up (calyx at +z, tip at -z).
+
+    The mesh is translated and scaled so that its bounding sphere is centred at the origin with
+    radius ``radius`` metres exactly: the berry's annotated sphere is this sphere.
+    ``elongation`` is length / width, ``shoulder`` in (0, 1) where along the axis it is widest.
+    """
+    s = np.linspace(0.0, 1.0, n_along + 1)
+    # rounded shoulders (a quarter ellipse) down to ``shoulder``, then a convex taper to the tip
+    top = np.sqrt(np.clip(1.0 - (1.0 - s / shoulder) ** 2, 0.0, 1.0))
+    bottom = 1.0 - np.clip((s - shoulder) / (1.0 - shoulder), 0.0, 1.0) ** 1.7
+    prof = np.where(s <= shoulder, top, bottom)
+    prof[-1] = 0.0
+    width = 1.0
+    length = elongation * width
+    rho = 0.5 * width * prof  # radius of each ring
+    z = 0.5 * length - length * s  # top at +L/2, tip at -L/2
+    ang = np.linspace(0.0, 2 * math.pi, n_around + 1)  # duplicated seam for the texture
+    ring = np.stack([np.cos(ang), np.sin(ang)], -1)
+    # rings 1..n_along-1 are full rings; ring 0 and n_along are poles
+    verts, uvs = [], []
+    for i in range(n_along + 1):
+        for k in range(n_around + 1):
+            verts.append([rho[i] * ring[k, 0], rho[i] * ring[k, 1], z[i]])
+            v = BERRY_FLESH_V[1] - (BERRY_FLESH_V[1] - BERRY_FLESH_V[0]) * s[i]
+            uvs.append([ang[k] / (2 * math.pi), v])
+    verts = np.asarray(verts)
+    faces = []
+    w = n_around + 1
+    for i in range(n_along):
+        for k in range(n_around):
+            a0, a1, b0, b1 = i * w + k, i * w + k + 1, (i + 1) * w + k, (i + 1) * w + k + 1
+            # outward-facing, counter-clockwise seen from outside
+            faces.append([a0, b0, b1])
+            faces.append([a0, b1, a1])
+    faces = np.asarray(faces)
+    # drop degenerate triangles at the poles
+    tri = verts[faces]
+    area = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    faces = faces[area > 1e-12]
+    flesh = _mesh(verts, faces, uvs)
+    # Calyx: a star of thin sepals from a small cap over the top, lying on the shoulders, both sides.
+    sep_v, sep_f, sep_uv = [], [], []
+    cap_r = 0.14 * width
+    z_top = z[0]
+
+    def surf(i, phi, lift):
+        r = rho[i] * (1 + lift)
+        return [r * math.cos(phi), r * math.sin(phi), z[i] + lift * 0.1 * length]
+
+    cv0, cv1 = BERRY_CALYX_V
+    for j in range(n_sepals):
+        phi0 = 2 * math.pi * j / n_sepals
+        half = math.pi / n_sepals * 0.45
+        i_tip = 3 if j % 2 else 2  # sepals of two lengths
+        base_l = [0.9 * cap_r * math.cos(phi0 - 2 * half), 0.9 * cap_r * math.sin(phi0 - 2 * half), z_top + 0.01 * length]
+        base_r = [0.9 * cap_r * math.cos(phi0 + 2 * half), 0.9 * cap_r * math.sin(phi0 + 2 * half), z_top + 0.01 * length]
+        mid_l = surf(1, phi0 - half, 0.1)
+        mid_r = surf(1, phi0 + half, 0.1)
+        tip = surf(min(i_tip, n_along - 1), phi0, 0.06)
+        o = len(sep_v)
+        sep_v += [base_l, base_r, mid_l, mid_r, tip]
+        sep_uv += [[0.1, cv0], [0.3, cv0], [0.1, 0.5 * (cv0 + cv1)], [0.3, 0.5 * (cv0 + cv1)], [0.2, cv1]]
+        for f in ([0, 2, 1], [1, 2, 3], [2, 4, 3]):
+            sep_f.append([o + f[0], o + f[1], o + f[2]])
+    # the cap over the top pole, where the stem enters
+    o = len(sep_v)
+    sep_v.append([0.0, 0.0, z_top + 0.03 * length])
+    sep_uv.append([0.5, cv1])
+    for k in range(8):
+        t = 2 * math.pi * k / 8
+        sep_v.append([cap_r * math.cos(t), cap_r * math.sin(t), z_top + 0.012 * length])
+        sep_uv.append([0.5 + 0.1 * math.cos(t), 0.5 * (cv0 + cv1)])
+    for k in range(8):
+        sep_f.append([o, o + 1 + k, o + 1 + (k + 1) % 8])
+    calyx = _mesh(sep_v, sep_f, sep_uv)
+    # the back side with vertices of its own, so that each side gets its own normals
+    calyx_back = _mesh(sep_v, np.asarray(sep_f)[:, ::-1], sep_uv)
+    m = merge([flesh, calyx, calyx_back])
+    # bounding sphere on the axis: minimise the maximum distance over the centre height
+    V = m.vertices
+    zs = np.linspace(V[:, 2].min(), V[:, 2].max(), 401)
+    rr = (V[:, 0] ** 2 + V[:, 1] ** 2)[None, :]
+    d = np.sqrt(rr + (V[:, 2][None, :] - zs[:, None]) ** 2).max(1)
+    z0 = zs[np.argmin(d)]
+    V = V - np.array([0.0, 0.0, z0])
+    V *= radius / np.sqrt((V ** 2).sum(1)).max()
+    return _mesh(V, m.faces, m.visual.uv)
+
+
+def berry_world_mesh(berry: Berry, n_around: int = 16, n_along: int = 12) -> trimesh.Trimesh:
+    """The berry's mesh in world coordinates (metres)."""
+    m = berry_mesh(berry.radius, berry.shape[0], berry.shape[1], n_around, n_along)
+    return transformed(m, quat_to_matrix(berry.orientation), berry.center)
+
+
+# ---------------------------------------------------------------------------------------------
+# leaves, stems, crown
+# ---------------------------------------------------------------------------------------------
+def leaflet_mesh(length: float, width_ratio: float = 0.72, n_teeth: int = 7, curl: float = 0.3,
+                 droop: float = 0.15) -> trimesh.Trimesh:
+    """A serrated ovate leaflet, both sides, base at the origin, blade along +x, normal +z.
+
+    ``curl`` folds the blade along the midrib (a V of that many radians per side) and ``droop``
+    bends it down along its length (radians at the tip). 96 triangles at the default teeth.
+    """
+    n = 2 * n_teeth
+    x = np.linspace(0.0, 1.0, n + 1)
+    half_w = 0.5 * width_ratio * np.sin(np.pi * x ** 0.85) ** 0.8  # ovate outline, broadest past the middle
+    tooth = np.where(np.arange(n + 1) % 2 == 1, 1.0, 0.86)  # serration: tooth tips and notches
+    tooth[0] = tooth[-1] = 1.0
+    edge = half_w * tooth
+    verts, uvs = [], []
+    for i in range(n + 1):
+        for side in (-1.0, 0.0, 1.0):
+            yy = side * edge[i]
+            verts.append([x[i], yy, 0.0])
+            uvs.append([x[i], 0.5 + 0.5 * (yy / (0.5 * width_ratio))])
+    V = np.asarray(verts) * length
+    # fold: lift the edges by curl (cupped upwards), droop: rotate about y progressively
+    V[:, 2] += np.abs(V[:, 1]) * math.tan(curl)
+    ang = droop * (V[:, 0] / length) ** 2
+    xr = V[:, 0] * np.cos(ang) + V[:, 2] * np.sin(ang)
+    zr = -V[:, 0] * np.sin(ang) + V[:, 2] * np.cos(ang)
+    V[:, 0], V[:, 2] = xr, zr
+    faces = []
+    for i in range(n):
+        for j in range(2):
+            a0, a1 = 3 * i + j, 3 * i + j + 1
+            b0, b1 = 3 * (i + 1) + j, 3 * (i + 1) + j + 1
+            faces += [[a0, b0, b1], [a0, b1, a1]]  # counter-clockwise seen from +z
+    faces = np.asarray(faces)
+    tri = V[faces]
+    area = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    faces = faces[area > 1e-14]
+    uv = np.asarray(uvs)
+    top = _mesh(V, faces, _region_uv("leaf_top", uv[:, 0], uv[:, 1]))
+    bottom = _mesh(V, faces[:, ::-1], _region_uv("leaf_bottom", uv[:, 0], uv[:, 1]))
+    return merge([top, bottom])
+
+
+def tube_mesh(path: np.ndarray, radius: float, sides: int = 5, region="stem") -> trimesh.Trimesh:
+    """A tube of ``radius`` metres along a polyline ``path`` (M, 3), open ends."""
+    path = np.asarray(path, float)
+    t = np.gradient(path, axis=0)
+    t /= np.linalg.norm(t, axis=1, keepdims=True) + 1e-12
+    ref = np.array([0.0, 0.0, 1.0]) if abs(t[0, 2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    verts, uvs = [], []
+    n1 = None
+    for i, (p, ti) in enumerate(zip(path, t)):
+        # parallel transport of the frame along the curve
+        n1 = np.cross(ti, ref if n1 is None else np.cross(n1, ti))
+        if n1 is None or np.linalg.norm(n1) < 1e-9:
+            n1 = np.cross(ti, np.array([1.0, 0.0, 0.0]))
+        n1 /= np.linalg.norm(n1)
+        n2 = np.cross(ti, n1)
+        for k in range(sides + 1):
+            a = 2 * math.pi * k / sides
+            verts.append(p + radius * (math.cos(a) * n1 + math.sin(a) * n2))
+            uvs.append([k / sides, i / max(1, len(path) - 1)])
+    faces = []
+    w = sides + 1
+    for i in range(len(path) - 1):
+        for k in range(sides):
+            a0, a1, b0, b1 = i * w + k, i * w + k + 1, (i + 1) * w + k, (i + 1) * w + k + 1
+            faces += [[a0, a1, b1], [a0, b1, b0]]
+    faces = np.asarray(faces)
+    # orient outward: compare with the radial direction of the first triangle
+    V = np.asarray(verts)
+    f0 = faces[0]
+    nrm = np.cross(V[f0[1]] - V[f0[0]], V[f0[2]] - V[f0[0]])
+    if np.dot(nrm, V[f0].mean(0) - path[0]) < 0:
+        faces = faces[:, ::-1]
+    uv = np.asarray(uvs)
+    return _mesh(V, faces, _region_uv(region, uv[:, 0], uv[:, 1]))
+
+
+def crown_mesh(height: float, radius: float = 0.022, sides: int = 10) -> trimesh.Trimesh:
+    """The crown: a squat cone from the bed to ``height`` metres."""
+    path = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.5 * height], [0.0, 0.0, height]])
+    m = tube_mesh(path, radius, sides, region="crown")
+    V = m.vertices.copy()
+    V[:, :2] *= (1.0 - 0.55 * (V[:, 2:3] / height))  # taper
+    top = np.array([[0.0, 0.0, height * 1.05]])
+    ring = np.arange(2 * (sides + 1), 3 * (sides + 1))
+    cap_f = [[len(V), ring[k], ring[k + 1]] for k in range(sides)]
+    V = np.vstack([V, top])
+    uv = np.vstack([m.visual.uv, _region_uv("crown", [0.5], [0.5])])
+    return _mesh(V, np.vstack([m.faces, cap_f]), uv)
+
+
+def _leaflet_world(stem: LeafStem, i: int, base_length: float) -> trimesh.Trimesh:
+    yaw, pitch, roll, scale = stem.leaflets[i]
+    m = leaflet_mesh(base_length * scale, curl=stem.curl[i])
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    cr, sr = math.cos(roll), math.sin(roll)
+    Rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
+    Ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
+    Rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
+    return transformed(m, Rz @ Ry @ Rx, stem.path[-1])
+
+
+def plant_static_mesh(plant: Plant, leaflet_size: float) -> trimesh.Trimesh:
+    """Everything of the plant but the berries, merged into one mesh (world metres, plant atlas)."""
+    parts = [crown_mesh(plant.crown_height)]
+    for stem in plant.leaf_stems:
+        parts.append(tube_mesh(stem.path, 0.0018, 5))
+        for i in range(len(stem.leaflets)):
+            parts.append(_leaflet_world(stem, i, leaflet_size))
+    for berry in plant.berries:
+        parts.append(tube_mesh(berry.stem, 0.0012, 4))
+    return merge(parts)
+
+
+# ---------------------------------------------------------------------------------------------
+# world
+# ---------------------------------------------------------------------------------------------
+def quad_mesh(size_x: float, size_y: float, z: float, uv_repeat: float = 1.0) -> trimesh.Trimesh:
+    """A horizontal rectangle centred on the origin at height z, facing +z."""
+    hx, hy = size_x / 2, size_y / 2
+    V = [[-hx, -hy, z], [hx, -hy, z], [hx, hy, z], [-hx, hy, z]]
+    uv = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float) * uv_repeat
+    return _mesh(V, [[0, 1, 2], [0, 2, 3]], uv)
+
+
+def disc_mesh(radius: float, z: float, sides: int = 16, uv_scale: float = 1.0) -> trimesh.Trimesh:
+    """A horizontal disc of ``radius`` metres at height z, facing +z."""
+    a = np.linspace(0.0, 2 * math.pi, sides, endpoint=False)
+    V = np.vstack([[0.0, 0.0, z], np.stack([radius * np.cos(a), radius * np.sin(a), np.full(sides, z)], 1)])
+    F = [[0, 1 + k, 1 + (k + 1) % sides] for k in range(sides)]
+    uv = 0.5 + 0.5 * uv_scale * V[:, :2] / radius
+    return _mesh(V, F, uv)
+
+
+def box_mesh(size_x: float, size_y: float, top: float, bottom: float, slope: float) -> trimesh.Trimesh:
+    """A raised bed: flat top at ``top``, sides sloping out by ``slope`` metres down to ``bottom``."""
+    hx, hy = size_x / 2, size_y / 2
+    V = [[-hx, -hy, top], [hx, -hy, top], [hx, hy, top], [-hx, hy, top],
+         [-hx, -hy - slope, bottom], [hx, -hy - slope, bottom], [hx, hy + slope, bottom], [-hx, hy + slope, bottom]]
+    F = [[0, 1, 2], [0, 2, 3],  # top
+         [4, 5, 1], [4, 1, 0],  # -y side
+         [3, 2, 6], [3, 6, 7]]  # +y side
+    uv = [[0, 0.3], [4, 0.3], [4, 0.7], [0, 0.7], [0, 0], [4, 0], [4, 1], [0, 1]]
+    return _mesh(V, F, uv)
+
+
+# ---------------------------------------------------------------------------------------------
+# textures (v-up arrays)
+# ---------------------------------------------------------------------------------------------
+def _noise(rng, shape, scale: int) -> np.ndarray:
+    """Smooth value noise in [-1, 1] (H, W): random grid upsampled bilinearly."""
+    import cv2
+
+    h, w = shape
+    g = rng.uniform(-1, 1, size=(max(2, h // scale), max(2, w // scale))).astype(np.float32)
+    return cv2.resize(g, (w, h), interpolation=cv2.INTER_CUBIC)
+
+
+def berry_texture(stage: int, rng: np.random.Generator, size: int = 128) -> np.ndarray:
+    """Berry atlas (size, size, 3) uint8 for a stage: flesh with achenes (v < 0.8), calyx above."""
+    import cv2
+
+    st = STAGES[stage]
+    H = W = size
+    base = np.asarray(st.rgb, np.float32)
+    tex = np.empty((H, W, 3), np.float32)
+    v = (np.arange(H)[:, None] + 0.5) / H  # v-up: row i is v = i / H
+    s = np.clip((BERRY_FLESH_V[1] - v) / (BERRY_FLESH_V[1] - BERRY_FLESH_V[0]), 0, 1)  # 0 top, 1 tip
+    tex[:] = base
+    if st.label == "ripe":
+        shade = 1.0 - 0.12 * (1 - s) ** 3  # slightly darker shoulders
+        tex *= shade[..., None]
+    elif st.name.startswith("pink"):
+        # berries colour from the tip: paler towards the calyx
+        pale = np.array([232, 222, 196], np.float32)
+        mix = np.clip(1.0 - 1.3 * s, 0, 1)[..., None] * 0.55
+        tex = tex * (1 - mix) + pale * mix
+    tex += 10.0 * _noise(rng, (H, W), 16)[..., None]
+    # achenes: a staggered lattice of small seeds, each a dimple with a yellowish seed
+    seed_col = np.array([205, 170, 60], np.float32) if st.label == "ripe" else np.array([190, 185, 120], np.float32)
+    n_cols, n_rows = 14, 12
+    for r in range(n_rows):
+        vv = BERRY_FLESH_V[0] + (BERRY_FLESH_V[1] - BERRY_FLESH_V[0]) * (r + 0.5) / n_rows
+        for c in range(n_cols):
+            uu = (c + 0.5 * (r % 2) + 0.5) / n_cols + rng.normal(0, 0.008)
+            cx, cy = int(uu * W) % W, int(vv * H + rng.normal(0, 1.0))
+            cv2.ellipse(tex, (cx, cy), (2, 3), 0, 0, 360, (tex[cy % H, cx] * 0.72).tolist(), -1)
+            cv2.ellipse(tex, (cx, cy), (1, 1), 0, 0, 360, seed_col.tolist(), -1)
+    # calyx green
+    calyx = v[:, 0] >= BERRY_CALYX_V[0] - 0.02
+    tex[calyx] = np.array([62, 112, 40], np.float32) + 12.0 * _noise(rng, (H, W), 8)[calyx][..., None]
+    return np.clip(tex, 0, 255).astype(np.uint8)
+
+
+def plant_texture(rng: np.random.Generator, size: int = 512) -> np.ndarray:
+    """Plant atlas (size, size, 3) uint8: leaf top, leaf underside, stem and crown quadrants."""
+    import cv2
+
+    H = W = size
+    tex = np.zeros((H, W, 3), np.float32)
+    h2, w2 = H // 2, W // 2
+    # leaf quadrants: u along the leaflet, v across (0.5 = midrib)
+    u = (np.arange(w2)[None, :] + 0.5) / w2
+    v = (np.arange(h2)[:, None] + 0.5) / h2
+    across = np.abs(v - 0.5) * 2  # 0 at the midrib, 1 at the edge
+    # lateral veins run from the midrib towards the tip at ~45 deg, about 9 per side
+    vein_phase = (u * 9 - across * 4.5) % 1.0
+    vein = np.exp(-((vein_phase - 0.5) / 0.05) ** 2) * (across < 0.95)
+    midrib = np.exp(-(across / 0.03) ** 2)
+    for (name, col, vein_col) in (("leaf_top", (46, 92, 34), (88, 132, 58)),
+                                  ("leaf_bottom", (98, 134, 78), (140, 170, 115))):
+        u0, v0, _, _ = PLANT_REGIONS[name]
+        r0, c0 = int(v0 * H), int(u0 * W)
+        q = np.empty((h2, w2, 3), np.float32)
+        q[:] = col
+        q *= (1.0 + 0.08 * _noise(rng, (h2, w2), 24))[..., None]
+        q *= (1.0 - 0.12 * across ** 2)[..., None] * np.ones_like(u)[..., None]
+        k = np.clip(0.6 * vein + midrib, 0, 1)[..., None]
+        q = q * (1 - k) + np.asarray(vein_col, np.float32) * k
+        tex[r0:r0 + h2, c0:c0 + w2] = q
+    # stem: pale green with reddish tint and fine stripes
+    u0, v0, _, _ = PLANT_REGIONS["stem"]
+    r0, c0 = int(v0 * H), int(u0 * W)
+    q = np.empty((h2, w2, 3), np.float32)
+    q[:] = (104, 128, 62)
+    q += 8 * np.sin(np.arange(w2)[None, :] * 0.9)[..., None]
+    q += 8 * _noise(rng, (h2, w2), 16)[..., None]
+    tex[r0:r0 + h2, c0:c0 + w2] = q
+    # crown: brownish green, rough
+    u0, v0, _, _ = PLANT_REGIONS["crown"]
+    r0, c0 = int(v0 * H), int(u0 * W)
+    q = np.empty((h2, w2, 3), np.float32)
+    q[:] = (92, 82, 48)
+    q += 18 * _noise(rng, (h2, w2), 8)[..., None]
+    tex[r0:r0 + h2, c0:c0 + w2] = q
+    del cv2
+    return np.clip(tex, 0, 255).astype(np.uint8)
+
+
+def dirt_texture(rng: np.random.Generator, size: int = 512) -> np.ndarray:
+    """Dry field dirt (size, size, 3) uint8: brown with clods and pebbles."""
+    import cv2
+
+    base = np.array([120, 96, 70], np.float32)
+    n = 0.5 * _noise(rng, (size, size), 64) + 0.3 * _noise(rng, (size, size), 16) + 0.2 * _noise(rng, (size, size), 4)
+    tex = base * (1.0 + 0.22 * n)[..., None]
+    for _ in range(300):
+        c = (int(rng.integers(0, size)), int(rng.integers(0, size)))
+        r = int(rng.integers(1, 4))
+        shade = float(rng.uniform(0.6, 1.3))
+        cv2.circle(tex, c, r, (base * shade).tolist(), -1)
+    return np.clip(tex, 0, 255).astype(np.uint8)
+
+
+def mulch_texture(rng: np.random.Generator, size: int = 256) -> np.ndarray:
+    """Black plastic mulch (size, size, 3) uint8 with faint wrinkles and dust."""
+    n = _noise(rng, (size, size), 32)
+    wrinkles = np.sin(np.linspace(0, 40 * math.pi, size)[None, :] + 6 * n) * 0.5 + 0.5
+    g = 28 + 18 * wrinkles ** 4 + 8 * _noise(rng, (size, size), 4)
+    tex = np.stack([g, g, g * 1.05], -1)
+    dust = _noise(rng, (size, size), 48) > 0.55
+    tex[dust] = tex[dust] * 0.6 + np.array([120, 100, 80]) * 0.4
+    return np.clip(tex, 0, 255).astype(np.uint8)

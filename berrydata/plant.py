@@ -1,0 +1,271 @@
+"""The plant model: pure data, sampled from a seeded generator.
+
+A plant is a crown at the origin with leaf stems (petioles, three leaflets each) and berry
+stems ending in berries that rest on or near the bed (z = 0). Distributions follow the original
+implementation (``shared/notes/original-implementation.md``); departures are named where they are.
+
+Units: metres and radians. Orientations are unit quaternions (x, y, z, w) as pybullet uses.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import RecipeError
+
+__all__ = ["Stage", "STAGES", "CATEGORIES", "PlantConfig", "Berry", "LeafStem", "Plant", "generate_plant"]
+
+#: COCO categories: ids and names. The original's darknet classes were 0 = unripe, 1 = ripe.
+CATEGORIES = ({"id": 1, "name": "unripe", "supercategory": "strawberry"},
+              {"id": 2, "name": "ripe", "supercategory": "strawberry"})
+
+
+@dataclass(frozen=True)
+class Stage:
+    """A ripeness stage: its label, mean flesh colour and the uniform range of its size scale."""
+
+    name: str
+    label: str  # "ripe" or "unripe"
+    rgb: tuple[int, int, int]  # mean flesh colour, 0-255
+    scale_range: tuple[float, float]  # the U(range) term of the radius scale
+
+    @property
+    def category_id(self) -> int:
+        return 2 if self.label == "ripe" else 1
+
+
+def _hsv_rgb(h_deg: float, s: float, v: float) -> tuple[int, int, int]:
+    import colorsys
+
+    r, g, b = colorsys.hsv_to_rgb(h_deg / 360.0, s, v)
+    return (round(255 * r), round(255 * g), round(255 * b))
+
+
+#: The seven stages of the original: two ripe reds, four unripe pinks of rising saturation
+#: (hue ~8 deg, S 0.28 -> 0.47; value 0.85 is our choice), one pale green.
+STAGES: tuple[Stage, ...] = (
+    Stage("red_1", "ripe", (186, 81, 67), (0.60, 1.00)),
+    Stage("red_2", "ripe", (170, 40, 27), (0.65, 1.00)),
+    Stage("pink_1", "unripe", _hsv_rgb(8.0, 0.28, 0.86), (0.30, 0.80)),
+    Stage("pink_2", "unripe", _hsv_rgb(8.0, 0.34, 0.86), (0.35, 0.85)),
+    Stage("pink_3", "unripe", _hsv_rgb(8.0, 0.41, 0.86), (0.40, 0.90)),
+    Stage("pink_4", "unripe", _hsv_rgb(8.0, 0.47, 0.86), (0.45, 0.95)),
+    Stage("green", "unripe", (199, 209, 169), (0.10, 0.30)),
+)
+STAGE_INDEX = {s.name: i for i, s in enumerate(STAGES)}
+RIPE_STAGES = tuple(i for i, s in enumerate(STAGES) if s.label == "ripe")
+PINK_STAGES = tuple(i for i, s in enumerate(STAGES) if s.name.startswith("pink"))
+GREEN_STAGES = (STAGE_INDEX["green"],)
+
+
+@dataclass(frozen=True)
+class PlantConfig:
+    """Distributions of the plant generator (defaults: the original implementation unless noted)."""
+
+    ripe_count: tuple[float, float] = (4.0, 1.0)  # N(mean, std), truncated to integers >= 0
+    unripe_count: tuple[float, float] = (3.0, 1.0)  # pinks
+    green_count: tuple[float, float] = (3.0, 1.0)
+    berry_radius_unit: float = 0.05  # metres: radius = scale * unit
+    scale_gain: float = 0.4  # scale = gain * U(stage range) + N(0, scale_noise), floored
+    scale_noise: float = 0.05
+    scale_floor: float = 0.1
+    stem_length: tuple[float, float] = (0.3, 0.075)  # N(mean, std) metres, times stem_gain
+    stem_gain: float = 0.6
+    berry_height: tuple[float, float] = (0.0, 0.01)  # U(range) metres of the lowest point above the bed (ours)
+    overlap_resamples: int = 50  # berries keep centre distance >= r_i + r_j; dropped after this many tries
+    leaf_stems: tuple[float, float] = (40.0, 5.0)  # N(mean, std); the canopy-density knob is the mean
+    leaf_pitch: tuple[float, float] = (-5 * math.pi / 12, -3 * math.pi / 32)  # U(range); negative = upwards
+    leaf_length: tuple[float, float] = (0.3, 0.075)  # N(mean, std) metres, times stem_gain
+    leaflet_scale: tuple[float, float] = (0.55, 0.1)  # N(mean, std)
+    leaflet_size: float = 0.11  # metres: leaflet length at scale 1 (ours: 6 cm at the mean scale)
+    leaflet_yaw_noise: float = 0.1  # N(0, .) radians added to the offsets -pi/2, 0, pi/2
+    crown_height: float = 0.04  # metres (ours)
+
+    def __post_init__(self):
+        for name in ("ripe_count", "unripe_count", "green_count", "stem_length", "leaf_stems",
+                     "leaf_length", "leaflet_scale", "berry_height", "leaf_pitch"):
+            v = getattr(self, name)
+            if not (isinstance(v, (tuple, list)) and len(v) == 2 and all(isinstance(x, (int, float)) for x in v)):
+                raise RecipeError(f"plant.{name} must be a pair of numbers, got {v!r}")
+            object.__setattr__(self, name, (float(v[0]), float(v[1])))
+        for name in ("ripe_count", "unripe_count", "green_count", "leaf_stems"):
+            m, s = getattr(self, name)
+            if m < 0 or s < 0:
+                raise RecipeError(f"plant.{name} must have mean >= 0 and std >= 0, got {getattr(self, name)}")
+            if m > 500:
+                raise RecipeError(f"plant.{name} mean must be <= 500, got {m}")
+        for name in ("berry_radius_unit", "scale_gain", "scale_floor", "stem_gain", "leaflet_size", "crown_height"):
+            if not getattr(self, name) > 0:
+                raise RecipeError(f"plant.{name} must be > 0, got {getattr(self, name)}")
+        if self.scale_noise < 0 or self.leaflet_yaw_noise < 0:
+            raise RecipeError("plant.scale_noise and plant.leaflet_yaw_noise must be >= 0")
+        if not (isinstance(self.overlap_resamples, int) and self.overlap_resamples >= 0):
+            raise RecipeError(f"plant.overlap_resamples must be an integer >= 0, got {self.overlap_resamples!r}")
+        lo, hi = self.berry_height
+        if not 0 <= lo <= hi:
+            raise RecipeError(f"plant.berry_height must satisfy 0 <= low <= high, got {self.berry_height}")
+        lo, hi = self.leaf_pitch
+        if not -math.pi / 2 <= lo <= hi <= 0:
+            raise RecipeError(f"plant.leaf_pitch must satisfy -pi/2 <= low <= high <= 0, got {self.leaf_pitch}")
+
+
+@dataclass(frozen=True)
+class Berry:
+    """One berry. ``center`` and ``radius`` are those of its bounding sphere (metres)."""
+
+    berry_id: int
+    stage: int  # index into STAGES
+    center: tuple[float, float, float]
+    radius: float
+    orientation: tuple[float, float, float, float]  # quaternion (x, y, z, w): local -z is the tip
+    stem: np.ndarray  # (M, 3) polyline from the crown to the calyx, metres
+    shape: tuple[float, float]  # (elongation: length / width, shoulder: where along the axis it is widest)
+    texture_variant: int
+
+    @property
+    def stage_info(self) -> Stage:
+        return STAGES[self.stage]
+
+    @property
+    def label(self) -> str:
+        return STAGES[self.stage].label
+
+
+@dataclass(frozen=True)
+class LeafStem:
+    """A petiole from the crown and its three leaflets."""
+
+    path: np.ndarray  # (M, 3) polyline, metres
+    leaflets: tuple[tuple[float, float, float, float], ...]  # (yaw, pitch, roll, scale) per leaflet
+    curl: tuple[float, ...]  # cupping of each leaflet (ours)
+
+
+@dataclass(frozen=True)
+class Plant:
+    plant_id: int
+    berries: tuple[Berry, ...]
+    leaf_stems: tuple[LeafStem, ...]
+    crown_height: float
+    dropped_berries: int = 0  # berries that could not be placed without overlap
+
+
+def _count(rng: np.random.Generator, mean_std: tuple[float, float]) -> int:
+    m, s = mean_std
+    return max(0, int(round(rng.normal(m, s)))) if s > 0 else max(0, int(round(m)))
+
+
+def _quat_from_matrix(R: np.ndarray) -> tuple[float, float, float, float]:
+    """Rotation matrix (3, 3) -> quaternion (x, y, z, w)."""
+    w = math.sqrt(max(0.0, 1.0 + R[0, 0] + R[1, 1] + R[2, 2])) / 2
+    x = math.sqrt(max(0.0, 1.0 + R[0, 0] - R[1, 1] - R[2, 2])) / 2
+    y = math.sqrt(max(0.0, 1.0 - R[0, 0] + R[1, 1] - R[2, 2])) / 2
+    z = math.sqrt(max(0.0, 1.0 - R[0, 0] - R[1, 1] + R[2, 2])) / 2
+    x = math.copysign(x, R[2, 1] - R[1, 2])
+    y = math.copysign(y, R[0, 2] - R[2, 0])
+    z = math.copysign(z, R[1, 0] - R[0, 1])
+    n = math.sqrt(x * x + y * y + z * z + w * w)
+    return (x / n, y / n, z / n, w / n)
+
+
+def quat_to_matrix(q) -> np.ndarray:
+    """Quaternion (x, y, z, w) -> rotation matrix (3, 3)."""
+    x, y, z, w = q
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def _bezier(p0, p1, p2, n: int) -> np.ndarray:
+    t = np.linspace(0.0, 1.0, n)[:, None]
+    return (1 - t) ** 2 * p0 + 2 * (1 - t) * t * p1 + t ** 2 * p2
+
+
+def _berry_pose(rng, yaw: float, radius: float, dist: float, cfg: PlantConfig):
+    """Centre (3,), orientation quaternion and calyx point (3,) of a berry hanging at ``yaw``."""
+    # The berry's axis (calyx -> tip) leans from straight down towards the outside by a tilt
+    # angle: small berries hang, large ones lie on the bed (ours, from photographs of plants).
+    tilt = rng.uniform(0.35, 1.45)
+    out = np.array([math.cos(yaw), math.sin(yaw), 0.0])
+    axis = -math.cos(tilt) * np.array([0.0, 0.0, 1.0]) + math.sin(tilt) * out  # tip direction
+    # The lowest point of the bounding sphere rests berry_height above the bed.
+    lift = rng.uniform(*cfg.berry_height)
+    center = np.array([dist * math.cos(yaw), dist * math.sin(yaw), radius + lift])
+    # Local frame: -z_local = tip direction; x_local a random roll about the axis.
+    z_l = -axis
+    ref = np.array([0.0, 0.0, 1.0]) if abs(z_l[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    x_l = np.cross(ref, z_l)
+    x_l /= np.linalg.norm(x_l)
+    y_l = np.cross(z_l, x_l)
+    roll = rng.uniform(0, 2 * math.pi)
+    x_r = math.cos(roll) * x_l + math.sin(roll) * y_l
+    y_r = np.cross(z_l, x_r)
+    R = np.stack([x_r, y_r, z_l], axis=1)
+    calyx = center + 0.8 * radius * z_l
+    return center, _quat_from_matrix(R), calyx
+
+
+def generate_plant(cfg: PlantConfig, rng: np.random.Generator, plant_id: int = 0) -> Plant:
+    """Sample one plant from ``cfg`` with the generator ``rng`` (the only source of randomness)."""
+    crown_top = np.array([0.0, 0.0, cfg.crown_height])
+    # -- berries: stage list, then placement without interpenetration
+    stages: list[int] = []
+    stages += [int(rng.choice(RIPE_STAGES)) for _ in range(_count(rng, cfg.ripe_count))]
+    stages += [int(rng.choice(PINK_STAGES)) for _ in range(_count(rng, cfg.unripe_count))]
+    stages += [GREEN_STAGES[0] for _ in range(_count(rng, cfg.green_count))]
+    berries: list[Berry] = []
+    placed_c: list[np.ndarray] = []
+    placed_r: list[float] = []
+    dropped = 0
+    for stage in stages:
+        lo, hi = STAGES[stage].scale_range
+        scale = max(cfg.scale_floor, cfg.scale_gain * rng.uniform(lo, hi) + rng.normal(0.0, cfg.scale_noise))
+        radius = scale * cfg.berry_radius_unit
+        ok = False
+        for _ in range(cfg.overlap_resamples + 1):
+            yaw = rng.uniform(-math.pi, math.pi)
+            length = max(0.05, cfg.stem_gain * rng.normal(*cfg.stem_length))
+            dist = max(0.04, length)
+            center, quat, calyx = _berry_pose(rng, yaw, radius, dist, cfg)
+            if all(np.linalg.norm(center - c) >= radius + r for c, r in zip(placed_c, placed_r)):
+                ok = True
+                break
+        if not ok:
+            dropped += 1
+            continue
+        # Stem: a quadratic arc from the crown top, up and out, down to the calyx.
+        peak = crown_top + 0.5 * (calyx - crown_top)
+        peak[2] = max(crown_top[2], calyx[2]) + rng.uniform(0.02, 0.06)
+        stem = _bezier(crown_top, peak, calyx, 7)
+        shape = (rng.uniform(1.05, 1.35), rng.uniform(0.26, 0.38))
+        berries.append(Berry(len(berries), stage, tuple(center.tolist()), float(radius), quat, stem, shape,
+                             int(rng.integers(0, 3))))
+        placed_c.append(center)
+        placed_r.append(radius)
+    # -- leaf stems
+    leaf_stems: list[LeafStem] = []
+    for _ in range(_count(rng, cfg.leaf_stems)):
+        yaw = rng.uniform(-math.pi, math.pi)
+        elev = -rng.uniform(*cfg.leaf_pitch)  # radians above horizontal
+        length = max(0.04, cfg.stem_gain * rng.normal(*cfg.leaf_length))
+        d = np.array([math.cos(yaw) * math.cos(elev), math.sin(yaw) * math.cos(elev), math.sin(elev)])
+        end = crown_top + length * d
+        # Petioles arch: the control point is raised, the tip droops slightly (ours).
+        ctrl = crown_top + 0.55 * length * d + np.array([0.0, 0.0, 0.12 * length])
+        path = _bezier(crown_top, ctrl, end, 6)
+        tangent = path[-1] - path[-2]
+        head_yaw = math.atan2(tangent[1], tangent[0])
+        leaflets = []
+        for off in (-math.pi / 2, 0.0, math.pi / 2):
+            s = max(0.2, rng.normal(*cfg.leaflet_scale))
+            leaflets.append((head_yaw + off + rng.normal(0.0, cfg.leaflet_yaw_noise),
+                             rng.uniform(-0.35, 0.25),  # pitch of the blade: mostly near horizontal (ours)
+                             rng.uniform(-0.3, 0.3),  # roll (ours)
+                             s))
+        curl = tuple(float(rng.uniform(0.1, 0.5)) for _ in leaflets)
+        leaf_stems.append(LeafStem(path, tuple(leaflets), curl))
+    return Plant(plant_id, tuple(berries), tuple(leaf_stems), cfg.crown_height, dropped)

@@ -1,0 +1,90 @@
+"""Contact sheets: dataset images with their boxes drawn, for people to look at.
+
+Colours per class (ripe red, unripe cyan), ignore regions (iscrowd = 1) dashed, and each box's
+visible fraction written beside it.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from .coco import annotation_path, image_dir, read_manifest
+from .errors import DatasetError
+
+__all__ = ["draw_annotations", "contact_sheet"]
+
+
+_CATEGORY_COLOURS_BGR = {1: (40, 230, 255), 2: (40, 40, 255)}
+
+
+def _dashed_rect(img, p0, p1, colour, dash=4):
+    x0, y0 = p0
+    x1, y1 = p1
+    for (a, b) in (((x0, y0), (x1, y0)), ((x1, y0), (x1, y1)), ((x1, y1), (x0, y1)), ((x0, y1), (x0, y0))):
+        a, b = np.array(a, float), np.array(b, float)
+        n = max(1, int(np.linalg.norm(b - a) // dash))
+        for k in range(0, n, 2):
+            s = a + (b - a) * k / n
+            e = a + (b - a) * min(n, k + 1) / n
+            cv2.line(img, tuple(int(round(v)) for v in s), tuple(int(round(v)) for v in e), colour, 1, cv2.LINE_AA)
+
+
+def draw_annotations(bgr: np.ndarray, annotations: list[dict], scale: float = 1.0) -> np.ndarray:
+    """Draw COCO annotations on a BGR image (returns a new, possibly scaled, image)."""
+    img = cv2.resize(bgr, None, fx=scale, fy=scale, interpolation=cv2.INTER_LINEAR) if scale != 1 else bgr.copy()
+    for a in annotations:
+        x, y, w, h = (v * scale for v in a["bbox"])
+        colour = _CATEGORY_COLOURS_BGR.get(a["category_id"], (255, 255, 255))
+        p0, p1 = (int(round(x)), int(round(y))), (int(round(x + w)), int(round(y + h)))
+        if a.get("iscrowd"):
+            _dashed_rect(img, p0, p1, colour)
+        else:
+            cv2.rectangle(img, p0, p1, colour, 1, cv2.LINE_AA)
+        if "visible_fraction" in a:
+            cv2.putText(img, f"{a['visible_fraction']:.2f}", (p0[0], max(8, p0[1] - 2)), cv2.FONT_HERSHEY_SIMPLEX,
+                        0.3 * max(1.0, scale), colour, 1, cv2.LINE_AA)
+    return img
+
+
+def contact_sheet(root: str | Path, out: str | Path, split: str = "train", n: int = 12, cols: int = 4,
+                  tile: int = 320) -> Path:
+    """Write a PNG grid of the first ``n`` images of ``split`` with their boxes drawn."""
+    root = Path(root)
+    if read_manifest(root) is None:
+        raise DatasetError(f"{root} is not a berrydata dataset (no dataset.json)")
+    path = annotation_path(root, split)
+    if not path.is_file():
+        raise DatasetError(f"{root} has no split {split!r} ({path} is missing)")
+    doc = json.loads(path.read_text(encoding="utf-8"))
+    by_image: dict[int, list[dict]] = {}
+    for a in doc["annotations"]:
+        by_image.setdefault(a["image_id"], []).append(a)
+    tiles = []
+    for img in doc["images"][:n]:
+        bgr = cv2.imread(str(image_dir(root, split) / img["file_name"]))
+        if bgr is None:
+            raise DatasetError(f"cannot read image {img['file_name']} of split {split!r}")
+        scale = tile / max(img["width"], img["height"])
+        t = draw_annotations(bgr, by_image.get(img["id"], []), scale)
+        cv2.putText(t, f"plant {img['plant_id']} view {img['view_id']}", (4, t.shape[0] - 6), cv2.FONT_HERSHEY_SIMPLEX,
+                    0.4, (255, 255, 255), 1, cv2.LINE_AA)
+        tiles.append(t)
+    if not tiles:
+        raise DatasetError(f"split {split!r} of {root} has no images")
+    h, w = tiles[0].shape[:2]
+    rows = (len(tiles) + cols - 1) // cols
+    sheet = np.zeros((rows * h, cols * w, 3), np.uint8)
+    for k, t in enumerate(tiles):
+        r, c = divmod(k, cols)
+        sheet[r * h:r * h + t.shape[0], c * w:c * w + t.shape[1]] = t
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    ok, buf = cv2.imencode(".png", sheet)
+    from .coco import atomic_write_bytes
+
+    atomic_write_bytes(out, buf.tobytes())
+    return out

@@ -1,0 +1,1 @@
+"""berryrl: viewpoint-optimisation environment and agents (see the berryrl issue)."""

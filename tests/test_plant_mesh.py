@@ -1,0 +1,80 @@
+import math
+
+import numpy as np
+import pytest
+
+from berrydata import mesh
+from berrydata.plant import STAGES, PlantConfig, generate_plant
+
+
+def test_stages_follow_the_original():
+    assert [s.label for s in STAGES].count("ripe") == 2
+    assert [s.name for s in STAGES if s.label == "unripe"] == ["pink_1", "pink_2", "pink_3", "pink_4", "green"]
+    assert STAGES[0].rgb == (186, 81, 67) and STAGES[1].rgb == (170, 40, 27)
+
+
+def test_plants_are_seeded_and_varied():
+    a = generate_plant(PlantConfig(), np.random.default_rng(1))
+    b = generate_plant(PlantConfig(), np.random.default_rng(1))
+    c = generate_plant(PlantConfig(), np.random.default_rng(2))
+    assert [x.center for x in a.berries] == [x.center for x in b.berries]
+    assert [x.center for x in a.berries] != [x.center for x in c.berries]
+
+
+def test_berries_never_interpenetrate_and_rest_near_the_bed():
+    cfg = PlantConfig(ripe_count=(8.0, 1.0), unripe_count=(6.0, 1.0))
+    for seed in range(30):
+        p = generate_plant(cfg, np.random.default_rng(seed))
+        c = np.array([b.center for b in p.berries])
+        r = np.array([b.radius for b in p.berries])
+        d = np.linalg.norm(c[:, None] - c[None], axis=-1)
+        np.fill_diagonal(d, np.inf)
+        assert (d >= r[:, None] + r[None] - 1e-12).all()
+        lowest = c[:, 2] - r
+        assert (lowest >= -1e-12).all() and (lowest <= 0.0101).all()
+
+
+def test_distributions_match_the_original_means():
+    cfg = PlantConfig()
+    plants = [generate_plant(cfg, np.random.default_rng(s)) for s in range(300)]
+    ripe = np.mean([sum(b.label == "ripe" for b in p.berries) + 0 for p in plants])
+    leaves = np.mean([len(p.leaf_stems) for p in plants])
+    assert ripe == pytest.approx(4.0, abs=0.25)
+    assert leaves == pytest.approx(40.0, abs=1.0)
+    radii = np.array([b.radius for p in plants for b in p.berries if b.label == "ripe"])
+    assert 0.012 < np.median(radii) < 0.02  # ripe radius ~1.2-2.0 cm
+    assert all(len(s.leaflets) == 3 for p in plants[:10] for s in p.leaf_stems)
+
+
+def test_canopy_density_knob():
+    sparse = generate_plant(PlantConfig(leaf_stems=(5.0, 0.0)), np.random.default_rng(0))
+    assert len(sparse.leaf_stems) == 5
+
+
+@pytest.mark.parametrize("radius", [0.005, 0.016, 0.02])
+def test_berry_mesh_bounding_sphere_is_exact(radius):
+    m = mesh.berry_mesh(radius, elongation=1.25, shoulder=0.3)
+    d = np.linalg.norm(m.vertices, axis=1)
+    assert d.max() == pytest.approx(radius, rel=1e-9)
+    # conical: longer along the axis than across, tip down
+    assert np.ptp(m.vertices[:, 2]) > np.ptp(m.vertices[:, 0])
+    assert len(m.faces) < 600
+    assert m.visual.uv.shape == (len(m.vertices), 2)
+
+
+def test_leaflet_is_double_sided_and_serrated():
+    m = mesh.leaflet_mesh(0.06)
+    n = len(m.faces) // 2
+    top, bottom = m.faces[:n], m.faces[n:]
+    assert np.allclose(m.vertices[top[:, ::-1]], m.vertices[bottom])  # same triangles, reversed
+    normals = np.cross(m.vertices[top[:, 1]] - m.vertices[top[:, 0]], m.vertices[top[:, 2]] - m.vertices[top[:, 0]])
+    assert (normals[:, 2] > 0).mean() > 0.9  # the top side faces up
+    edge = np.abs(m.vertices[:, 1])
+    assert len(np.unique(np.round(edge / edge.max(), 2))) > 5  # teeth and notches
+
+
+def test_plant_static_mesh_budget():
+    p = generate_plant(PlantConfig(), np.random.default_rng(0))
+    m = mesh.plant_static_mesh(p, 0.11)
+    assert len(m.faces) < 25000
+    assert np.isfinite(m.vertices).all()
