@@ -44,18 +44,19 @@ __all__ = [
 
 #: HSV ranges per stage: (hue_low_deg, hue_high_deg, sat_low, sat_high, value_low), hue as
 #: degrees in [0, 360) where low > high wraps through 0, saturation and value in [0, 1].
-#: How: ``python -m berrydata.calibrate --plants 40`` renders 40 plants of the default recipe at
-#: 10 views each, takes the pixels of berries with visible_fraction >= 0.95 and reports the
-#: 5th-95th percentile of hue (circular, about the stage's mean) and of saturation per stage,
-#: widened by 3 deg and 0.03; these are its figures (pybullet 3.2.7 TinyRenderer, shadows on).
+#: How: ``berrydata calibrate-hue --plants 40`` renders 40 plants of the demo recipe at 10 views
+#: each (2333 berries in frame), takes the pixels of berries with visible_fraction >= 0.95 less
+#: calyx and achenes, and reports the 5th-95th percentiles of hue (circular, about the stage's
+#: flesh hue) and saturation widened by 3 deg and 0.03, and the 2nd percentile of value less 0.05
+#: (see ``berrydata.calibrate``); these are its figures (pybullet 3.2.7 TinyRenderer, shadows on).
 HUE_RANGES: dict[str, tuple[float, float, float, float, float]] = {
-    "red_1": (357.0, 13.0, 0.56, 0.73, 0.0),
-    "red_2": (357.0, 11.0, 0.75, 0.94, 0.0),
-    "pink_1": (357.0, 27.0, 0.16, 0.34, 0.0),
-    "pink_2": (357.0, 25.0, 0.20, 0.39, 0.0),
-    "pink_3": (357.0, 23.0, 0.23, 0.47, 0.0),
-    "pink_4": (357.0, 21.0, 0.28, 0.53, 0.0),
-    "green": (57.0, 89.0, 0.13, 0.28, 0.24),
+    "red_1": (1.0, 13.0, 0.57, 0.72, 0.20),
+    "red_2": (359.0, 11.0, 0.76, 0.93, 0.18),
+    "pink_1": (1.0, 31.0, 0.17, 0.32, 0.27),
+    "pink_2": (1.0, 27.0, 0.20, 0.38, 0.26),
+    "pink_3": (3.0, 25.0, 0.23, 0.44, 0.26),
+    "pink_4": (3.0, 23.0, 0.27, 0.51, 0.25),
+    "green": (57.0, 89.0, 0.13, 0.28, 0.25),
 }
 
 
@@ -65,7 +66,7 @@ class AnnotateConfig:
 
     filter: str = "visible"  # "visible" (exact, default) or "hue" (the paper's heuristic)
     min_visible: float = 0.5  # keep if visible_fraction >= this
-    min_hue: float = 0.3  # keep if hue_fraction >= this (filter = "hue")
+    min_hue: float = 0.18  # keep if hue_fraction >= this (filter = "hue"); F1-best against min_visible 0.5, by calibrate-hue
     rejected: str = "ignore"  # "ignore": iscrowd = 1 ignore regions; "drop": left out
     bbox: str = "sphere"  # "sphere": the box of the bounding sphere (Algorithm 1); "visible": tight visible box
     min_visible_pixels: int = 1  # berries with fewer visible pixels are not in the image: left out (0 keeps hidden ones, rejected)

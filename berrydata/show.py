@@ -52,7 +52,7 @@ def draw_annotations(bgr: np.ndarray, annotations: list[dict], scale: float = 1.
 
 def contact_sheet(root: str | Path, out: str | Path, split: str = "train", n: int = 12, cols: int = 4,
                   tile: int = 320) -> Path:
-    """Write a PNG grid of the first ``n`` images of ``split`` with their boxes drawn."""
+    """Write a PNG grid of ``n`` images of ``split``, spread evenly over it, with their boxes drawn."""
     root = Path(root)
     if read_manifest(root) is None:
         raise DatasetError(f"{root} is not a berrydata dataset (no dataset.json)")
@@ -64,7 +64,9 @@ def contact_sheet(root: str | Path, out: str | Path, split: str = "train", n: in
     for a in doc["annotations"]:
         by_image.setdefault(a["image_id"], []).append(a)
     tiles = []
-    for img in doc["images"][:n]:
+    images = doc["images"]
+    picks = sorted(set(np.linspace(0, len(images) - 1, min(n, len(images))).round().astype(int).tolist())) if images else []
+    for img in (images[i] for i in picks):
         bgr = cv2.imread(str(image_dir(root, split) / img["file_name"]))
         if bgr is None:
             raise DatasetError(f"cannot read image {img['file_name']} of split {split!r}")
