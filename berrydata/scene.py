@@ -72,7 +72,10 @@ def _pair(cfgname, name, v, lo=-math.inf, hi=math.inf):
 class SceneConfig:
     """The world and its rendering. Ranges are uniform per view. Defaults are ours unless noted."""
 
-    renderer: str = "tiny"  # "tiny" (TinyRenderer, CPU, deterministic) | "egl" (GPU when available) | "auto"
+    # TinyRenderer (CPU, deterministic on every machine). pybullet 3.2.7's EGL plugin is not offered:
+    # it crashes on meshes given as vertex arrays and, with OBJ files, loses or swaps textures once
+    # bodies are removed (measured here with Mesa llvmpipe).
+    renderer: str = "tiny"
     shadows: bool = True
     noise_sigma: float = 0.007  # Gaussian pixel noise on a [0, 1] scale: the original implementation
     light_elevation_deg: tuple[float, float] = (35.0, 85.0)  # the sun above the horizon
@@ -85,8 +88,8 @@ class SceneConfig:
     bed_height: float = 0.15  # metres above the furrow dirt
 
     def __post_init__(self):
-        if self.renderer not in ("tiny", "egl", "auto"):
-            raise RecipeError(f"scene.renderer must be 'tiny', 'egl' or 'auto', got {self.renderer!r}")
+        if self.renderer != "tiny":
+            raise RecipeError(f"scene.renderer must be 'tiny' (the only renderer supported), got {self.renderer!r}")
         if not isinstance(self.shadows, bool):
             raise RecipeError(f"scene.shadows must be true or false, got {self.shadows!r}")
         if not (isinstance(self.noise_sigma, (int, float)) and 0 <= self.noise_sigma <= 0.5):
@@ -158,9 +161,6 @@ class Scene:
         self._tmp = tempfile.TemporaryDirectory(prefix="berry-tex-")
         self._renderer = pb.ER_TINY_RENDERER
         self._pixel_offset = TINY_PIXEL_OFFSET
-        self._egl = None
-        if self.config.renderer in ("egl", "auto"):
-            self._try_egl()
         self._texture_files = self._write_textures()
         self._textures = None
         self.plant: Plant | None = None
@@ -168,25 +168,6 @@ class Scene:
         self.berry_meshes: dict[int, object] = {}
 
     # -- setup ---------------------------------------------------------------------------------
-    def _try_egl(self):
-        try:
-            import pkgutil
-
-            egl = pkgutil.get_loader("eglRenderer")
-            plugin = pb.loadPlugin(egl.get_filename(), "_eglRendererPlugin", physicsClientId=self.client) if egl else -1
-        except Exception:  # pragma: no cover - depends on the machine's GL stack
-            plugin = -1
-        if plugin >= 0:  # pragma: no cover
-            self._egl = plugin
-            self._renderer = pb.ER_BULLET_HARDWARE_OPENGL
-            self._pixel_offset = (0.0, 0.0)  # OpenGL samples pixel centres
-        elif self.config.renderer == "egl":
-            raise RecipeError("scene.renderer = 'egl' but pybullet's EGL plugin could not be loaded here; use 'tiny' or 'auto'")
-
-    @property
-    def renderer_name(self) -> str:
-        return "egl" if self._egl is not None else "tiny"
-
     def _write_textures(self) -> dict[str, str]:
         rng = np.random.default_rng(_TEXTURE_SEED)
         files = {}
