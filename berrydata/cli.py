@@ -55,17 +55,21 @@ def main():
               help="Override dataset.image_format.")
 @click.option("--workers", type=int, default=None,
               help="Rendering processes (default: the usable cores). The output does not depend on it.")
-@click.option("--overwrite", is_flag=True, help="Replace a complete dataset already in --out.")
+@click.option("--shard", default=None, metavar="I/N",
+              help="Render only the plants p with p mod N = I (merge the shards with `berrydata merge`).")
+@click.option("--overwrite", is_flag=True, help="Replace a dataset (complete or not) already in --out.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @_one_line_errors
-def collect(recipe_path, out, plants, views, seed, image_size, filter_, image_format, workers, overwrite, quiet):
+def collect(recipe_path, out, plants, views, seed, image_size, filter_, image_format, workers, shard, overwrite, quiet):
     """Collect a dataset (Algorithm 1): render plants from random viewpoints and write COCO.
 
-    Flags override the recipe; the resolved recipe is saved in DIR/dataset.json.
+    Flags override the recipe; the resolved recipe is saved in DIR/dataset.json. An interrupted
+    collection (Ctrl-C, kill) continues where it stopped when the same command is run again.
     """
     from tqdm import tqdm
 
     from .collect import collect as run
+    from .collect import parse_shard, shard_plants
     from .recipe import Recipe, load_recipe
 
     recipe = load_recipe(recipe_path) if recipe_path else Recipe()
@@ -74,24 +78,44 @@ def collect(recipe_path, out, plants, views, seed, image_size, filter_, image_fo
         "camera.image_size": image_size, "annotate.filter": filter_, "dataset.image_format": image_format,
     })
     ds = recipe.dataset
+    shard_ = parse_shard(shard) if shard else None
     if workers is None:
         workers = usable_cores()
+    n_plants = len(shard_plants(ds.num_plants, shard_))
     t0 = time.perf_counter()
-    bar = tqdm(total=ds.num_images, unit="view", desc=f"collect {ds.name}", disable=quiet, dynamic_ncols=True)
+    bar = tqdm(total=n_plants * ds.num_views, unit="view", desc=f"collect {ds.name}", disable=quiet, dynamic_ncols=True)
+    rendered = [0]
 
     def progress(res):
+        rendered[0] += len(res.images)
         bar.update(len(res.images))
-        bar.set_postfix(plants=f"{res.plant_id + 1}/{ds.num_plants}")
 
     try:
-        manifest = run(recipe, out, workers=workers, overwrite=overwrite, progress=progress)
+        manifest = run(recipe, out, workers=workers, overwrite=overwrite, shard=shard_, progress=progress)
+    except KeyboardInterrupt:
+        bar.close()
+        click.echo(f"interrupted: run the same command again to continue {out}", err=True)
+        sys.exit(130)
     finally:
         bar.close()
     dt = time.perf_counter() - t0
     c = manifest["counts"]
     parts = ", ".join(f"{s} {v['images']} images / {v['annotations']} boxes" for s, v in c.items())
     click.echo(f"wrote {out}: {manifest['num_images']} images ({parts}) in {dt:.1f} s "
-               f"({manifest['num_images'] / dt:.1f} views/s)")
+               f"({rendered[0] / dt:.1f} views/s rendered now)")
+
+
+@main.command()
+@click.argument("out", type=click.Path(file_okay=False))
+@click.argument("shards", nargs=-1, required=True, type=click.Path(file_okay=False))
+@click.option("--overwrite", is_flag=True, help="Replace a dataset already in OUT.")
+@_one_line_errors
+def merge(out, shards, overwrite):
+    """Merge complete shards (collect --shard I/N) into OUT, identical to a single run."""
+    from .collect import merge as run
+
+    m = run(out, list(shards), overwrite=overwrite)
+    click.echo(f"wrote {out}: {m['num_images']} images from {len(shards)} shards")
 
 
 @main.command()

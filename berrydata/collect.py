@@ -11,12 +11,18 @@ permutation drawn from ``SeedSequence([seed, 2])``.
 
 Rendering runs in worker processes (``workers``), each with its own pybullet client; a process is
 replaced after ``PLANTS_PER_PROCESS`` plants because pybullet does not give back the memory of
-removed visual shapes (measured: ~9 MB per plant). Results come back in plant order, so the output
-does not depend on the number of workers.
+removed visual shapes (measured: ~9 MB per plant).
+
+Each finished plant leaves a part file (``DIR/parts/plant_XXXXXX.json``, written atomically after its
+images); the COCO files are written from the part files, in plant order, once every plant is done.
+So the output does not depend on the number of workers or the order in which plants finish, a
+killed collection resumes where it stopped, and shards (``--shard I/N``: plants p with p mod N = I)
+merge into the dataset a single run writes.
 """
 
 from __future__ import annotations
 
+import json
 import multiprocessing as mp
 import os
 import shutil
@@ -35,9 +41,11 @@ from .errors import DatasetError
 from .plant import CATEGORIES, Plant, generate_plant
 from .recipe import SPLITS, Recipe
 
-__all__ = ["plant_rng", "view_rng", "assign_splits", "render_views", "PlantRenderer", "PlantResult", "collect", "prepare_output"]
+__all__ = ["plant_rng", "view_rng", "assign_splits", "render_views", "PlantRenderer", "PlantResult", "collect",
+           "prepare_output", "finalize", "merge", "shard_plants", "parse_shard", "part_path"]
 
 PLANTS_PER_PROCESS = 25
+PARTS = "parts"  # DIR/parts/plant_XXXXXX.json: finished plants of an unfinished collection
 
 
 def plant_rng(seed: int, plant_id: int) -> np.random.Generator:
@@ -93,12 +101,23 @@ def annotation_record(a: BerryAnnotation, plant: Plant, recipe: Recipe) -> dict:
 
 @dataclass
 class PlantResult:
+    """Everything one plant contributes to the dataset (its part file holds exactly this)."""
+
     plant_id: int
     split: str
     images: list[dict] = field(default_factory=list)  # COCO image entries (with id)
     annotations: list[list[dict]] = field(default_factory=list)  # per image, without id / image_id
     berries: int = 0
     dropped_berries: int = 0
+
+    def to_json(self) -> dict:
+        return {"plant_id": self.plant_id, "split": self.split, "images": self.images,
+                "annotations": self.annotations, "berries": self.berries, "dropped_berries": self.dropped_berries}
+
+    @staticmethod
+    def from_json(d: dict) -> "PlantResult":
+        return PlantResult(int(d["plant_id"]), str(d["split"]), list(d["images"]), list(d["annotations"]),
+                           int(d["berries"]), int(d["dropped_berries"]))
 
 
 def render_views(recipe: Recipe, scene, plant_id: int):
@@ -164,6 +183,8 @@ class PlantRenderer:
             })
             kept = [a for a in anns if a.keep or r.annotate.rejected == "ignore"]
             res.annotations.append([annotation_record(a, plant, r) for a in kept])
+        # the part file last: a plant counts as finished only once its images are all on disk
+        atomic_write_json(part_path(self.out, plant_id), res.to_json())
         return res
 
     def close(self):
@@ -176,6 +197,13 @@ _WORKER: PlantRenderer | None = None
 
 def _worker_init(recipe: Recipe, out: str, splits: list[str]):
     global _WORKER
+    try:  # Linux: die with the parent, even when it is killed with SIGKILL
+        import ctypes
+        import signal
+
+        ctypes.CDLL(None).prctl(1, int(signal.SIGKILL))  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):  # pragma: no cover - not Linux
+        pass
     _WORKER = PlantRenderer(recipe, out, splits)
 
 
@@ -184,37 +212,96 @@ def _worker_run(plant_id: int) -> PlantResult:
     return _WORKER(plant_id)
 
 
-def prepare_output(out: str | os.PathLike, overwrite: bool = False) -> Path:
-    """Check that ``out`` may receive a dataset, before anything is written.
+def part_path(root: str | os.PathLike, plant_id: int) -> Path:
+    """Where a finished plant's result waits until the dataset is finalised."""
+    return Path(root) / PARTS / f"plant_{plant_id:06d}.json"
 
-    A missing or empty folder is fine; so is an unfinished berrydata dataset (its partial files are
-    replaced). A complete dataset needs ``overwrite``; anything else is a foreign folder and an error.
-    Only berrydata's own files are ever removed.
+
+def _same(a: dict, b: dict) -> bool:
+    return json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
+
+
+def _remove_ours(out: Path) -> None:
+    """Remove berrydata's own files from ``out`` (nothing else)."""
+    for sub in ("images", "annotations", PARTS):
+        shutil.rmtree(out / sub, ignore_errors=True)
+    (out / MANIFEST).unlink(missing_ok=True)
+
+
+def prepare_output(out: str | os.PathLike, recipe: Recipe, shard: tuple[int, int] | None = None,
+                   overwrite: bool = False) -> set[int]:
+    """Check ``out`` before anything is written; returns the plants already finished there.
+
+    * missing or empty: a fresh start;
+    * an unfinished collection of the same recipe and shard: resumed (its finished plants are kept);
+    * a complete dataset, or an unfinished one of another recipe: an error unless ``overwrite``;
+    * anything else is a foreign folder: an error. Only berrydata's own files are ever removed.
     """
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise DatasetError(f"--out {out} exists and is not a folder")
-    if out.is_dir() and any(out.iterdir()):
-        manifest = read_manifest(out)  # raises on a malformed one
-        if manifest is None:
-            raise DatasetError(f"--out {out} is not empty and is not a berrydata dataset; choose another folder")
-        if manifest.get("complete") is True and not overwrite:
-            raise DatasetError(f"--out {out} already holds a complete dataset; pass --overwrite to replace it")
-        for sub in ("images", "annotations"):
-            shutil.rmtree(out / sub, ignore_errors=True)
-        (out / MANIFEST).unlink(missing_ok=True)
-    return out
+    if not out.is_dir() or not any(out.iterdir()):
+        return set()
+    manifest = read_manifest(out)  # raises on a malformed one
+    if manifest is None:
+        raise DatasetError(f"--out {out} is not empty and is not a berrydata dataset; choose another folder")
+    if overwrite:
+        _remove_ours(out)
+        return set()
+    if manifest.get("complete") is True:
+        raise DatasetError(f"--out {out} already holds a complete dataset; pass --overwrite to replace it")
+    same = _same(manifest.get("recipe", {}), recipe.to_dict()) and manifest.get("shard") == _shard_json(shard)
+    if not same:
+        raise DatasetError(f"--out {out} holds an unfinished collection of another recipe or shard; "
+                           f"pass --overwrite to discard it")
+    # resume: stray temporary files of killed writers go; finished plants stay
+    for tmp in out.rglob(".*.tmp"):
+        tmp.unlink(missing_ok=True)
+    done = set()
+    for path in (out / PARTS).glob("plant_*.json") if (out / PARTS).is_dir() else ():
+        try:
+            res = PlantResult.from_json(json.loads(path.read_text(encoding="utf-8")))
+        except (OSError, ValueError, KeyError, TypeError):
+            continue  # unreadable: the plant is rendered again
+        if all((image_dir(out, res.split) / img["file_name"]).is_file() for img in res.images):
+            done.add(res.plant_id)
+    return done
+
+
+def _shard_json(shard: tuple[int, int] | None):
+    return None if shard is None else {"index": shard[0], "count": shard[1]}
+
+
+def shard_plants(num_plants: int, shard: tuple[int, int] | None) -> list[int]:
+    """The plants of a shard I/N: those p with p mod N = I (all plants without a shard)."""
+    if shard is None:
+        return list(range(num_plants))
+    i, n = shard
+    return [p for p in range(num_plants) if p % n == i]
+
+
+def parse_shard(text: str) -> tuple[int, int]:
+    """'I/N' -> (I, N) with 0 <= I < N."""
+    try:
+        i, n = (int(x) for x in text.split("/"))
+    except ValueError:
+        raise DatasetError(f"--shard must look like I/N (e.g. 0/4), got {text!r}") from None
+    if not (n >= 1 and 0 <= i < n):
+        raise DatasetError(f"--shard I/N needs 0 <= I < N, got {text!r}")
+    return i, n
 
 
 def collect(recipe: Recipe, out: str | os.PathLike, workers: int = 1, overwrite: bool = False,
-            progress: Callable[[PlantResult], None] | None = None) -> dict:
-    """Collect the dataset of ``recipe`` into ``out``; returns the manifest written.
+            shard: tuple[int, int] | None = None, progress: Callable[[PlantResult], None] | None = None) -> dict:
+    """Collect the dataset of ``recipe`` (or one shard of it) into ``out``; returns the manifest written.
 
-    ``progress`` is called once per finished plant, in plant order.
+    An interrupted collection started again with the same arguments continues where it stopped and
+    ends with the same dataset. ``progress`` is called once per plant rendered now.
     """
     if workers < 1:
         raise DatasetError(f"--workers must be >= 1, got {workers}")
-    out = prepare_output(out, overwrite)
+    done = prepare_output(out, recipe, shard, overwrite)
+    out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     ds = recipe.dataset
     manifest = {
@@ -223,35 +310,51 @@ def collect(recipe: Recipe, out: str | os.PathLike, workers: int = 1, overwrite:
         "name": ds.name,
         "version": __version__,
         "seed": ds.seed,
+        "shard": _shard_json(shard),
         "recipe": recipe.to_dict(),
     }
     atomic_write_json(out / MANIFEST, manifest, indent=2)
     splits = assign_splits(recipe)
-    for s in SPLITS:
-        if s in splits:
-            image_dir(out, s).mkdir(parents=True, exist_ok=True)
+    plants = shard_plants(ds.num_plants, shard)
+    todo = [p for p in plants if p not in done]
+    for s in {splits[p] for p in plants}:
+        image_dir(out, s).mkdir(parents=True, exist_ok=True)
+    (out / PARTS).mkdir(exist_ok=True)
+    if todo:
+        ctx = mp.get_context("fork")
+        with ctx.Pool(min(workers, len(todo)), initializer=_worker_init, initargs=(recipe, str(out), splits),
+                      maxtasksperchild=PLANTS_PER_PROCESS) as pool:
+            for res in pool.imap_unordered(_worker_run, todo, chunksize=1):
+                if progress is not None:
+                    progress(res)
+    results = [PlantResult.from_json(json.loads(part_path(out, p).read_text(encoding="utf-8"))) for p in plants]
+    manifest = finalize(out, recipe, results, shard)
+    shutil.rmtree(out / PARTS, ignore_errors=True)
+    return manifest
+
+
+def finalize(out: Path, recipe: Recipe, results: list[PlantResult], shard: tuple[int, int] | None = None) -> dict:
+    """Write the COCO files and the complete manifest from per-plant results (any order).
+
+    Images and annotations follow plant, view and berry order; annotation ids count from 1 in each
+    split. Collect, resume and merge all end here, so they write the same bytes.
+    """
+    ds = recipe.dataset
+    results = sorted(results, key=lambda r: r.plant_id)
     per_split: dict[str, tuple[list, list]] = {s: ([], []) for s, _ in ds.splits}
     stats = {"berries": 0, "dropped_berries": 0}
-    workers = min(workers, ds.num_plants)
-    ctx = mp.get_context("fork")
-    with ctx.Pool(workers, initializer=_worker_init, initargs=(recipe, str(out), splits),
-                  maxtasksperchild=PLANTS_PER_PROCESS) as pool:
-        for res in pool.imap(_worker_run, range(ds.num_plants), chunksize=1):
-            imgs, anns = per_split[res.split]
-            for img, img_anns in zip(res.images, res.annotations):
-                imgs.append(img)
-                for a in img_anns:
-                    anns.append({"id": 0, "image_id": img["id"], **a})
-            stats["berries"] += res.berries
-            stats["dropped_berries"] += res.dropped_berries
-            if progress is not None:
-                progress(res)
-    counts = {}
+    for res in results:
+        imgs, anns = per_split[res.split]
+        for img, img_anns in zip(res.images, res.annotations):
+            imgs.append(img)
+            for a in img_anns:
+                anns.append({"id": len(anns) + 1, "image_id": img["id"], **a})
+        stats["berries"] += res.berries
+        stats["dropped_berries"] += res.dropped_berries
     info = {"description": f"berrydata {ds.name}", "version": __version__, "year": 2026,
             "contributor": "berrydata (procedural, pybullet)", "seed": ds.seed}
+    counts = {}
     for split, (imgs, anns) in per_split.items():
-        for k, a in enumerate(anns, start=1):
-            a["id"] = k
         atomic_write_json(annotation_path(out, split), coco_document({**info, "split": split}, imgs, anns, CATEGORIES))
         counts[split] = {
             "images": len(imgs),
@@ -261,14 +364,88 @@ def collect(recipe: Recipe, out: str | os.PathLike, workers: int = 1, overwrite:
                              for c in CATEGORIES},
         }
     all_anns = [a for _, anns in per_split.values() for a in anns]
-    manifest.update({
+    manifest = {
+        "format": FORMAT,
         "complete": True,
+        "name": ds.name,
+        "version": __version__,
+        "seed": ds.seed,
+        "shard": _shard_json(shard),
+        "recipe": recipe.to_dict(),
+        "plants": [[r.plant_id, r.berries, r.dropped_berries] for r in results],  # plant id, berries, dropped
         "counts": counts,
         "num_images": sum(c["images"] for c in counts.values()),
         "stats": {**stats, **filter_agreement(all_anns, recipe)},
-    })
+    }
     atomic_write_json(out / MANIFEST, manifest, indent=2)
     return manifest
+
+
+def merge(out: str | os.PathLike, shard_dirs: list[str | os.PathLike], overwrite: bool = False) -> dict:
+    """Combine complete shards of one recipe into the dataset a single run would have written.
+
+    The shards must share recipe and shard count, and hold every index 0..N-1 exactly once.
+    Image files are copied; annotation ids are renumbered as a single run numbers them.
+    """
+    from .recipe import recipe_from_dict
+
+    if not shard_dirs:
+        raise DatasetError("merge needs at least one shard folder")
+    manifests = []
+    for d in shard_dirs:
+        m = read_manifest(d)
+        if m is None:
+            raise DatasetError(f"{d} is not a berrydata dataset (no dataset.json)")
+        if m.get("complete") is not True:
+            raise DatasetError(f"shard {d} is not complete; finish it first (run its collect command again)")
+        if not isinstance(m.get("shard"), dict):
+            raise DatasetError(f"{d} is not a shard (it was collected without --shard)")
+        manifests.append(m)
+    first = manifests[0]
+    count = first["shard"]["count"]
+    for d, m in zip(shard_dirs, manifests):
+        if not _same(m["recipe"], first["recipe"]):
+            raise DatasetError(f"shard {d} was collected from another recipe or seed than {shard_dirs[0]}")
+        if m["shard"]["count"] != count:
+            raise DatasetError(f"shard {d} is one of {m['shard']['count']}, not of {count}")
+    indices = [m["shard"]["index"] for m in manifests]
+    dup = sorted({i for i in indices if indices.count(i) > 1})
+    if dup:
+        raise DatasetError(f"shard {'/'.join(map(str, dup))}/{count} given more than once")
+    missing = sorted(set(range(count)) - set(indices))
+    if missing:
+        raise DatasetError(f"missing shard(s) {', '.join(f'{i}/{count}' for i in missing)}")
+    recipe = recipe_from_dict(first["recipe"])
+    out = Path(out)
+    prepare_output(out, recipe, None, overwrite)
+    if out.is_dir() and any(out.iterdir()):
+        raise DatasetError(f"--out {out} holds an unfinished collection; pass --overwrite to replace it")
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(out / MANIFEST, {"format": FORMAT, "complete": False, "name": recipe.dataset.name,
+                                       "version": __version__, "seed": recipe.dataset.seed, "shard": None,
+                                       "recipe": recipe.to_dict()}, indent=2)
+    results: dict[int, PlantResult] = {}
+    for d, m in zip(shard_dirs, manifests):
+        d = Path(d)
+        for pid, berries, dropped in m["plants"]:
+            results[pid] = PlantResult(pid, "", berries=berries, dropped_berries=dropped)
+        for split, _ in recipe.dataset.splits:
+            doc = json.loads(annotation_path(d, split).read_text(encoding="utf-8"))
+            by_image: dict[int, list[dict]] = {}
+            for a in doc["annotations"]:
+                by_image.setdefault(a["image_id"], []).append({k: v for k, v in a.items() if k not in ("id", "image_id")})
+            for img in doc["images"]:
+                res = results[img["plant_id"]]
+                res.split = split
+                res.images.append(img)
+                res.annotations.append(by_image.get(img["id"], []))
+                atomic_write_bytes(image_dir(out, split) / img["file_name"],
+                                   (image_dir(d, split) / img["file_name"]).read_bytes())
+    for r in results.values():
+        order = sorted(range(len(r.images)), key=lambda k: r.images[k]["view_id"])
+        r.images = [r.images[k] for k in order]
+        r.annotations = [r.annotations[k] for k in order]
+    return finalize(out, recipe, list(results.values()))
 
 
 def filter_agreement(annotations: list[dict], recipe: Recipe) -> dict:

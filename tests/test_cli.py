@@ -38,6 +38,7 @@ BAD = [
     ("[dataset\nname = 'x'\n", "not valid TOML"),
     ("[dataset]\nsplits = { train = 0.5, test = 0.2 }\n", "sum to 1"),
     ("[scene]\nambient = [0.9, 0.1]\n", "scene.ambient"),
+    ("[scene]\nrenderer = 'egl'\n", "scene.renderer"),
 ]
 
 
