@@ -138,6 +138,54 @@ def show(dataset, out, split, n, cols):
     click.echo(f"wrote {contact_sheet(dataset, out, split=split, n=n, cols=cols)}")
 
 
+@main.command()
+@click.argument("dataset", type=click.Path(file_okay=False))
+@click.option("--json", "as_json", is_flag=True, help="Print the statistics as JSON.")
+@_one_line_errors
+def stats(dataset, as_json):
+    """Images and boxes per split and class, boxes per image, box-size and visible-fraction histograms."""
+    import json
+
+    from .stats import dataset_stats, format_stats
+
+    st = dataset_stats(dataset)
+    click.echo(json.dumps(st, indent=2) if as_json else format_stats(st))
+
+
+@main.command()
+@click.argument("dataset", type=click.Path(file_okay=False))
+@click.option("--no-images", is_flag=True, help="Skip opening the image files (faster).")
+def validate(dataset, no_images):
+    """Check DATASET: COCO schema, files present, image sizes, boxes inside images, unique ids.
+
+    Exit status 0 when it is sound, 1 listing each problem.
+    """
+    from .coco import check_dataset
+
+    problems = check_dataset(dataset, images=not no_images)
+    if problems:
+        for p in problems:
+            click.echo(p)
+        click.echo(f"{len(problems)} problem(s) in {dataset}", err=True)
+        sys.exit(1)
+    click.echo(f"ok: {dataset}")
+
+
+@main.command()
+@click.argument("dataset", type=click.Path(file_okay=False))
+@click.option("--format", "fmt", type=click.Choice(["yolo"]), required=True, help="Target format.")
+@click.option("--out", required=True, type=click.Path(file_okay=False), help="Output folder.")
+@click.option("--overwrite", is_flag=True, help="Replace a previous export in --out.")
+@_one_line_errors
+def export(dataset, fmt, out, overwrite):
+    """Export DATASET for other tools: YOLO/darknet labels (class cx cy w h, normalised) and data.yaml."""
+    from .export import export_yolo
+
+    counts = export_yolo(dataset, out, overwrite=overwrite)
+    parts = ", ".join(f"{s} {v['images']} images / {v['labels']} labels" for s, v in counts.items())
+    click.echo(f"wrote {out}: {parts}")
+
+
 @main.command("calibrate-hue")
 @click.option("--recipe", "recipe_path", type=click.Path(dir_okay=False), default=None,
               help="TOML recipe (default: the embedded demo recipe).")

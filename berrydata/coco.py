@@ -104,3 +104,185 @@ def coco_document(info: dict, images: list[dict], annotations: list[dict], categ
         "annotations": annotations,
         "categories": [dict(c) for c in categories],
     }
+
+
+# ---------------------------------------------------------------------------------------------
+# reading: every problem of foreign or hostile input is a DatasetError naming it
+# ---------------------------------------------------------------------------------------------
+def _is_int(v) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _is_num(v) -> bool:
+    import math
+
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def safe_relative(name) -> bool:
+    """True when ``name`` is a relative path that stays inside its folder (no '..', no absolute, no NUL)."""
+    from pathlib import PurePosixPath, PureWindowsPath
+
+    if not isinstance(name, str) or not name or "\x00" in name or "\\" in name:
+        return False
+    p = PurePosixPath(name)
+    if p.is_absolute() or PureWindowsPath(name).is_absolute() or PureWindowsPath(name).drive:
+        return False
+    return all(part not in ("..", "") for part in p.parts) and name not in (".",)
+
+
+def split_problems(doc, split: str) -> list[str]:
+    """Schema problems of one COCO detection document (empty list: well formed)."""
+    where = f"instances_{split}.json"
+    if not isinstance(doc, dict):
+        return [f"{where}: not a JSON object"]
+    problems = []
+    for key in ("images", "annotations", "categories"):
+        if not isinstance(doc.get(key), list):
+            problems.append(f"{where}: '{key}' is missing or not a list")
+    if problems:
+        return problems
+    cat_ids = set()
+    for k, c in enumerate(doc["categories"]):
+        if not isinstance(c, dict) or not _is_int(c.get("id")) or not isinstance(c.get("name"), str):
+            problems.append(f"{where}: categories[{k}] needs an integer 'id' and a string 'name'")
+            continue
+        if c["id"] in cat_ids:
+            problems.append(f"{where}: category id {c['id']} is not unique")
+        cat_ids.add(c["id"])
+    images = {}
+    for k, img in enumerate(doc["images"]):
+        if not isinstance(img, dict):
+            problems.append(f"{where}: images[{k}] is not an object")
+            continue
+        iid = img.get("id")
+        if not _is_int(iid):
+            problems.append(f"{where}: images[{k}] has no integer 'id'")
+            continue
+        if iid in images:
+            problems.append(f"{where}: image id {iid} is not unique")
+        name = img.get("file_name")
+        if not isinstance(name, str):
+            problems.append(f"{where}: image {iid} has no string 'file_name'")
+        elif not safe_relative(name):
+            problems.append(f"{where}: image {iid} file_name {name!r} escapes the dataset folder")
+        w, h = img.get("width"), img.get("height")
+        if not (_is_int(w) and _is_int(h) and w > 0 and h > 0):
+            problems.append(f"{where}: image {iid} needs positive integer 'width' and 'height'")
+            w = h = None
+        images[iid] = (w, h)
+    ann_ids = set()
+    for k, a in enumerate(doc["annotations"]):
+        if not isinstance(a, dict):
+            problems.append(f"{where}: annotations[{k}] is not an object")
+            continue
+        aid = a.get("id")
+        if not _is_int(aid):
+            problems.append(f"{where}: annotations[{k}] has no integer 'id'")
+            continue
+        if aid in ann_ids:
+            problems.append(f"{where}: annotation id {aid} is not unique")
+        ann_ids.add(aid)
+        if not _is_int(a.get("image_id")) or a["image_id"] not in images:
+            problems.append(f"{where}: annotation {aid} refers to image {a.get('image_id')!r}, which is not listed")
+            continue
+        if not _is_int(a.get("category_id")) or a["category_id"] not in cat_ids:
+            problems.append(f"{where}: annotation {aid} has unknown category {a.get('category_id')!r}")
+        if a.get("iscrowd", 0) not in (0, 1) or isinstance(a.get("iscrowd", 0), bool):
+            problems.append(f"{where}: annotation {aid} has 'iscrowd' other than 0 or 1")
+        box = a.get("bbox")
+        if not (isinstance(box, list) and len(box) == 4 and all(_is_num(v) for v in box)):
+            problems.append(f"{where}: annotation {aid} needs 'bbox' [x, y, w, h] of finite numbers")
+            continue
+        x, y, bw, bh = box
+        W, H = images[a["image_id"]]
+        if bw <= 0 or bh <= 0:
+            problems.append(f"{where}: annotation {aid} has an empty box {box}")
+        elif W is not None and (x < -1e-6 or y < -1e-6 or x + bw > W + 1e-6 or y + bh > H + 1e-6):
+            problems.append(f"{where}: annotation {aid} box {box} lies outside its {W}x{H} image {a['image_id']}")
+    return problems
+
+
+def read_split(root: str | os.PathLike, split: str) -> dict:
+    """Read and check one split's COCO file; the first problem found is a DatasetError."""
+    path = annotation_path(root, split)
+    if not path.is_file():
+        raise DatasetError(f"{root} has no split {split!r} ({path} is missing)")
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as e:
+        raise DatasetError(f"{path} is not readable JSON: {e}") from None
+    problems = split_problems(doc, split)
+    if problems:
+        more = f" (and {len(problems) - 1} more problems)" if len(problems) > 1 else ""
+        raise DatasetError(problems[0] + more)
+    return doc
+
+
+def dataset_splits(root: str | os.PathLike) -> list[str]:
+    """The splits of a complete berrydata dataset, from its manifest (DatasetError otherwise)."""
+    m = read_manifest(root)
+    if m is None:
+        raise DatasetError(f"{root} is not a berrydata dataset (no {MANIFEST})")
+    if m.get("complete") is not True:
+        raise DatasetError(f"{root} is not complete (an interrupted collection?); run its collect command again")
+    try:
+        return [str(s) for s in m["recipe"]["dataset"]["splits"]]
+    except (KeyError, TypeError):
+        raise DatasetError(f"{root}/{MANIFEST} has no recipe.dataset.splits") from None
+
+
+def image_size(path: Path) -> tuple[int, int] | None:
+    """(width, height) from the image header, or None when it is not a readable image."""
+    try:
+        from PIL import Image
+
+        with Image.open(path) as im:
+            return im.size
+    except Exception:
+        return None
+
+
+def check_dataset(root: str | os.PathLike, images: bool = True) -> list[str]:
+    """Every problem of a dataset folder: manifest, COCO schema, files present, sizes, boxes, ids, counts."""
+    root = Path(root)
+    try:
+        splits = dataset_splits(root)
+    except DatasetError as e:
+        return [str(e)]
+    problems = []
+    manifest = read_manifest(root)
+    for split in splits:
+        path = annotation_path(root, split)
+        if not path.is_file():
+            problems.append(f"split {split!r}: {path} is missing")
+            continue
+        try:
+            doc = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as e:
+            problems.append(f"{path.name}: not readable JSON: {e}")
+            continue
+        found = split_problems(doc, split)
+        problems += found
+        if not isinstance(doc, dict) or not isinstance(doc.get("images"), list):
+            continue
+        if images:
+            folder = image_dir(root, split)
+            for img in doc["images"]:
+                if not (isinstance(img, dict) and safe_relative(img.get("file_name")) and _is_int(img.get("width"))
+                        and _is_int(img.get("height"))):
+                    continue  # already reported by split_problems
+                p = folder / img["file_name"]
+                if not p.is_file():
+                    problems.append(f"{split}: image file {img['file_name']} is missing")
+                    continue
+                size = image_size(p)
+                if size is None:
+                    problems.append(f"{split}: image file {img['file_name']} is not a readable image")
+                elif size != (img["width"], img["height"]):
+                    problems.append(f"{split}: image {img['file_name']} is {size[0]}x{size[1]}, "
+                                    f"the annotations say {img['width']}x{img['height']}")
+        counts = (manifest.get("counts") or {}).get(split) if isinstance(manifest.get("counts"), dict) else None
+        if isinstance(counts, dict) and counts.get("images") != len(doc["images"]):
+            problems.append(f"{split}: the manifest counts {counts.get('images')} images, the file holds {len(doc['images'])}")
+    return problems
