@@ -102,24 +102,17 @@ def berry_mesh(radius: float, elongation: float = 1.2, shoulder: float = 0.32, n
     rho = 0.5 * width * prof  # radius of each ring
     z = 0.5 * length - length * s  # top at +L/2, tip at -L/2
     ang = np.linspace(0.0, 2 * math.pi, n_around + 1)  # duplicated seam for the texture
-    ring = np.stack([np.cos(ang), np.sin(ang)], -1)
-    # rings 1..n_along-1 are full rings; ring 0 and n_along are poles
-    verts, uvs = [], []
-    for i in range(n_along + 1):
-        for k in range(n_around + 1):
-            verts.append([rho[i] * ring[k, 0], rho[i] * ring[k, 1], z[i]])
-            v = BERRY_FLESH_V[1] - (BERRY_FLESH_V[1] - BERRY_FLESH_V[0]) * s[i]
-            uvs.append([ang[k] / (2 * math.pi), v])
-    verts = np.asarray(verts)
-    faces = []
+    # rings along the axis (poles included as degenerate rings), vertices ring-major
+    verts = np.stack([(rho[:, None] * np.cos(ang)[None, :]).ravel(), (rho[:, None] * np.sin(ang)[None, :]).ravel(),
+                      np.repeat(z, n_around + 1)], 1)
+    vv = BERRY_FLESH_V[1] - (BERRY_FLESH_V[1] - BERRY_FLESH_V[0]) * s
+    uvs = np.stack([np.tile(ang / (2 * math.pi), n_along + 1), np.repeat(vv, n_around + 1)], 1)
     w = n_around + 1
-    for i in range(n_along):
-        for k in range(n_around):
-            a0, a1, b0, b1 = i * w + k, i * w + k + 1, (i + 1) * w + k, (i + 1) * w + k + 1
-            # outward-facing, counter-clockwise seen from outside
-            faces.append([a0, b0, b1])
-            faces.append([a0, b1, a1])
-    faces = np.asarray(faces)
+    i, k = np.meshgrid(np.arange(n_along), np.arange(n_around), indexing="ij")
+    a0, a1 = i * w + k, i * w + k + 1
+    b0, b1 = a0 + w, a1 + w
+    # outward-facing, counter-clockwise seen from outside
+    faces = np.stack([np.stack([a0, b0, b1], -1), np.stack([a0, b1, a1], -1)], 2).reshape(-1, 3)
     # drop degenerate triangles at the poles
     tri = verts[faces]
     area = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
@@ -165,11 +158,15 @@ def berry_mesh(radius: float, elongation: float = 1.2, shoulder: float = 0.32, n
     m = merge([flesh, calyx, calyx_back])
     # bounding sphere on the axis: minimise the maximum distance over the centre height
     V = m.vertices
-    zs = np.linspace(V[:, 2].min(), V[:, 2].max(), 401)
-    rr = (V[:, 0] ** 2 + V[:, 1] ** 2)[None, :]
-    d = np.sqrt(rr + (V[:, 2][None, :] - zs[:, None]) ** 2).max(1)
-    z0 = zs[np.argmin(d)]
-    V = V - np.array([0.0, 0.0, z0])
+    rr = V[:, 0] ** 2 + V[:, 1] ** 2
+    lo, hi = V[:, 2].min(), V[:, 2].max()
+    for _ in range(60):  # the farthest-vertex distance is convex in the centre height: ternary search
+        m1, m2 = lo + (hi - lo) / 3, hi - (hi - lo) / 3
+        if (rr + (V[:, 2] - m1) ** 2).max() < (rr + (V[:, 2] - m2) ** 2).max():
+            hi = m2
+        else:
+            lo = m1
+    V = V - np.array([0.0, 0.0, 0.5 * (lo + hi)])
     V *= radius / np.sqrt((V ** 2).sum(1)).max()
     return _mesh(V, m.faces, m.visual.uv)
 
@@ -183,32 +180,19 @@ def berry_world_mesh(berry: Berry, n_around: int = 16, n_along: int = 12) -> tri
 # ---------------------------------------------------------------------------------------------
 # leaves, stems, crown
 # ---------------------------------------------------------------------------------------------
-def leaflet_mesh(length: float, width_ratio: float = 0.72, n_teeth: int = 7, curl: float = 0.3,
-                 droop: float = 0.15) -> trimesh.Trimesh:
-    """A serrated ovate leaflet, both sides, base at the origin, blade along +x, normal +z.
-
-    ``curl`` folds the blade along the midrib (a V of that many radians per side) and ``droop``
-    bends it down along its length (radians at the tip). 96 triangles at the default teeth.
-    """
+def _leaflet_template(n_teeth: int, width_ratio: float):
+    """Unit-length leaflet: flat vertices (V, 3), faces (F, 3) facing +z, uv (V, 2) in [0, 1]."""
     n = 2 * n_teeth
     x = np.linspace(0.0, 1.0, n + 1)
     half_w = 0.5 * width_ratio * np.sin(np.pi * x ** 0.85) ** 0.8  # ovate outline, broadest past the middle
     tooth = np.where(np.arange(n + 1) % 2 == 1, 1.0, 0.86)  # serration: tooth tips and notches
     tooth[0] = tooth[-1] = 1.0
     edge = half_w * tooth
-    verts, uvs = [], []
-    for i in range(n + 1):
-        for side in (-1.0, 0.0, 1.0):
-            yy = side * edge[i]
-            verts.append([x[i], yy, 0.0])
-            uvs.append([x[i], 0.5 + 0.5 * (yy / (0.5 * width_ratio))])
-    V = np.asarray(verts) * length
-    # fold: lift the edges by curl (cupped upwards), droop: rotate about y progressively
-    V[:, 2] += np.abs(V[:, 1]) * math.tan(curl)
-    ang = droop * (V[:, 0] / length) ** 2
-    xr = V[:, 0] * np.cos(ang) + V[:, 2] * np.sin(ang)
-    zr = -V[:, 0] * np.sin(ang) + V[:, 2] * np.cos(ang)
-    V[:, 0], V[:, 2] = xr, zr
+    side = np.array([-1.0, 0.0, 1.0])
+    yy = (edge[:, None] * side[None, :]).ravel()
+    xx = np.repeat(x, 3)
+    V = np.stack([xx, yy, np.zeros_like(xx)], 1)
+    uv = np.stack([xx, 0.5 + 0.5 * yy / (0.5 * width_ratio)], 1)
     faces = []
     for i in range(n):
         for j in range(2):
@@ -218,47 +202,81 @@ def leaflet_mesh(length: float, width_ratio: float = 0.72, n_teeth: int = 7, cur
     faces = np.asarray(faces)
     tri = V[faces]
     area = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
-    faces = faces[area > 1e-14]
-    uv = np.asarray(uvs)
-    top = _mesh(V, faces, _region_uv("leaf_top", uv[:, 0], uv[:, 1]))
-    bottom = _mesh(V, faces[:, ::-1], _region_uv("leaf_bottom", uv[:, 0], uv[:, 1]))
+    return V, faces[area > 1e-14], uv
+
+
+def leaflets_mesh(lengths, curls, rotations, origins, droop: float = 0.15, n_teeth: int = 7,
+                  width_ratio: float = 0.72) -> trimesh.Trimesh:
+    """Many serrated ovate leaflets at once, both sides, merged (one template, batched numpy).
+
+    Each leaflet: base at its origin (3,), blade along its local +x, normal +z, rotated by its
+    rotation (3, 3); length metres; ``curl`` folds the blade along the midrib (radians, cupped up);
+    ``droop`` bends it down along its length (radians at the tip). 96 triangles a leaflet.
+    """
+    V0, F0, uv0 = _leaflet_template(n_teeth, width_ratio)
+    L = len(lengths)
+    lengths = np.asarray(lengths, float).reshape(L, 1)
+    V = np.repeat(V0[None], L, axis=0) * lengths[..., None]  # (L, V, 3)
+    V[..., 2] += np.abs(V[..., 1]) * np.tan(np.asarray(curls, float))[:, None]
+    ang = droop * V0[None, :, 0] ** 2  # same for every leaflet
+    xr = V[..., 0] * np.cos(ang) + V[..., 2] * np.sin(ang)
+    zr = -V[..., 0] * np.sin(ang) + V[..., 2] * np.cos(ang)
+    V[..., 0], V[..., 2] = xr, zr
+    V = np.einsum("lij,lvj->lvi", np.asarray(rotations, float), V) + np.asarray(origins, float)[:, None, :]
+    nv = len(V0)
+    offsets = (np.arange(L) * nv)[:, None, None]
+    faces = (F0[None] + offsets).reshape(-1, 3)
+    verts = V.reshape(-1, 3)
+    uv = np.tile(uv0, (L, 1))
+    top = _mesh(verts, faces, _region_uv("leaf_top", uv[:, 0], uv[:, 1]))
+    bottom = _mesh(verts, faces[:, ::-1], _region_uv("leaf_bottom", uv[:, 0], uv[:, 1]))
     return merge([top, bottom])
+
+
+def leaflet_mesh(length: float, width_ratio: float = 0.72, n_teeth: int = 7, curl: float = 0.3,
+                 droop: float = 0.15) -> trimesh.Trimesh:
+    """One serrated ovate leaflet, both sides, base at the origin, blade along +x, normal +z."""
+    return leaflets_mesh([length], [curl], [np.eye(3)], [np.zeros(3)], droop, n_teeth, width_ratio)
+
+
+def tubes_mesh(paths, radius: float, sides: int = 5, region="stem") -> trimesh.Trimesh:
+    """Tubes of ``radius`` metres along polylines ``paths`` (T, M, 3) of equal length, open ends, merged.
+
+    The cross-section frame is carried along each curve by parallel transport (batched over T).
+    """
+    P = np.asarray(paths, float)
+    if P.ndim == 2:
+        P = P[None]
+    T, M, _ = P.shape
+    tan = np.gradient(P, axis=1)
+    tan /= np.linalg.norm(tan, axis=2, keepdims=True) + 1e-12
+    ref = np.where(np.abs(tan[:, :1, 2:3]) < 0.9, np.array([[[0.0, 0.0, 1.0]]]), np.array([[[1.0, 0.0, 0.0]]]))[:, 0]
+    n1 = np.cross(tan[:, 0], ref)
+    ang = 2 * math.pi * np.arange(sides + 1) / sides
+    rings = np.empty((T, M, sides + 1, 3))
+    for i in range(M):
+        if i:
+            n1 = np.cross(tan[:, i], np.cross(n1, tan[:, i]))  # parallel transport
+        n1 /= np.linalg.norm(n1, axis=1, keepdims=True) + 1e-12
+        n2 = np.cross(tan[:, i], n1)
+        rings[:, i] = P[:, i, None, :] + radius * (np.cos(ang)[None, :, None] * n1[:, None, :]
+                                                    + np.sin(ang)[None, :, None] * n2[:, None, :])
+    w = sides + 1
+    i, k = np.meshgrid(np.arange(M - 1), np.arange(sides), indexing="ij")
+    a0, a1 = i * w + k, i * w + k + 1
+    b0, b1 = a0 + w, a1 + w
+    # (n2 = t x n1 turns counter-clockwise about the tangent: these windings face outward)
+    F0 = np.concatenate([np.stack([a0, a1, b1], -1).reshape(-1, 3), np.stack([a0, b1, b0], -1).reshape(-1, 3)])
+    nv = M * w
+    faces = (F0[None] + (np.arange(T) * nv)[:, None, None]).reshape(-1, 3)
+    uu, vv = np.meshgrid(np.arange(w) / sides, np.arange(M) / max(1, M - 1))
+    uv = np.tile(np.stack([uu.ravel(), vv.ravel()], 1), (T, 1))
+    return _mesh(rings.reshape(-1, 3), faces, _region_uv(region, uv[:, 0], uv[:, 1]))
 
 
 def tube_mesh(path: np.ndarray, radius: float, sides: int = 5, region="stem") -> trimesh.Trimesh:
     """A tube of ``radius`` metres along a polyline ``path`` (M, 3), open ends."""
-    path = np.asarray(path, float)
-    t = np.gradient(path, axis=0)
-    t /= np.linalg.norm(t, axis=1, keepdims=True) + 1e-12
-    ref = np.array([0.0, 0.0, 1.0]) if abs(t[0, 2]) < 0.9 else np.array([1.0, 0.0, 0.0])
-    verts, uvs = [], []
-    n1 = None
-    for i, (p, ti) in enumerate(zip(path, t)):
-        # parallel transport of the frame along the curve
-        n1 = np.cross(ti, ref if n1 is None else np.cross(n1, ti))
-        if n1 is None or np.linalg.norm(n1) < 1e-9:
-            n1 = np.cross(ti, np.array([1.0, 0.0, 0.0]))
-        n1 /= np.linalg.norm(n1)
-        n2 = np.cross(ti, n1)
-        for k in range(sides + 1):
-            a = 2 * math.pi * k / sides
-            verts.append(p + radius * (math.cos(a) * n1 + math.sin(a) * n2))
-            uvs.append([k / sides, i / max(1, len(path) - 1)])
-    faces = []
-    w = sides + 1
-    for i in range(len(path) - 1):
-        for k in range(sides):
-            a0, a1, b0, b1 = i * w + k, i * w + k + 1, (i + 1) * w + k, (i + 1) * w + k + 1
-            faces += [[a0, a1, b1], [a0, b1, b0]]
-    faces = np.asarray(faces)
-    # orient outward: compare with the radial direction of the first triangle
-    V = np.asarray(verts)
-    f0 = faces[0]
-    nrm = np.cross(V[f0[1]] - V[f0[0]], V[f0[2]] - V[f0[0]])
-    if np.dot(nrm, V[f0].mean(0) - path[0]) < 0:
-        faces = faces[:, ::-1]
-    uv = np.asarray(uvs)
-    return _mesh(V, faces, _region_uv(region, uv[:, 0], uv[:, 1]))
+    return tubes_mesh(np.asarray(path, float)[None], radius, sides, region)
 
 
 def crown_mesh(height: float, radius: float = 0.022, sides: int = 10) -> trimesh.Trimesh:
@@ -275,27 +293,34 @@ def crown_mesh(height: float, radius: float = 0.022, sides: int = 10) -> trimesh
     return _mesh(V, np.vstack([m.faces, cap_f]), uv)
 
 
-def _leaflet_world(stem: LeafStem, i: int, base_length: float) -> trimesh.Trimesh:
-    yaw, pitch, roll, scale = stem.leaflets[i]
-    m = leaflet_mesh(base_length * scale, curl=stem.curl[i])
+def _leaflet_rotation(yaw: float, pitch: float, roll: float) -> np.ndarray:
     cy, sy = math.cos(yaw), math.sin(yaw)
     cp, sp = math.cos(pitch), math.sin(pitch)
     cr, sr = math.cos(roll), math.sin(roll)
     Rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
     Ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
     Rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
-    return transformed(m, Rz @ Ry @ Rx, stem.path[-1])
+    return Rz @ Ry @ Rx
 
 
 def plant_static_mesh(plant: Plant, leaflet_size: float) -> trimesh.Trimesh:
     """Everything of the plant but the berries, merged into one mesh (world metres, plant atlas)."""
     parts = [crown_mesh(plant.crown_height)]
+    lengths, curls, rots, origins = [], [], [], []
     for stem in plant.leaf_stems:
-        parts.append(tube_mesh(stem.path, 0.0018, 5))
-        for i in range(len(stem.leaflets)):
-            parts.append(_leaflet_world(stem, i, leaflet_size))
-    for berry in plant.berries:
-        parts.append(tube_mesh(berry.stem, 0.0012, 4))
+        for (yaw, pitch, roll, scale), curl in zip(stem.leaflets, stem.curl):
+            lengths.append(leaflet_size * scale)
+            curls.append(curl)
+            rots.append(_leaflet_rotation(yaw, pitch, roll))
+            origins.append(stem.path[-1])
+    for group, radius, sides in (([s.path for s in plant.leaf_stems], 0.0018, 5), ([b.stem for b in plant.berries], 0.0012, 4)):
+        by_len: dict[int, list] = {}
+        for path in group:
+            by_len.setdefault(len(path), []).append(path)
+        for paths in by_len.values():
+            parts.append(tubes_mesh(np.stack(paths), radius, sides))
+    if lengths:
+        parts.append(leaflets_mesh(lengths, curls, rots, origins))
     return merge(parts)
 
 

@@ -11,6 +11,7 @@ ranges, and the original's Gaussian pixel noise (sigma 0.007 on a [0, 1] scale) 
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import tempfile
@@ -105,6 +106,26 @@ class SceneConfig:
             raise RecipeError(f"scene.bed_width must be in [0.2, 5] metres, got {self.bed_width}")
         if not (0 <= self.bed_height <= 1):
             raise RecipeError(f"scene.bed_height must be in [0, 1] metres, got {self.bed_height}")
+
+
+@functools.lru_cache(maxsize=8)
+def _noise_table(sigma: float) -> np.ndarray:
+    """Rounded Gaussian quantiles: entry k is rint(255 sigma Phi^-1((k + 0.5) / 65536)), int16."""
+    from scipy.special import ndtri
+
+    q = (np.arange(65536, dtype=np.float64) + 0.5) / 65536.0
+    return np.rint(255.0 * sigma * ndtri(q)).astype(np.int16)
+
+
+def pixel_noise(rng: np.random.Generator, shape, sigma: float) -> np.ndarray:
+    """Gaussian pixel noise of ``sigma`` (on a [0, 1] scale), rounded to integer levels: int16 array.
+
+    Inverse-CDF sampling from 16-bit uniforms through a table: the same distribution as rounding
+    N(0, (255 sigma)^2) (to 1/65536 in probability), about 4x faster than drawing normals.
+    Since RGB values are integers, rint(rgb + n) = rgb + rint(n): the result is exact to add.
+    """
+    u = rng.integers(0, 65536, size=shape, dtype=np.uint16)
+    return _noise_table(float(sigma))[u]
 
 
 @dataclass(frozen=True)
@@ -260,8 +281,9 @@ class Scene:
         rgb = np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[..., :3]
         seg = np.asarray(seg, dtype=np.int32).reshape(h, w)
         if self.config.noise_sigma > 0:
-            noisy = rgb.astype(np.float32) + rng.normal(0.0, 255.0 * self.config.noise_sigma, rgb.shape).astype(np.float32)
-            rgb = np.clip(np.rint(noisy), 0, 255).astype(np.uint8)
+            noisy = rgb.astype(np.int16)
+            noisy += pixel_noise(rng, rgb.shape, self.config.noise_sigma)
+            rgb = np.clip(noisy, 0, 255).astype(np.uint8)
         else:
             rgb = rgb.copy()
         return Render(rgb, seg, dict(self.berry_of_body), lighting)
