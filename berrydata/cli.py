@@ -55,12 +55,17 @@ def main():
               help="Override dataset.image_format.")
 @click.option("--workers", type=int, default=None,
               help="Rendering processes (default: the usable cores). The output does not depend on it.")
+@click.option("--backend", type=click.Choice(["process", "ray"]), default="process", show_default=True,
+              help="Local processes, or one Ray task per plant (pip install -e '.[ray]').")
+@click.option("--ray-address", default=None,
+              help="Ray cluster to use (default: $RAY_ADDRESS, else a local instance of --workers CPUs).")
 @click.option("--shard", default=None, metavar="I/N",
               help="Render only the plants p with p mod N = I (merge the shards with `berrydata merge`).")
 @click.option("--overwrite", is_flag=True, help="Replace a dataset (complete or not) already in --out.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @_one_line_errors
-def collect(recipe_path, out, plants, views, seed, image_size, filter_, image_format, workers, shard, overwrite, quiet):
+def collect(recipe_path, out, plants, views, seed, image_size, filter_, image_format, workers, backend, ray_address,
+            shard, overwrite, quiet):
     """Collect a dataset (Algorithm 1): render plants from random viewpoints and write COCO.
 
     Flags override the recipe; the resolved recipe is saved in DIR/dataset.json. An interrupted
@@ -91,7 +96,8 @@ def collect(recipe_path, out, plants, views, seed, image_size, filter_, image_fo
         bar.update(len(res.images))
 
     try:
-        manifest = run(recipe, out, workers=workers, overwrite=overwrite, shard=shard_, progress=progress)
+        manifest = run(recipe, out, workers=workers, overwrite=overwrite, shard=shard_, progress=progress,
+                       backend=backend, ray_address=ray_address)
     except KeyboardInterrupt:
         bar.close()
         click.echo(f"interrupted: run the same command again to continue {out}", err=True)

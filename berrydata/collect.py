@@ -41,7 +41,8 @@ from .errors import DatasetError
 from .plant import CATEGORIES, Plant, generate_plant
 from .recipe import SPLITS, Recipe
 
-__all__ = ["plant_rng", "view_rng", "assign_splits", "render_views", "PlantRenderer", "PlantResult", "collect",
+__all__ = ["plant_rng", "view_rng", "assign_splits", "render_views", "render_plant", "store_plant", "PlantRenderer",
+           "PlantResult", "collect",
            "prepare_output", "finalize", "merge", "shard_plants", "parse_shard", "part_path"]
 
 PLANTS_PER_PROCESS = 25
@@ -138,53 +139,65 @@ def render_views(recipe: Recipe, scene, plant_id: int):
         yield plant, view_id, cam, render, anns
 
 
+def render_plant(recipe: Recipe, scene, plant_id: int, split: str) -> tuple[PlantResult, dict[str, bytes]]:
+    """One plant of Algorithm 1, in memory: its result and its encoded images by path in the dataset."""
+    ds = recipe.dataset
+    res = PlantResult(plant_id, split)
+    files: dict[str, bytes] = {}
+    params = [cv2.IMWRITE_JPEG_QUALITY, ds.jpeg_quality] if ds.image_format == "jpg" else []
+    for plant, view_id, cam, render, anns in render_views(recipe, scene, plant_id):
+        res.berries, res.dropped_berries = len(plant.berries), plant.dropped_berries
+        name = image_name(plant_id, view_id, ds.image_format)
+        ok, buf = cv2.imencode("." + ds.image_format, render.rgb[..., ::-1], params)
+        if not ok:  # pragma: no cover - OpenCV failure
+            raise RuntimeError(f"could not encode {name}")
+        files[f"images/{split}/{name}"] = buf.tobytes()
+        w, h = cam.size
+        lt = render.lighting
+        res.images.append({
+            "id": plant_id * ds.num_views + view_id + 1,
+            "file_name": name,
+            "width": w,
+            "height": h,
+            "plant_id": plant_id,
+            "view_id": view_id,
+            "theta": round(cam.theta, 6),
+            "phi": round(cam.phi, 6),
+            "camera_K": np.round(cam.K, 6).tolist(),
+            "world_to_camera": np.round(cam.world_to_camera, 6).tolist(),
+            "lighting": {"direction": [round(x, 4) for x in lt.direction], "color": [round(x, 4) for x in lt.color],
+                         "ambient": round(lt.ambient, 4), "diffuse": round(lt.diffuse, 4),
+                         "specular": round(lt.specular, 4)},
+        })
+        kept = [a for a in anns if a.keep or recipe.annotate.rejected == "ignore"]
+        res.annotations.append([annotation_record(a, plant, recipe) for a in kept])
+    return res, files
+
+
+def store_plant(out: Path, res: PlantResult, files: dict[str, bytes]) -> None:
+    """Write a plant's images, then its part file: a plant counts as finished only once all are on disk."""
+    for rel, data in files.items():
+        atomic_write_bytes(out / rel, data)
+    atomic_write_json(part_path(out, res.plant_id), res.to_json())
+
+
 class PlantRenderer:
     """Renders whole plants of one recipe into an output folder; one per process (owns a Scene)."""
 
-    def __init__(self, recipe: Recipe, out: str | os.PathLike, splits: list[str]):
+    def __init__(self, recipe: Recipe, out: str | os.PathLike | None, splits: list[str]):
         from .scene import Scene  # pybullet is imported in the rendering process only
 
         self.recipe = recipe
-        self.out = Path(out)
+        self.out = None if out is None else Path(out)
         self.splits = splits
         self.scene = Scene(recipe.scene, leaflet_size=recipe.plant.leaflet_size)
 
+    def render(self, plant_id: int) -> tuple[PlantResult, dict[str, bytes]]:
+        return render_plant(self.recipe, self.scene, plant_id, self.splits[plant_id])
+
     def __call__(self, plant_id: int) -> PlantResult:
-        r = self.recipe
-        ds = r.dataset
-        split = self.splits[plant_id]
-        res = PlantResult(plant_id, split)
-        folder = image_dir(self.out, split)
-        for plant, view_id, cam, render, anns in render_views(r, self.scene, plant_id):
-            res.berries, res.dropped_berries = len(plant.berries), plant.dropped_berries
-            name = image_name(plant_id, view_id, ds.image_format)
-            bgr = render.rgb[..., ::-1]
-            params = [cv2.IMWRITE_JPEG_QUALITY, ds.jpeg_quality] if ds.image_format == "jpg" else []
-            ok, buf = cv2.imencode("." + ds.image_format, bgr, params)
-            if not ok:  # pragma: no cover - OpenCV failure
-                raise RuntimeError(f"could not encode {name}")
-            atomic_write_bytes(folder / name, buf.tobytes())
-            w, h = cam.size
-            lt = render.lighting
-            res.images.append({
-                "id": plant_id * ds.num_views + view_id + 1,
-                "file_name": name,
-                "width": w,
-                "height": h,
-                "plant_id": plant_id,
-                "view_id": view_id,
-                "theta": round(cam.theta, 6),
-                "phi": round(cam.phi, 6),
-                "camera_K": np.round(cam.K, 6).tolist(),
-                "world_to_camera": np.round(cam.world_to_camera, 6).tolist(),
-                "lighting": {"direction": [round(x, 4) for x in lt.direction], "color": [round(x, 4) for x in lt.color],
-                             "ambient": round(lt.ambient, 4), "diffuse": round(lt.diffuse, 4),
-                             "specular": round(lt.specular, 4)},
-            })
-            kept = [a for a in anns if a.keep or r.annotate.rejected == "ignore"]
-            res.annotations.append([annotation_record(a, plant, r) for a in kept])
-        # the part file last: a plant counts as finished only once its images are all on disk
-        atomic_write_json(part_path(self.out, plant_id), res.to_json())
+        res, files = self.render(plant_id)
+        store_plant(self.out, res, files)
         return res
 
     def close(self):
@@ -226,6 +239,53 @@ def _remove_ours(out: Path) -> None:
     for sub in ("images", "annotations", PARTS):
         shutil.rmtree(out / sub, ignore_errors=True)
     (out / MANIFEST).unlink(missing_ok=True)
+
+
+# --- Ray ---------------------------------------------------------------------------------------
+_RAY_RENDERER: tuple[str, PlantRenderer] | None = None
+
+
+def _ray_render(recipe_json: str, splits: list[str], plant_id: int):
+    """A Ray task: render one plant, return its result and image bytes (no shared filesystem needed)."""
+    global _RAY_RENDERER
+    from .recipe import recipe_from_dict
+
+    if _RAY_RENDERER is None or _RAY_RENDERER[0] != recipe_json:
+        if _RAY_RENDERER is not None:
+            _RAY_RENDERER[1].close()
+        _RAY_RENDERER = (recipe_json, PlantRenderer(recipe_from_dict(json.loads(recipe_json)), None, splits))
+    res, files = _RAY_RENDERER[1].render(plant_id)
+    return res.to_json(), files
+
+
+def _collect_ray(recipe: Recipe, out: Path, todo: list[int], splits: list[str], workers: int,
+                 address: str | None, progress) -> None:
+    try:
+        import ray
+    except ImportError:
+        raise DatasetError("--backend ray needs Ray: pip install -e '.[ray]'") from None
+    started = False
+    if not ray.is_initialized():
+        if address or os.environ.get("RAY_ADDRESS"):
+            ray.init(address=address, log_to_driver=False)  # a running cluster
+        else:
+            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)  # a local instance
+        started = True
+    try:
+        # one task per plant; a worker process is replaced after PLANTS_PER_PROCESS plants (pybullet leaks)
+        task = ray.remote(num_cpus=1, max_calls=PLANTS_PER_PROCESS)(_ray_render)
+        recipe_json = json.dumps(recipe.to_dict(), sort_keys=True)
+        pending = [task.remote(recipe_json, splits, p) for p in todo]
+        while pending:
+            ready, pending = ray.wait(pending, num_returns=1)
+            res_json, files = ray.get(ready[0])
+            res = PlantResult.from_json(res_json)
+            store_plant(out, res, files)
+            if progress is not None:
+                progress(res)
+    finally:
+        if started:
+            ray.shutdown()
 
 
 def prepare_output(out: str | os.PathLike, recipe: Recipe, shard: tuple[int, int] | None = None,
@@ -292,14 +352,20 @@ def parse_shard(text: str) -> tuple[int, int]:
 
 
 def collect(recipe: Recipe, out: str | os.PathLike, workers: int = 1, overwrite: bool = False,
-            shard: tuple[int, int] | None = None, progress: Callable[[PlantResult], None] | None = None) -> dict:
+            shard: tuple[int, int] | None = None, progress: Callable[[PlantResult], None] | None = None,
+            backend: str = "process", ray_address: str | None = None) -> dict:
     """Collect the dataset of ``recipe`` (or one shard of it) into ``out``; returns the manifest written.
 
-    An interrupted collection started again with the same arguments continues where it stopped and
-    ends with the same dataset. ``progress`` is called once per plant rendered now.
+    ``backend``: "process" (``workers`` local processes) or "ray" (one task per plant on the Ray
+    cluster at ``ray_address`` or $RAY_ADDRESS, else on a local instance of ``workers`` CPUs; tasks
+    send their images back, so no shared filesystem is needed). An interrupted collection started
+    again with the same arguments continues where it stopped and ends with the same dataset.
+    ``progress`` is called once per plant rendered now.
     """
     if workers < 1:
         raise DatasetError(f"--workers must be >= 1, got {workers}")
+    if backend not in ("process", "ray"):
+        raise DatasetError(f"--backend must be 'process' or 'ray', got {backend!r}")
     done = prepare_output(out, recipe, shard, overwrite)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -320,7 +386,9 @@ def collect(recipe: Recipe, out: str | os.PathLike, workers: int = 1, overwrite:
     for s in {splits[p] for p in plants}:
         image_dir(out, s).mkdir(parents=True, exist_ok=True)
     (out / PARTS).mkdir(exist_ok=True)
-    if todo:
+    if todo and backend == "ray":
+        _collect_ray(recipe, out, todo, splits, workers, ray_address, progress)
+    elif todo:
         ctx = mp.get_context("fork")
         with ctx.Pool(min(workers, len(todo)), initializer=_worker_init, initargs=(recipe, str(out), splits),
                       maxtasksperchild=PLANTS_PER_PROCESS) as pool:

@@ -75,6 +75,11 @@ def merge(meshes) -> trimesh.Trimesh:
     return _mesh(np.concatenate(verts), np.concatenate(faces), np.concatenate(uvs))
 
 
+def reordered(mesh: trimesh.Trimesh, face_order: np.ndarray) -> trimesh.Trimesh:
+    """The same mesh with its triangles in ``face_order`` (renderers draw them in that order)."""
+    return _mesh(mesh.vertices, mesh.faces[np.asarray(face_order)], mesh.visual.uv)
+
+
 def transformed(mesh: trimesh.Trimesh, R: np.ndarray, t) -> trimesh.Trimesh:
     """A copy of ``mesh`` rotated by R (3, 3) and translated by t (3,)."""
     return _mesh(mesh.vertices @ np.asarray(R).T + np.asarray(t), mesh.faces, mesh.visual.uv)

@@ -248,7 +248,12 @@ class Scene:
         """Replace the world's plant: every body is removed and the world is rebuilt around it."""
         self.clear()
         self.plant = plant
-        self.add_mesh(meshes.plant_static_mesh(plant, self.leaflet_size), "plant")
+        static = meshes.plant_static_mesh(plant, self.leaflet_size)
+        # Highest triangles first: every camera looks down at the plant, so this is roughly
+        # near-to-far and TinyRenderer's early depth test skips shading more hidden leaf pixels.
+        order = np.argsort(-static.vertices[static.faces].mean(1)[:, 2], kind="stable")
+        static = meshes.reordered(static, order)
+        self.add_mesh(static, "plant")
         self.berry_of_body = {}
         self.berry_meshes = {}
         for berry in plant.berries:

@@ -108,3 +108,30 @@ def test_shards_merge_into_the_single_run(tmp_path, tiny_dataset):
         merge(tmp_path / "m4", [shards[0], other])
     with pytest.raises(DatasetError, match="not a shard"):
         merge(tmp_path / "m5", [ref])
+
+
+@pytest.mark.slow
+def test_ray_backend_on_a_local_two_cpu_instance(tmp_path, tiny_dataset):
+    ray = pytest.importorskip("ray")
+    ref, _ = tiny_dataset
+    out = tmp_path / "ray"
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        collect(tiny_recipe(), out, backend="ray")
+    finally:
+        ray.shutdown()
+    assert _files(out) == _files(ref)
+
+
+@pytest.mark.slow
+def test_ray_backend_from_the_cli_starts_a_local_instance(tmp_path):
+    pytest.importorskip("ray")
+    from click.testing import CliRunner
+
+    from berrydata.cli import main
+
+    out = tmp_path / "ray-cli"
+    res = CliRunner().invoke(main, ["collect", "--out", str(out), "--plants", "2", "--views", "1", "--image-size", "96",
+                                    "--backend", "ray", "--workers", "2", "--quiet"])
+    assert res.exit_code == 0, res.output
+    assert json.loads((out / MANIFEST).read_text())["num_images"] == 2
