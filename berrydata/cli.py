@@ -29,6 +29,10 @@ def _one_line_errors(fn):
         except BerryError as e:
             click.echo(f"error: {e}", err=True)
             sys.exit(2)
+        except OSError as e:  # an unwritable folder, a full disk: the user's to fix, not a crash
+            where = f": {e.filename}" if e.filename else ""
+            click.echo(f"error: {e.strerror or e}{where}", err=True)
+            sys.exit(2)
     return wrapper
 
 

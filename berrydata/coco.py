@@ -131,6 +131,24 @@ def safe_relative(name) -> bool:
     return all(part not in ("..", "") for part in p.parts) and name not in (".",)
 
 
+def _entries(items: list, what: str, where: str, problems: list[str]):
+    """Yield (id, entry) of the objects of a COCO list that have an integer id; report the others
+    and repeated ids into ``problems``."""
+    seen = set()
+    for k, item in enumerate(items):
+        if not isinstance(item, dict):
+            problems.append(f"{where}: {what}s[{k}] is not an object")
+            continue
+        iid = item.get("id")
+        if not _is_int(iid):
+            problems.append(f"{where}: {what}s[{k}] has no integer 'id'")
+            continue
+        if iid in seen:
+            problems.append(f"{where}: {what} id {iid} is not unique")
+        seen.add(iid)
+        yield iid, item
+
+
 def split_problems(doc, split: str) -> list[str]:
     """Schema problems of one COCO detection document (empty list: well formed)."""
     where = f"instances_{split}.json"
@@ -151,16 +169,7 @@ def split_problems(doc, split: str) -> list[str]:
             problems.append(f"{where}: category id {c['id']} is not unique")
         cat_ids.add(c["id"])
     images = {}
-    for k, img in enumerate(doc["images"]):
-        if not isinstance(img, dict):
-            problems.append(f"{where}: images[{k}] is not an object")
-            continue
-        iid = img.get("id")
-        if not _is_int(iid):
-            problems.append(f"{where}: images[{k}] has no integer 'id'")
-            continue
-        if iid in images:
-            problems.append(f"{where}: image id {iid} is not unique")
+    for iid, img in _entries(doc["images"], "image", where, problems):
         name = img.get("file_name")
         if not isinstance(name, str):
             problems.append(f"{where}: image {iid} has no string 'file_name'")
@@ -171,18 +180,7 @@ def split_problems(doc, split: str) -> list[str]:
             problems.append(f"{where}: image {iid} needs positive integer 'width' and 'height'")
             w = h = None
         images[iid] = (w, h)
-    ann_ids = set()
-    for k, a in enumerate(doc["annotations"]):
-        if not isinstance(a, dict):
-            problems.append(f"{where}: annotations[{k}] is not an object")
-            continue
-        aid = a.get("id")
-        if not _is_int(aid):
-            problems.append(f"{where}: annotations[{k}] has no integer 'id'")
-            continue
-        if aid in ann_ids:
-            problems.append(f"{where}: annotation id {aid} is not unique")
-        ann_ids.add(aid)
+    for aid, a in _entries(doc["annotations"], "annotation", where, problems):
         if not _is_int(a.get("image_id")) or a["image_id"] not in images:
             problems.append(f"{where}: annotation {aid} refers to image {a.get('image_id')!r}, which is not listed")
             continue

@@ -209,14 +209,10 @@ _WORKER: PlantRenderer | None = None
 
 
 def _worker_init(recipe: Recipe, out: str, splits: list[str]):
+    # No PR_SET_PDEATHSIG here: the pool forks replacement workers from a helper thread, whose end
+    # would kill them while they hold the task queue's lock and hang Pool.terminate(). A worker
+    # orphaned by a killed collection finishes its plant (atomically) and exits on the broken pipe.
     global _WORKER
-    try:  # Linux: die with the parent, even when it is killed with SIGKILL
-        import ctypes
-        import signal
-
-        ctypes.CDLL(None).prctl(1, int(signal.SIGKILL))  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):  # pragma: no cover - not Linux
-        pass
     _WORKER = PlantRenderer(recipe, out, splits)
 
 
@@ -390,11 +386,18 @@ def collect(recipe: Recipe, out: str | os.PathLike, workers: int = 1, overwrite:
         _collect_ray(recipe, out, todo, splits, workers, ray_address, progress)
     elif todo:
         ctx = mp.get_context("fork")
-        with ctx.Pool(min(workers, len(todo)), initializer=_worker_init, initargs=(recipe, str(out), splits),
-                      maxtasksperchild=PLANTS_PER_PROCESS) as pool:
+        pool = ctx.Pool(min(workers, len(todo)), initializer=_worker_init, initargs=(recipe, str(out), splits),
+                        maxtasksperchild=PLANTS_PER_PROCESS)
+        try:
             for res in pool.imap_unordered(_worker_run, todo, chunksize=1):
                 if progress is not None:
                     progress(res)
+            pool.close()  # a clean end: let the workers exit by themselves
+        except BaseException:
+            pool.terminate()
+            raise
+        finally:
+            pool.join()
     results = [PlantResult.from_json(json.loads(part_path(out, p).read_text(encoding="utf-8"))) for p in plants]
     manifest = finalize(out, recipe, results, shard)
     shutil.rmtree(out / PARTS, ignore_errors=True)

@@ -91,8 +91,18 @@ def test_collect_end_to_end_in_a_subprocess(tmp_path):
     assert res.returncode == 0
 
 
+def test_unwritable_out_is_one_line(tmp_path):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("x")
+    res = CliRunner().invoke(main, ["collect", "--out", str(blocker / "ds"), "--plants", "1", "--views", "1", "--quiet"])
+    assert res.exit_code == 2 and res.output.startswith("error: ") and len(res.output.strip().splitlines()) == 1
+    assert blocker.read_text() == "x"
+
+
 def test_help_lists_commands():
     res = CliRunner().invoke(main, ["--help"])
-    assert res.exit_code == 0 and "collect" in res.output and "calibrate-hue" in res.output
+    assert res.exit_code == 0
+    for command in ("collect", "merge", "stats", "show", "validate", "export", "calibrate-hue"):
+        assert command in res.output
     res = CliRunner().invoke(main, ["collect", "--help"])
     assert "--recipe" in res.output and "--workers" in res.output
