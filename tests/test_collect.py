@@ -58,3 +58,14 @@ def test_drop_rejected_and_visible_boxes(tmp_path):
     assert m["counts"]["train"]["ignored"] == 0
     hv = m["stats"]["hue_vs_visible"]
     assert 0 <= hv["precision"] <= 1 and 0 <= hv["recall"] <= 1
+
+
+def test_recycled_worker_processes_give_the_same_dataset(tmp_path, tiny_dataset, monkeypatch):
+    """Rendering processes are replaced every PLANTS_PER_PROCESS plants (pybullet leaks): no hang, same bytes."""
+    import berrydata.collect as collect_mod
+
+    monkeypatch.setattr(collect_mod, "PLANTS_PER_PROCESS", 1)
+    ref, _ = tiny_dataset
+    out = tmp_path / "recycled"
+    collect(tiny_recipe(), out, workers=2)
+    assert _docs(out) == _docs(ref)
