@@ -36,7 +36,7 @@ import numpy as np
 from . import __version__
 from .annotate import BerryAnnotation, annotate_view
 from .coco import (FORMAT, MANIFEST, annotation_path, atomic_write_bytes, atomic_write_json, coco_document,
-                   image_dir, image_name, read_manifest)
+                   image_dir, image_name, image_size, read_manifest, read_split)
 from .errors import DatasetError
 from .plant import CATEGORIES, Plant, generate_plant
 from .recipe import SPLITS, Recipe
@@ -471,6 +471,13 @@ def merge(out: str | os.PathLike, shard_dirs: list[str | os.PathLike], overwrite
             raise DatasetError(f"shard {d} is not complete; finish it first (run its collect command again)")
         if not isinstance(m.get("shard"), dict):
             raise DatasetError(f"{d} is not a shard (it was collected without --shard)")
+        try:
+            m["shard"] = {"index": int(m["shard"]["index"]), "count": int(m["shard"]["count"])}
+            m["plants"] = [(int(p), int(b), int(x)) for p, b, x in m["plants"]]
+            if not isinstance(m["recipe"], dict):
+                raise TypeError
+        except (KeyError, TypeError, ValueError):
+            raise DatasetError(f"shard {d}: its manifest lacks a valid shard, plants or recipe entry") from None
         manifests.append(m)
     first = manifests[0]
     count = first["shard"]["count"]
@@ -501,17 +508,23 @@ def merge(out: str | os.PathLike, shard_dirs: list[str | os.PathLike], overwrite
         for pid, berries, dropped in m["plants"]:
             results[pid] = PlantResult(pid, "", berries=berries, dropped_berries=dropped)
         for split, _ in recipe.dataset.splits:
-            doc = json.loads(annotation_path(d, split).read_text(encoding="utf-8"))
+            doc = read_split(d, split)  # schema, ids, safe file names
             by_image: dict[int, list[dict]] = {}
             for a in doc["annotations"]:
                 by_image.setdefault(a["image_id"], []).append({k: v for k, v in a.items() if k not in ("id", "image_id")})
             for img in doc["images"]:
-                res = results[img["plant_id"]]
+                res = results.get(img.get("plant_id"))
+                if res is None:
+                    raise DatasetError(f"shard {d}: image {img['id']} belongs to plant {img.get('plant_id')!r}, "
+                                       f"which its manifest does not list")
+                src = image_dir(d, split) / img["file_name"]
+                if image_size(src) != (img["width"], img["height"]):
+                    raise DatasetError(f"shard {d}: image {img['file_name']} is missing, unreadable or not "
+                                       f"{img['width']}x{img['height']} as its annotations say")
                 res.split = split
                 res.images.append(img)
                 res.annotations.append(by_image.get(img["id"], []))
-                atomic_write_bytes(image_dir(out, split) / img["file_name"],
-                                   (image_dir(d, split) / img["file_name"]).read_bytes())
+                atomic_write_bytes(image_dir(out, split) / img["file_name"], src.read_bytes())
     for r in results.values():
         order = sorted(range(len(r.images)), key=lambda k: r.images[k]["view_id"])
         r.images = [r.images[k] for k in order]
