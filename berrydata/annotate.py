@@ -296,13 +296,13 @@ def _hsv_in_range(hsv: np.ndarray, rng_: tuple[float, float, float, float, float
     return in_h & (s >= s_lo) & (s <= s_hi) & (v >= v_lo)
 
 
-def hue_fraction(hsv: np.ndarray, disc: np.ndarray, window, stage: str) -> float:
-    """Fraction of the disc's pixels whose hue and saturation lie in the stage's range."""
+def hue_fraction(hsv: np.ndarray, disc: np.ndarray, window, stage: str, ranges: dict | None = None) -> float:
+    """Fraction of the disc's pixels whose hue and saturation lie in the stage's range (``HUE_RANGES``)."""
     c0, r0, c1, r1 = window
     n = int(disc.sum())
     if n == 0:
         return 0.0
-    ok = _hsv_in_range(hsv[r0:r1, c0:c1], HUE_RANGES[stage]) & disc
+    ok = _hsv_in_range(hsv[r0:r1, c0:c1], (ranges or HUE_RANGES)[stage]) & disc
     return float(ok.sum()) / n
 
 

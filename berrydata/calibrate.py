@@ -14,7 +14,6 @@
 from __future__ import annotations
 
 import colorsys
-from dataclasses import replace
 
 import cv2
 import numpy as np
@@ -37,7 +36,6 @@ def calibrate_hue(recipe: Recipe, plants: int, progress=None) -> dict:
     from .scene import Scene
 
     samples: dict[str, list[np.ndarray]] = {s.name: [] for s in STAGES}
-    records = []  # (visible_fraction, per-annotation hue fractions under the *new* ranges later)
     views = []
     scene = Scene(recipe.scene, leaflet_size=recipe.plant.leaflet_size)
     try:
@@ -74,24 +72,16 @@ def calibrate_hue(recipe: Recipe, plants: int, progress=None) -> dict:
                            round(float(max(0.0, slo - 0.03)), 2), round(float(min(1.0, shi + 0.03)), 2),
                            round(float(max(0.0, vlo - 0.05)), 2))
     # hue fractions under the measured ranges, for every in-frame berry
-    import berrydata.annotate as annotate_mod
-
-    old = dict(annotate_mod.HUE_RANGES)
-    annotate_mod.HUE_RANGES.update(ranges)
-    try:
-        vis, hue = [], []
-        for plant, cam, hsv, anns in views:
-            W, H = cam.size
-            for a in anns:
-                berry = plant.berries[a.berry_id]
-                c = cam.to_camera(np.array([berry.center]))[0]
-                window = _pixel_window(a.bbox_sphere, W, H)
-                disc = sphere_disc_mask(c, berry.radius, cam.K, window)
-                vis.append(a.visible_fraction)
-                hue.append(hue_fraction(hsv, disc, window, a.stage))
-    finally:
-        annotate_mod.HUE_RANGES.clear()
-        annotate_mod.HUE_RANGES.update(old)
+    vis, hue = [], []
+    for plant, cam, hsv, anns in views:
+        W, H = cam.size
+        for a in anns:
+            berry = plant.berries[a.berry_id]
+            c = cam.to_camera(np.array([berry.center]))[0]
+            window = _pixel_window(a.bbox_sphere, W, H)
+            disc = sphere_disc_mask(c, berry.radius, cam.K, window)
+            vis.append(a.visible_fraction)
+            hue.append(hue_fraction(hsv, disc, window, a.stage, ranges))
     vis, hue = np.array(vis), np.array(hue)
     ref = vis >= recipe.annotate.min_visible
     best = None

@@ -39,7 +39,7 @@ from .coco import (FORMAT, MANIFEST, annotation_path, atomic_write_bytes, atomic
                    image_dir, image_name, image_size, read_manifest, read_split)
 from .errors import DatasetError
 from .plant import CATEGORIES, Plant, generate_plant
-from .recipe import SPLITS, Recipe
+from .recipe import Recipe
 
 __all__ = ["plant_rng", "view_rng", "assign_splits", "render_views", "render_plant", "store_plant", "PlantRenderer",
            "PlantResult", "collect",

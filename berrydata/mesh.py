@@ -20,7 +20,7 @@ import numpy as np
 import trimesh
 from trimesh.visual import TextureVisuals
 
-from .plant import STAGES, Berry, LeafStem, Plant, quat_to_matrix
+from .plant import STAGES, Berry, Plant, quat_to_matrix
 
 __all__ = [
     "PLANT_REGIONS",

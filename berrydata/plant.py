@@ -10,7 +10,7 @@ Units: metres and radians. Orientations are unit quaternions (x, y, z, w) as pyb
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 

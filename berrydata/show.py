@@ -18,7 +18,7 @@ from .errors import DatasetError
 __all__ = ["draw_annotations", "contact_sheet"]
 
 
-_CATEGORY_COLOURS_BGR = {1: (40, 230, 255), 2: (40, 40, 255)}
+_CATEGORY_COLOURS_BGR = {1: (40, 230, 255), 2: (40, 40, 255)}  # unripe yellow, ripe red
 
 
 def _dashed_rect(img, p0, p1, colour, dash=4):

@@ -10,7 +10,7 @@ import trimesh
 from berrydata import annotate
 from berrydata.annotate import AnnotateConfig, annotate_view, rasterize_triangles, sphere_boxes
 from berrydata.camera import CameraConfig
-from berrydata.plant import Berry, LeafStem, Plant, PlantConfig, generate_plant
+from berrydata.plant import LeafStem, Plant, PlantConfig, generate_plant
 from berrydata.scene import Scene, SceneConfig
 
 

@@ -2,7 +2,6 @@
 
 import json
 
-import numpy as np
 
 from berrydata.coco import annotation_path
 from berrydata.collect import assign_splits, collect

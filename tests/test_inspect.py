@@ -4,7 +4,6 @@ import json
 import shutil
 
 import cv2
-import numpy as np
 import pytest
 from click.testing import CliRunner
 from hypothesis import given, settings
@@ -139,3 +138,14 @@ def test_fuzzed_documents_give_problems_never_crashes(doc):
     if not problems:  # well-formed: every annotation refers to a listed image and has a sane box
         ids = {i["id"] for i in doc["images"]}
         assert all(a["image_id"] in ids and a["bbox"][2] > 0 for a in doc["annotations"])
+
+
+def test_calibrate_hue_reports_ranges_and_threshold():
+    res = CliRunner().invoke(main, ["calibrate-hue", "--plants", "1", "--views", "2", "--json"])
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.output)
+    assert set(out["ranges"]) == {"red_1", "red_2", "pink_1", "pink_2", "pink_3", "pink_4", "green"}
+    assert all(len(r) == 5 for r in out["ranges"].values())
+    assert 0.0 < out["best"]["min_hue"] < 1.0 and 0.0 <= out["best"]["f1"] <= 1.0
+    res = CliRunner().invoke(main, ["calibrate-hue", "--plants", "0"])
+    assert res.exit_code == 2
