@@ -1,0 +1,57 @@
+"""Checkpoints: everything needed to rebuild a detector, loadable with ``weights_only=True``.
+
+A checkpoint is a dict of plain values and tensors::
+
+    format "berrydet-1", model, width, img_size, anchors (A, 2) grid cells, class_names,
+    category_ids, state_dict, and for resuming: epoch, optimizer, best_map, history, seed, args
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import torch
+
+from .errors import DetError
+from .model import YOLO
+
+__all__ = ["FORMAT", "save_checkpoint", "load_checkpoint", "model_from_checkpoint"]
+
+FORMAT = "berrydet-1"
+REQUIRED = ("model", "width", "img_size", "anchors", "class_names", "category_ids", "state_dict")
+
+
+def save_checkpoint(path: str | Path, model: YOLO, img_size: int, class_names, category_ids, **extra) -> None:
+    """Write atomically (temporary file, then rename)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    ckpt = {"format": FORMAT, "model": model.name, "width": model.width, "img_size": int(img_size),
+            "anchors": model.anchors.detach().cpu().tolist(), "class_names": list(class_names),
+            "category_ids": [int(c) for c in category_ids],
+            "state_dict": {k: v.detach().cpu() for k, v in model.state_dict().items()}, **extra}
+    tmp = path.with_name("." + path.name + ".tmp")
+    torch.save(ckpt, tmp)
+    tmp.replace(path)
+
+
+def load_checkpoint(path: str | Path) -> dict:
+    """Read a checkpoint safely (``weights_only=True``); a foreign or corrupt file is a DetError."""
+    path = Path(path)
+    if not path.is_file():
+        raise DetError(f"checkpoint not found: {path}")
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # pickle errors, zip errors, truncated files, unsafe globals
+        raise DetError(f"{path} is not a readable berrydet checkpoint ({type(e).__name__})") from None
+    if not isinstance(ckpt, dict) or ckpt.get("format") != FORMAT or any(k not in ckpt for k in REQUIRED):
+        raise DetError(f"{path} is not a berrydet checkpoint (format {FORMAT!r})")
+    return ckpt
+
+
+def model_from_checkpoint(ckpt: dict) -> YOLO:
+    try:
+        model = YOLO(ckpt["model"], len(ckpt["class_names"]), ckpt["anchors"], ckpt["width"])
+        model.load_state_dict(ckpt["state_dict"])
+    except (ValueError, RuntimeError, KeyError, TypeError) as e:
+        raise DetError(f"checkpoint does not fit its model: {e}") from None
+    return model

@@ -1,0 +1,187 @@
+"""The ``berrydet`` command line: thin over the library; user errors are one line and exit status 2."""
+
+from __future__ import annotations
+
+import functools
+import json
+import sys
+from pathlib import Path
+
+import click
+
+from . import __version__
+from .errors import DetError
+
+
+def _one_line_errors(fn):
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        try:
+            return fn(*args, **kwargs)
+        except DetError as e:
+            click.echo(f"error: {e}", err=True)
+            sys.exit(2)
+        except OSError as e:
+            click.echo(f"error: {e.strerror or e}" + (f": {e.filename}" if e.filename else ""), err=True)
+            sys.exit(2)
+    return wrapper
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="berrydet")
+def main():
+    """A YOLOv2-style ripe/unripe strawberry detector: train, evaluate, predict.
+
+    DATA is a berrydata dataset folder (or any COCO dataset laid out as DIR/annotations/instances_SPLIT.json
+    and DIR/images/SPLIT).
+    """
+
+
+@main.command()
+@click.argument("data", type=click.Path(exists=True))
+@click.option("--out", required=True, type=click.Path(file_okay=False), help="Run folder.")
+@click.option("--model", default="yolov2-tiny", show_default=True, type=click.Choice(["yolov2-tiny", "yolov2"]))
+@click.option("--width", default=1.0, show_default=True, type=float, help="Channel width multiplier.")
+@click.option("--img", default=416, show_default=True, type=int, help="Input size (multiple of 32).")
+@click.option("--epochs", default=30, show_default=True, type=int)
+@click.option("--batch", default=16, show_default=True, type=int)
+@click.option("--lr", default=1e-3, show_default=True, type=float)
+@click.option("--optimizer", default="adamw", show_default=True, type=click.Choice(["adamw", "sgd"]))
+@click.option("--anchors", "anchors", default="kmeans", show_default=True, type=click.Choice(["kmeans", "voc"]))
+@click.option("--no-augment", is_flag=True, help="No HSV/flip/scale/translate augmentation.")
+@click.option("--multiscale", is_flag=True, help="A random input size per batch (img +- 96 px).")
+@click.option("--workers", default=2, show_default=True, type=int, help="DataLoader workers.")
+@click.option("--seed", default=0, show_default=True, type=int)
+@click.option("--device", default=None, help="torch device (default: cuda when present, else cpu).")
+@click.option("--resume", is_flag=True, help="Continue the run in --out from its last.pt.")
+@click.option("--quiet", is_flag=True, help="No progress bar.")
+@_one_line_errors
+def train(data, out, model, width, img, epochs, batch, lr, optimizer, anchors, no_augment, multiscale, workers, seed,
+          device, resume, quiet):
+    """Train on DATA's train split, validating on val each epoch.
+
+    The run folder gets results.csv, results.png (loss and mAP curves), best.pt and last.pt.
+    """
+    from .train import TrainConfig
+    from .train import train as run
+
+    cfg = TrainConfig(data=data, out=out, model=model, width=width, img=img, epochs=epochs, batch=batch, lr=lr,
+                      optimizer=optimizer, anchors=anchors, augment=not no_augment, multiscale=multiscale,
+                      workers=workers, seed=seed, device=device, resume=resume)
+    row = run(cfg, progress=not quiet, log=click.echo)
+    click.echo(f"wrote {out}: best.pt, last.pt, results.csv, results.png (last epoch val AP50 {row.get('val_AP50', 0):.3f})")
+
+
+@main.command()
+@click.argument("data", type=click.Path(exists=True))
+@click.option("--split", default="train", show_default=True)
+@click.option("--img", default=416, show_default=True, type=int, help="Input size the anchors are for.")
+@click.option("-k", "k", default=5, show_default=True, type=int, help="Number of anchors.")
+@click.option("--seed", default=0, show_default=True, type=int)
+@_one_line_errors
+def anchors(data, split, img, k, seed):
+    """Anchors by k-means (1 - IoU distance) on DATA's boxes, in grid cells of stride 32."""
+    from .anchors import kmeans_anchors, mean_best_iou
+    from .data import CocoDetection, resolve_split
+    from .model import VOC_ANCHORS
+
+    import numpy as np
+
+    ds = CocoDetection(*resolve_split(data, split), img_size=img)
+    wh = ds.box_sizes()
+    if len(wh) < k:
+        raise DetError(f"{len(wh)} boxes are too few for {k} anchors")
+    a = kmeans_anchors(wh, k, seed=seed)
+    click.echo("anchors (grid cells): " + ", ".join(f"{w:.3f},{h:.3f}" for w, h in a))
+    click.echo(f"mean best IoU {mean_best_iou(wh, a * 32):.3f} over {len(wh)} boxes "
+               f"(VOC anchors: {mean_best_iou(wh, np.asarray(VOC_ANCHORS) * 32):.3f})")
+
+
+@main.command("eval")
+@click.argument("ckpt", type=click.Path())
+@click.argument("data", type=click.Path(exists=True))
+@click.option("--split", default="test", show_default=True)
+@click.option("--out", required=True, type=click.Path(file_okay=False), help="Folder for metrics and curves.")
+@click.option("--category", default="ripe", show_default=True, help="Class of the PR curves.")
+@click.option("--device", default=None)
+@_one_line_errors
+def evaluate(ckpt, data, split, out, category, device):
+    """COCO AP (AP, AP50, AP75, per class) and the paper's precision-recall curves on DATA's SPLIT.
+
+    Writes metrics.json, pr_curve.csv and pr_curve.png (one curve per IoU 0.1 ... 0.9, confidence 0.01 ... 1.0).
+    """
+    from .data import CocoDetection, resolve_split
+    from .detector import Detector
+    from .evaluate import coco_metrics, pr_curves, predict_dataset
+    from .plots import plot_pr
+
+    det = Detector.load(ckpt, device)
+    ann, root = resolve_split(data, split)
+    ds = CocoDetection(ann, root, det.img_size)
+    if category not in ds.class_names:
+        raise DetError(f"unknown category {category!r} (known: {', '.join(ds.class_names)})")
+    results = predict_dataset(det.model, ds, det.device)
+    metrics = coco_metrics(ann, results)
+    doc = json.loads(Path(ann).read_text())
+    pr = pr_curves(doc, results, ds.category_ids[ds.class_names.index(category)])
+    i5 = pr["ious"].index(0.5)
+    j6 = pr["confidences"].index(0.6)
+    metrics.update({"split": split, "images": len(ds), "category": category,
+                    "operating_point": {"confidence": 0.6, "iou": 0.5, "precision": pr["precision"][i5][j6],
+                                        "recall": pr["recall"][i5][j6]},
+                    "pr_curve": pr})
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
+    with open(out / "pr_curve.csv", "w") as f:
+        f.write("iou,confidence,precision,recall\n")
+        for i, t in enumerate(pr["ious"]):
+            for j, c in enumerate(pr["confidences"]):
+                f.write(f"{t},{c},{pr['precision'][i][j]:.6f},{pr['recall'][i][j]:.6f}\n")
+    plot_pr(pr, out / "pr_curve.png", title=f"{category}, {split} split ({len(ds)} images)")
+    op = metrics["operating_point"]
+    click.echo(f"AP {metrics['AP']:.3f}  AP50 {metrics['AP50']:.3f}  AP75 {metrics['AP75']:.3f}  "
+               f"{category}: AP50 {metrics['per_class'].get(category, {}).get('AP50', 0):.3f}, "
+               f"precision {op['precision']:.3f} / recall {op['recall']:.3f} at confidence 0.6, IoU 0.5")
+    click.echo(f"wrote {out}: metrics.json, pr_curve.csv, pr_curve.png")
+
+
+@main.command()
+@click.argument("ckpt", type=click.Path())
+@click.argument("images", nargs=-1, required=True, type=click.Path(exists=True, dir_okay=False))
+@click.option("--out", required=True, type=click.Path(file_okay=False))
+@click.option("--conf", default=0.25, show_default=True, type=float, help="Minimum confidence.")
+@click.option("--device", default=None)
+@_one_line_errors
+def predict(ckpt, images, out, conf, device):
+    """Detect in IMAGES: annotated copies and detections.json (COCO results, image_id = position)."""
+    import cv2
+
+    from .detector import Detector
+
+    det = Detector.load(ckpt, device)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    results = []
+    colours = {"ripe": (40, 40, 255), "unripe": (40, 230, 255)}
+    for k, path in enumerate(images):
+        bgr = cv2.imread(path, cv2.IMREAD_COLOR)
+        if bgr is None:
+            raise DetError(f"cannot read image {path}")
+        (d,) = det.detect([cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)], conf_thresh=conf)
+        for b, s, c in zip(d.boxes.numpy(), d.scores.numpy(), d.classes.numpy()):
+            name = det.class_names[int(c)]
+            results.append({"image_id": k, "file_name": Path(path).name, "category": name, "category_id": int(c) + 1,
+                            "bbox": [float(b[0]), float(b[1]), float(b[2] - b[0]), float(b[3] - b[1])],
+                            "score": float(s)})
+            p0, p1 = (int(b[0]), int(b[1])), (int(b[2]), int(b[3]))
+            cv2.rectangle(bgr, p0, p1, colours.get(name, (255, 255, 255)), 1)
+            cv2.putText(bgr, f"{name} {s:.2f}", (p0[0], max(8, p0[1] - 2)), cv2.FONT_HERSHEY_SIMPLEX, 0.35,
+                        colours.get(name, (255, 255, 255)), 1, cv2.LINE_AA)
+        cv2.imwrite(str(out / (Path(path).stem + "_pred.png")), bgr)
+    (out / "detections.json").write_text(json.dumps(results, indent=1))
+    click.echo(f"wrote {out}: {len(images)} annotated images, {len(results)} detections in detections.json")
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()

@@ -1,0 +1,77 @@
+"""The reward oracle: one small object answering "how confident are you that a ripe berry is here?".
+
+    det = Detector.load("runs/x/best.pt")          # CUDA when present
+    det.max_confidence(images, category="ripe")   # one float per image, batched, no grad
+    det.detect(images)                            # boxes (K, 4) xyxy original pixels, scores, classes
+
+Images are uint8 HWC RGB numpy arrays of any size (a list, or one (N, H, W, 3) array).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from .checkpoint import load_checkpoint, model_from_checkpoint
+from .data import letterbox
+from .errors import DetError
+from .model import Detections, decode, postprocess
+
+__all__ = ["Detector"]
+
+
+class Detector:
+    def __init__(self, model, img_size: int, class_names, device=None, conf_thresh: float = 0.01,
+                 nms_iou: float = 0.4):
+        from .train import pick_device
+
+        self.device = pick_device(device)
+        self.model = model.to(self.device).eval()
+        self.img_size, self.class_names = int(img_size), list(class_names)
+        self.conf_thresh, self.nms_iou = conf_thresh, nms_iou
+
+    @classmethod
+    def load(cls, ckpt, device=None, **kw) -> "Detector":
+        c = load_checkpoint(ckpt)
+        return cls(model_from_checkpoint(c), c["img_size"], c["class_names"], device, **kw)
+
+    def _batch(self, images):
+        if isinstance(images, np.ndarray) and images.ndim == 3:
+            images = [images]
+        xs, metas = [], []
+        for im in images:
+            im = np.asarray(im)
+            if im.ndim != 3 or im.shape[2] != 3 or im.dtype != np.uint8:
+                raise DetError(f"images must be uint8 HWC RGB arrays, got {im.dtype} {im.shape}")
+            lb, s, pad = letterbox(im, self.img_size)
+            xs.append(torch.from_numpy(lb).permute(2, 0, 1))
+            metas.append((s, pad))
+        x = torch.stack(xs).to(self.device).float().div_(255.0)
+        return x, metas
+
+    @torch.no_grad()
+    def detect(self, images, conf_thresh: float | None = None) -> list[Detections]:
+        """Detections per image in original pixels (classes index ``class_names``)."""
+        x, metas = self._batch(images)
+        raw = self.model(x)
+        dets = postprocess(*decode(raw, self.model.anchors, self.model.stride),
+                           self.conf_thresh if conf_thresh is None else conf_thresh, self.nms_iou)
+        out = []
+        for d, (s, (px, py)) in zip(dets, metas):
+            b = d.boxes.clone()
+            b[:, [0, 2]] = (b[:, [0, 2]] - px) / s
+            b[:, [1, 3]] = (b[:, [1, 3]] - py) / s
+            out.append(Detections(b.cpu(), d.scores.cpu(), d.classes.cpu()))
+        return out
+
+    @torch.no_grad()
+    def max_confidence(self, images, category: str = "ripe") -> np.ndarray:
+        """Per image, the highest objectness x class probability of ``category`` over all cells: (N,) float.
+
+        This is the paper's P_max (before NMS, which cannot raise the maximum)."""
+        if category not in self.class_names:
+            raise DetError(f"unknown category {category!r} (known: {', '.join(self.class_names)})")
+        c = self.class_names.index(category)
+        x, _ = self._batch(images)
+        _, obj, cls = decode(self.model(x), self.model.anchors, self.model.stride)
+        return (obj * cls[..., c]).max(1).values.cpu().numpy().astype(np.float64)

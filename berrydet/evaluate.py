@@ -1,0 +1,141 @@
+"""Evaluation: detections of a dataset, COCO AP with pycocotools, and the paper's precision-recall curves.
+
+The paper's curve (its Figure "precision-recall curve"): for one class, for each IoU criterion
+0.1 ... 0.9, sweep the minimum confidence from 0.01 to 1.0; at each, match detections greedily one to
+one by IoU within the class (highest IoU first), and pool precision and recall over the split.
+Ignore regions (``iscrowd``) neither count as ground truth nor penalise a detection inside them.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+
+import numpy as np
+import torch
+
+__all__ = ["predict_dataset", "coco_metrics", "pr_curves", "greedy_matches", "PR_IOUS", "PR_CONFIDENCES"]
+
+PR_IOUS = tuple(round(0.1 * k, 1) for k in range(1, 10))
+PR_CONFIDENCES = tuple(np.round(np.arange(0.01, 1.0001, 0.01), 2).tolist())
+
+
+@torch.no_grad()
+def predict_dataset(model, dataset, device="cpu", batch_size: int = 8, conf_thresh: float = 0.005,
+                    nms_iou: float = 0.4, max_det: int = 100) -> list[dict]:
+    """COCO results (image_id, category_id, bbox xywh in original pixels, score) for every image."""
+    from .data import collate
+    from .model import decode, postprocess
+
+    model.eval()
+    loader = torch.utils.data.DataLoader(dataset, batch_size=batch_size, shuffle=False, collate_fn=collate)
+    out = []
+    for x, _, metas in loader:
+        raw = model(x.to(device))
+        dets = postprocess(*decode(raw, model.anchors, model.stride), conf_thresh, nms_iou, max_det)
+        for d, meta in zip(dets, metas):
+            s, (px, py) = meta["scale"], meta["pad"]
+            b = d.boxes.cpu().numpy().copy()
+            b[:, [0, 2]] = (b[:, [0, 2]] - px) / s
+            b[:, [1, 3]] = (b[:, [1, 3]] - py) / s
+            for box, score, c in zip(b, d.scores.cpu().numpy(), d.classes.cpu().numpy()):
+                out.append({"image_id": meta["image_id"], "category_id": dataset.category_ids[int(c)],
+                            "bbox": [float(box[0]), float(box[1]), float(box[2] - box[0]), float(box[3] - box[1])],
+                            "score": float(score)})
+    return out
+
+
+def coco_metrics(ann_file, results: list[dict]) -> dict:
+    """COCOeval bbox: AP, AP50, AP75 overall and AP, AP50 per category (0.0 when there is nothing)."""
+    from pycocotools.coco import COCO
+    from pycocotools.cocoeval import COCOeval
+
+    with contextlib.redirect_stdout(io.StringIO()):
+        gt = COCO(str(ann_file))
+        if not results or not gt.getAnnIds(iscrowd=False):
+            return {"AP": 0.0, "AP50": 0.0, "AP75": 0.0, "per_class": {}}
+        dt = gt.loadRes(results)
+        ev = COCOeval(gt, dt, "bbox")
+        ev.evaluate()
+        ev.accumulate()
+        ev.summarize()
+    per = {}
+    prec = ev.eval["precision"]  # (T, R, K, A, M)
+    for k, cid in enumerate(ev.params.catIds):
+        name = gt.cats[cid]["name"]
+        p = prec[:, :, k, 0, -1]
+        p50 = prec[0, :, k, 0, -1]
+        per[name] = {"AP": float(p[p > -1].mean()) if (p > -1).any() else 0.0,
+                     "AP50": float(p50[p50 > -1].mean()) if (p50 > -1).any() else 0.0}
+    return {"AP": float(ev.stats[0]), "AP50": float(ev.stats[1]), "AP75": float(ev.stats[2]), "per_class": per}
+
+
+def _iou_matrix(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """IoU of xyxy boxes a (N, 4) and b (M, 4)."""
+    if len(a) == 0 or len(b) == 0:
+        return np.zeros((len(a), len(b)))
+    lt = np.maximum(a[:, None, :2], b[None, :, :2])
+    rb = np.minimum(a[:, None, 2:], b[None, :, 2:])
+    inter = np.prod(np.clip(rb - lt, 0, None), axis=2)
+    area = lambda x: (x[:, 2] - x[:, 0]) * (x[:, 3] - x[:, 1])  # noqa: E731
+    return inter / (area(a)[:, None] + area(b)[None, :] - inter)
+
+
+def greedy_matches(ious: np.ndarray, thresh: float) -> int:
+    """Number of one-to-one matches with IoU >= thresh, taking the highest IoU pairs first."""
+    pairs = np.argwhere(ious >= thresh)
+    if not len(pairs):
+        return 0
+    order = np.argsort(-ious[pairs[:, 0], pairs[:, 1]], kind="stable")
+    used_d, used_g, n = set(), set(), 0
+    for d, g in pairs[order]:
+        if d not in used_d and g not in used_g:
+            used_d.add(d)
+            used_g.add(g)
+            n += 1
+    return n
+
+
+def pr_curves(gt_doc: dict, results: list[dict], category_id: int, ious=PR_IOUS, confidences=PR_CONFIDENCES) -> dict:
+    """Pooled precision and recall (len(ious), len(confidences)) for one category, as the paper.
+
+    Detections whose box lies mostly (>= 50 % of its area) inside an ignore region of its class are
+    left out; precision is 1.0 where nothing is detected.
+    """
+    xyxy = lambda b: [b[0], b[1], b[0] + b[2], b[1] + b[3]]  # noqa: E731
+    gts, crowds, dets = {}, {}, {}
+    for a in gt_doc["annotations"]:
+        if a["category_id"] != category_id:
+            continue
+        (crowds if a.get("iscrowd", 0) else gts).setdefault(a["image_id"], []).append(xyxy(a["bbox"]))
+    for r in results:
+        if r["category_id"] == category_id:
+            dets.setdefault(r["image_id"], []).append(xyxy(r["bbox"]) + [r["score"]])
+    n_gt = sum(len(v) for v in gts.values())
+    P = np.ones((len(ious), len(confidences)))
+    R = np.zeros((len(ious), len(confidences)))
+    tp = np.zeros((len(ious), len(confidences)))
+    nd = np.zeros(len(confidences))
+    for img in {i["id"] for i in gt_doc["images"]}:
+        g = np.asarray(gts.get(img, []), float).reshape(-1, 4)
+        d = np.asarray(dets.get(img, []), float).reshape(-1, 5)
+        c = np.asarray(crowds.get(img, []), float).reshape(-1, 4)
+        if len(d) and len(c):  # drop detections inside ignore regions (area of overlap / detection area)
+            lt = np.maximum(d[:, None, :2], c[None, :, :2])
+            rb = np.minimum(d[:, None, 2:4], c[None, :, 2:])
+            inter = np.prod(np.clip(rb - lt, 0, None), axis=2)
+            da = np.maximum((d[:, 2] - d[:, 0]) * (d[:, 3] - d[:, 1]), 1e-9)
+            unmatched_ok = _iou_matrix(d[:, :4], g).max(1) if len(g) else np.zeros(len(d))
+            d = d[~(((inter / da[:, None]) >= 0.5).any(1) & (unmatched_ok < min(ious)))]
+        ious_m = _iou_matrix(d[:, :4], g)
+        for j, conf in enumerate(confidences):
+            keep = d[:, 4] >= conf
+            nd[j] += keep.sum()
+            for i, t in enumerate(ious):
+                tp[i, j] += greedy_matches(ious_m[keep], t)
+    for j in range(len(confidences)):
+        if nd[j] > 0:
+            P[:, j] = tp[:, j] / nd[j]
+        R[:, j] = tp[:, j] / n_gt if n_gt else 0.0
+    return {"ious": list(ious), "confidences": list(confidences), "precision": P.tolist(), "recall": R.tolist(),
+            "num_gt": int(n_gt)}

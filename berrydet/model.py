@@ -1,0 +1,186 @@
+"""YOLOv2-family detectors: ``yolov2-tiny`` and ``yolov2`` (Darknet-19 with the passthrough layer).
+
+Output convention: the head gives ``(B, A * (5 + C), H/32, W/32)``; ``split_head`` views it as
+``(B, A, H/32, W/32, 5 + C)`` with channels ``tx, ty, tw, th, to, class logits...``.
+``decode`` turns that into boxes ``(B, N, 4)`` xyxy in input pixels, objectness ``(B, N)`` and class
+probabilities ``(B, N, C)``, with N = A * H/32 * W/32 ordered (anchor, row, column):
+
+* centre: (sigmoid(tx) + column) * stride, (sigmoid(ty) + row) * stride;
+* size: anchor_w * exp(tw) * stride, anchor_h * exp(th) * stride (anchors in grid cells);
+* confidence of class c = sigmoid(to) * softmax(logits)_c.
+
+``postprocess`` keeps (box, class) pairs above a confidence and runs class-wise NMS
+(``torchvision.ops.batched_nms``, IoU 0.4 as the original implementation).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+from torchvision.ops import batched_nms
+
+__all__ = ["MODELS", "VOC_ANCHORS", "YOLO", "build_model", "split_head", "decode", "postprocess", "Detections"]
+
+#: The VOC anchors (grid cells at stride 32) the original used unfitted; berrydet fits its own by k-means.
+VOC_ANCHORS = ((1.08, 1.19), (3.42, 4.41), (6.63, 11.38), (9.42, 5.11), (16.62, 10.52))
+TW_CLAMP = 8.0  # exp(8) = 2981 cells: no overflow at any learning rate
+
+
+def _ch(c: int, width: float) -> int:
+    return max(8, int(round(c * width / 8)) * 8)
+
+
+class ConvBN(nn.Sequential):
+    """Conv (no bias) + BatchNorm + LeakyReLU(0.1), as darknet."""
+
+    def __init__(self, cin: int, cout: int, k: int = 3):
+        super().__init__(nn.Conv2d(cin, cout, k, padding=k // 2, bias=False), nn.BatchNorm2d(cout),
+                         nn.LeakyReLU(0.1, inplace=True))
+
+
+def _space_to_depth(x: torch.Tensor, s: int = 2) -> torch.Tensor:
+    """The passthrough 'reorg': (B, C, H, W) -> (B, C s^2, H/s, W/s)."""
+    return F.pixel_unshuffle(x, s)
+
+
+class TinyBackbone(nn.Module):
+    """yolov2-tiny: six 3x3 convs with 2x2 max-pools (the last with stride 1), then two 3x3 convs."""
+
+    def __init__(self, width: float):
+        super().__init__()
+        c = [_ch(x, width) for x in (16, 32, 64, 128, 256, 512, 1024)]
+        layers, cin = [], 3
+        for i, cout in enumerate(c[:6]):
+            layers.append(ConvBN(cin, cout))
+            if i < 5:
+                layers.append(nn.MaxPool2d(2, 2))
+            else:
+                layers += [nn.ZeroPad2d((0, 1, 0, 1)), nn.MaxPool2d(2, 1)]
+            cin = cout
+        layers += [ConvBN(cin, c[6]), ConvBN(c[6], c[6])]
+        self.body = nn.Sequential(*layers)
+        self.out_channels = c[6]
+
+    def forward(self, x):
+        return self.body(x)
+
+
+class Darknet19Backbone(nn.Module):
+    """yolov2: Darknet-19 to stride 32, two 3x3 convs, and the passthrough from stride 16 (reorg)."""
+
+    def __init__(self, width: float):
+        super().__init__()
+        w = lambda c: _ch(c, width)  # noqa: E731
+        self.stage16 = nn.Sequential(
+            ConvBN(3, w(32)), nn.MaxPool2d(2, 2),
+            ConvBN(w(32), w(64)), nn.MaxPool2d(2, 2),
+            ConvBN(w(64), w(128)), ConvBN(w(128), w(64), 1), ConvBN(w(64), w(128)), nn.MaxPool2d(2, 2),
+            ConvBN(w(128), w(256)), ConvBN(w(256), w(128), 1), ConvBN(w(128), w(256)), nn.MaxPool2d(2, 2),
+            ConvBN(w(256), w(512)), ConvBN(w(512), w(256), 1), ConvBN(w(256), w(512)),
+            ConvBN(w(512), w(256), 1), ConvBN(w(256), w(512)),
+        )
+        self.stage32 = nn.Sequential(
+            nn.MaxPool2d(2, 2),
+            ConvBN(w(512), w(1024)), ConvBN(w(1024), w(512), 1), ConvBN(w(512), w(1024)),
+            ConvBN(w(1024), w(512), 1), ConvBN(w(512), w(1024)),
+            ConvBN(w(1024), w(1024)), ConvBN(w(1024), w(1024)),
+        )
+        self.passthrough = ConvBN(w(512), w(64), 1)
+        self.fuse = ConvBN(w(1024) + 4 * w(64), w(1024))
+        self.out_channels = w(1024)
+
+    def forward(self, x):
+        f16 = self.stage16(x)
+        f32 = self.stage32(f16)
+        p = _space_to_depth(self.passthrough(f16))
+        return self.fuse(torch.cat([p, f32], 1))
+
+
+MODELS = {"yolov2-tiny": TinyBackbone, "yolov2": Darknet19Backbone}
+
+
+class YOLO(nn.Module):
+    """A YOLOv2-family detector: backbone + 1x1 head of A * (5 + C) channels, stride 32."""
+
+    stride = 32
+
+    def __init__(self, name: str = "yolov2-tiny", num_classes: int = 2, anchors=VOC_ANCHORS, width: float = 1.0):
+        super().__init__()
+        if name not in MODELS:
+            raise ValueError(f"unknown model {name!r} (known: {', '.join(MODELS)})")
+        if not (0.0 < width <= 4.0):
+            raise ValueError(f"width multiplier must be in (0, 4], got {width}")
+        self.name, self.width, self.num_classes = name, float(width), int(num_classes)
+        self.register_buffer("anchors", torch.as_tensor(anchors, dtype=torch.float32).reshape(-1, 2))
+        self.backbone = MODELS[name](width)
+        self.head = nn.Conv2d(self.backbone.out_channels, self.num_anchors * (5 + self.num_classes), 1)
+        self._init_head()
+
+    @property
+    def num_anchors(self) -> int:
+        return int(self.anchors.shape[0])
+
+    def _init_head(self):
+        nn.init.normal_(self.head.weight, std=0.01)
+        nn.init.zeros_(self.head.bias)
+        with torch.no_grad():  # start with objectness ~0.01 everywhere (a common prior, not darknet's)
+            b = self.head.bias.view(self.num_anchors, 5 + self.num_classes)
+            b[:, 4] = -math.log(99.0)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """Images (B, 3, H, W) in [0, 1], H and W divisible by 32 -> raw head (B, A, H/32, W/32, 5 + C)."""
+        if x.shape[-1] % 32 or x.shape[-2] % 32:
+            raise ValueError(f"input size must be divisible by 32, got {tuple(x.shape[-2:])}")
+        return split_head(self.head(self.backbone(x)), self.num_anchors)
+
+
+def build_model(name: str, num_classes: int, anchors, width: float = 1.0) -> YOLO:
+    return YOLO(name, num_classes, anchors, width)
+
+
+def split_head(out: torch.Tensor, num_anchors: int) -> torch.Tensor:
+    """(B, A (5 + C), h, w) -> (B, A, h, w, 5 + C)."""
+    b, ch, h, w = out.shape
+    return out.view(b, num_anchors, ch // num_anchors, h, w).permute(0, 1, 3, 4, 2).contiguous()
+
+
+def decode(raw: torch.Tensor, anchors: torch.Tensor, stride: int = 32):
+    """Raw head (B, A, h, w, 5 + C) -> boxes (B, N, 4) xyxy pixels, objectness (B, N), class probs (B, N, C)."""
+    b, a, h, w, _ = raw.shape
+    gy, gx = torch.meshgrid(torch.arange(h, device=raw.device), torch.arange(w, device=raw.device), indexing="ij")
+    cx = (torch.sigmoid(raw[..., 0]) + gx) * stride
+    cy = (torch.sigmoid(raw[..., 1]) + gy) * stride
+    aw = anchors[:, 0].view(1, a, 1, 1).to(raw)
+    ah = anchors[:, 1].view(1, a, 1, 1).to(raw)
+    bw = aw * torch.exp(raw[..., 2].clamp(-TW_CLAMP, TW_CLAMP)) * stride
+    bh = ah * torch.exp(raw[..., 3].clamp(-TW_CLAMP, TW_CLAMP)) * stride
+    boxes = torch.stack([cx - bw / 2, cy - bh / 2, cx + bw / 2, cy + bh / 2], -1).view(b, -1, 4)
+    obj = torch.sigmoid(raw[..., 4]).view(b, -1)
+    cls = torch.softmax(raw[..., 5:], -1).view(b, obj.shape[1], -1)
+    return boxes, obj, cls
+
+
+@dataclass
+class Detections:
+    """One image's detections: boxes (K, 4) xyxy pixels, scores (K,), classes (K,) int64 (0-based)."""
+
+    boxes: torch.Tensor
+    scores: torch.Tensor
+    classes: torch.Tensor
+
+
+def postprocess(boxes: torch.Tensor, obj: torch.Tensor, cls: torch.Tensor, conf_thresh: float = 0.01,
+                nms_iou: float = 0.4, max_det: int = 100) -> list[Detections]:
+    """Per image: (box, class) pairs with obj * p_class >= conf_thresh, class-wise NMS, best max_det."""
+    out = []
+    conf = obj.unsqueeze(-1) * cls  # (B, N, C)
+    for k in range(boxes.shape[0]):
+        idx, c = torch.nonzero(conf[k] >= conf_thresh, as_tuple=True)
+        bx, sc = boxes[k][idx], conf[k][idx, c]
+        keep = batched_nms(bx, sc, c, nms_iou)[:max_det]
+        out.append(Detections(bx[keep], sc[keep], c[keep]))
+    return out

@@ -1,0 +1,96 @@
+"""berrydet: models, decode, anchors, loss (real torch)."""
+
+
+import numpy as np
+import pytest
+import torch
+
+from berrydet.anchors import kmeans_anchors, shape_iou
+from berrydet.loss import Targets, build_targets, region_loss
+from berrydet.model import YOLO, decode, postprocess
+
+
+@pytest.mark.parametrize("name", ["yolov2-tiny", "yolov2"])
+@pytest.mark.parametrize("size", [(96, 96), (128, 64)])
+def test_models_shapes(name, size):
+    m = YOLO(name, num_classes=2, width=0.25).eval()
+    with torch.no_grad():
+        raw = m(torch.rand(2, 3, *size))
+    assert raw.shape == (2, 5, size[0] // 32, size[1] // 32, 7)
+    with pytest.raises(ValueError, match="divisible by 32"):
+        m(torch.rand(1, 3, 100, 96))
+
+
+def test_width_multiplier_scales_parameters():
+    n = lambda w: sum(p.numel() for p in YOLO("yolov2-tiny", 2, width=w).parameters())  # noqa: E731
+    assert n(0.25) < n(0.5) < n(1.0)
+
+
+def test_encode_decode_round_trip():
+    anchors = torch.tensor([[0.5, 0.5], [1.0, 2.0], [2.0, 1.0], [3.0, 3.0], [5.0, 4.0]])
+    boxes = torch.tensor([[10.0, 12.0, 30.0, 28.0], [40.0, 5.0, 100.0, 125.0], [70.0, 70.0, 120.0, 90.0]])
+    t = Targets(boxes, torch.tensor([0, 1, 1]), torch.tensor([0, 0, 1]), torch.tensor([False, False, False]))
+    bi, ai, gy, gx, tx, ty, tw, th, cls, _, _ = build_targets(t, anchors, (4, 4))
+    raw = torch.zeros(2, 5, 4, 4, 7)
+    raw[bi, ai, gy, gx, 0] = torch.logit(tx)
+    raw[bi, ai, gy, gx, 1] = torch.logit(ty)
+    raw[bi, ai, gy, gx, 2] = tw
+    raw[bi, ai, gy, gx, 3] = th
+    raw[..., 4] = -20.0
+    raw[bi, ai, gy, gx, 4] = 20.0
+    raw[bi, ai, gy, gx, 5 + cls] = 10.0
+    dets = postprocess(*decode(raw, anchors), conf_thresh=0.5)
+    assert torch.allclose(dets[0].boxes[dets[0].boxes[:, 0].argsort()], boxes[:2], atol=1e-3)
+    assert torch.allclose(dets[1].boxes, boxes[2:], atol=1e-3)
+    assert dets[0].classes.sort().values.tolist() == [0, 1] and dets[1].classes.tolist() == [1]
+
+
+def test_kmeans_recovers_clustered_boxes():
+    rng = np.random.default_rng(0)
+    centres = np.array([[10, 12], [30, 60], [80, 40]], float)
+    wh = np.concatenate([c * np.exp(rng.normal(0, 0.05, (300, 2))) for c in centres])
+    a = kmeans_anchors(wh, 3, seed=1, stride=1.0)
+    for c in centres:
+        assert shape_iou(c[None], a).max() > 0.95
+
+
+def _batch():
+    t = Targets(torch.tensor([[10.0, 12.0, 30.0, 28.0], [40.0, 40.0, 60.0, 70.0], [0.0, 0.0, 20.0, 20.0]]),
+                torch.tensor([1, 0, 0]), torch.tensor([0, 1, 1]), torch.tensor([False, False, True]))
+    return torch.rand(2, 3, 96, 96), t
+
+
+def test_loss_is_finite_even_for_wild_outputs():
+    m = YOLO("yolov2-tiny", 2, width=0.25)
+    x, t = _batch()
+    raw = m(x)
+    loss, terms = region_loss(raw, t, m.anchors)
+    assert torch.isfinite(loss) and loss > 0 and set(terms) >= {"coord", "obj", "noobj", "cls"}
+    wild = (raw.detach() * 0 + 1e4).requires_grad_()  # what a diverging learning rate produces
+    loss, _ = region_loss(wild, t, m.anchors)
+    loss.backward()
+    assert torch.isfinite(loss) and torch.isfinite(wild.grad).all()
+    with pytest.raises(FloatingPointError, match="lower the learning rate"):
+        region_loss(raw.detach() * float("nan"), t, m.anchors)
+
+
+def test_crowd_boxes_are_never_positives():
+    anchors = torch.ones(5, 2)
+    _, t = _batch()
+    bi, *_ = build_targets(t, anchors, (3, 3))
+    assert len(bi) == 2  # the crowd box is not assigned
+
+
+def test_a_loss_step_lowers_the_loss_on_a_fixed_batch():
+    torch.manual_seed(0)
+    m = YOLO("yolov2-tiny", 2, width=0.25)
+    x, t = _batch()
+    opt = torch.optim.Adam(m.parameters(), 1e-3)
+    first = None
+    for _ in range(40):
+        loss, _ = region_loss(m(x), t, m.anchors, seen=10**6)
+        first = first if first is not None else float(loss.detach())
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    assert float(loss.detach()) < 0.6 * first

@@ -1,0 +1,117 @@
+"""berrydet end to end on a tiny berrydata dataset: overfitting, checkpoints, CLI, oracle."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+from click.testing import CliRunner
+from torchvision.ops import box_iou
+
+from berrydet.checkpoint import load_checkpoint, save_checkpoint
+from berrydet.cli import main
+from berrydet.data import CocoDetection, collate, resolve_split
+from berrydet.detector import Detector
+from berrydet.errors import DetError
+from berrydet.loss import region_loss
+from berrydet.model import YOLO, decode, postprocess
+
+
+@pytest.mark.slow
+def test_overfitting_a_handful_of_images_finds_their_boxes(tiny_dataset):
+    out, _ = tiny_dataset
+    ds = CocoDetection(*resolve_split(out, "train"), img_size=256)  # the 160 px images, upsampled: berries of 8-30 px
+    idx = [i for i in range(len(ds)) if (ds.targets[i][:, 5] == 0).sum() >= 1][:4]
+    x, tg, _ = collate([ds[i] for i in idx])
+    torch.manual_seed(0)
+    from berrydet.anchors import kmeans_anchors
+
+    m = YOLO("yolov2-tiny", 2, kmeans_anchors(ds.box_sizes(), 5).tolist(), 0.5)
+    opt = torch.optim.AdamW(m.parameters(), 2e-3, weight_decay=0.0)
+    for _ in range(200):
+        loss, _ = region_loss(m(x), tg, m.anchors, seen=10**6)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    m.eval()
+    with torch.no_grad():
+        dets = postprocess(*decode(m(x), m.anchors), conf_thresh=0.3)
+    found = total = 0
+    for k, d in enumerate(dets):
+        gt = tg.boxes[(tg.batch_index == k) & ~tg.crowd]
+        total += len(gt)
+        if len(d.boxes) and len(gt):
+            found += int((box_iou(gt, d.boxes).max(1).values > 0.5).sum())
+    assert total >= 4 and found >= 0.8 * total
+
+
+def test_checkpoint_round_trip_and_corrupt_files(tmp_path):
+    m = YOLO("yolov2-tiny", 2, width=0.25).eval()
+    p = tmp_path / "a.pt"
+    save_checkpoint(p, m, 96, ["unripe", "ripe"], [1, 2], epoch=3)
+    ck = load_checkpoint(p)
+    assert ck["model"] == "yolov2-tiny" and ck["img_size"] == 96 and ck["class_names"] == ["unripe", "ripe"]
+    det = Detector.load(p)
+    img = np.random.default_rng(0).integers(0, 255, (120, 90, 3), dtype=np.uint8)
+    with torch.no_grad():
+        a = det.max_confidence([img, img[:50]])
+        assert a.shape == (2,) and np.all((a >= 0) & (a <= 1))
+        assert det.max_confidence(img)[0] == pytest.approx(a[0])
+    (tmp_path / "junk.pt").write_bytes(b"not a checkpoint at all")
+    with pytest.raises(DetError, match="not a readable"):
+        load_checkpoint(tmp_path / "junk.pt")
+    torch.save({"hello": torch.zeros(1)}, tmp_path / "foreign.pt")
+    with pytest.raises(DetError, match="not a berrydet checkpoint"):
+        load_checkpoint(tmp_path / "foreign.pt")
+    raw = p.read_bytes()
+    (tmp_path / "cut.pt").write_bytes(raw[: len(raw) // 2])
+    with pytest.raises(DetError):
+        load_checkpoint(tmp_path / "cut.pt")
+    with pytest.raises(DetError, match="uint8 HWC RGB"):
+        det.max_confidence([img.astype(np.float32)])
+
+
+@pytest.mark.slow
+def test_cli_train_resume_eval_predict_anchors(tiny_dataset, tmp_path):
+    out, _ = tiny_dataset
+    run = tmp_path / "run"
+    r = CliRunner()
+    base = ["train", str(out), "--out", str(run), "--img", "128", "--width", "0.25", "--batch", "4", "--workers", "0",
+            "--quiet"]
+    args = base + ["--epochs", "1"]
+    res = r.invoke(main, args)
+    assert res.exit_code == 0, res.output
+    for f in ("best.pt", "last.pt", "results.csv", "results.png", "args.json"):
+        assert (run / f).is_file()
+    res = r.invoke(main, args)
+    assert res.exit_code == 2 and "--resume" in res.output
+    res = r.invoke(main, base + ["--epochs", "2", "--resume"])
+    assert res.exit_code == 0, res.output
+    rows = (run / "results.csv").read_text().strip().splitlines()
+    assert len(rows) == 3 and rows[0].startswith("epoch,lr,loss")
+    ev = tmp_path / "eval"
+    res = r.invoke(main, ["eval", str(run / "best.pt"), str(out), "--split", "test", "--out", str(ev)])
+    assert res.exit_code == 0, res.output
+    m = json.loads((ev / "metrics.json").read_text())
+    assert {"AP", "AP50", "AP75", "per_class", "operating_point", "pr_curve"} <= set(m)
+    assert len(m["pr_curve"]["ious"]) == 9 and len(m["pr_curve"]["confidences"]) == 100
+    assert (ev / "pr_curve.png").is_file() and (ev / "pr_curve.csv").read_text().startswith("iou,confidence")
+    img = next((out / "images" / "test").glob("*.jpg"))
+    pr = tmp_path / "pred"
+    res = r.invoke(main, ["predict", str(run / "last.pt"), str(img), "--out", str(pr), "--conf", "0.001"])
+    assert res.exit_code == 0, res.output
+    assert (pr / (img.stem + "_pred.png")).is_file() and isinstance(json.loads((pr / "detections.json").read_text()), list)
+    res = r.invoke(main, ["anchors", str(out), "--img", "160"])
+    assert res.exit_code == 0 and "mean best IoU" in res.output
+
+
+def test_cli_errors_are_one_line(tmp_path, tiny_dataset):
+    out, _ = tiny_dataset
+    r = CliRunner()
+    for args, msg in ((["train", str(out), "--out", str(tmp_path / "r"), "--img", "100"], "--img"),
+                      (["train", str(out), "--out", str(tmp_path / "r"), "--lr", "50"], "--lr"),
+                      (["eval", str(tmp_path / "nope.pt"), str(out), "--out", str(tmp_path / "e")], "checkpoint not found"),
+                      (["train", str(tmp_path), "--out", str(tmp_path / "r")], "has no split")):
+        res = r.invoke(main, args)
+        assert res.exit_code == 2, res.output
+        assert res.output.startswith("error: ") and msg in res.output
