@@ -324,6 +324,12 @@ def prepare_output(out: str | os.PathLike, recipe: Recipe, shard: tuple[int, int
     return done
 
 
+def _manifest(recipe: Recipe, shard: tuple[int, int] | None) -> dict:
+    """The manifest of an unfinished dataset (finalize adds counts and stats, and completes it)."""
+    return {"format": FORMAT, "complete": False, "name": recipe.dataset.name, "version": __version__,
+            "seed": recipe.dataset.seed, "shard": _shard_json(shard), "recipe": recipe.to_dict()}
+
+
 def _shard_json(shard: tuple[int, int] | None):
     return None if shard is None else {"index": shard[0], "count": shard[1]}
 
@@ -366,16 +372,7 @@ def collect(recipe: Recipe, out: str | os.PathLike, workers: int = 1, overwrite:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     ds = recipe.dataset
-    manifest = {
-        "format": FORMAT,
-        "complete": False,
-        "name": ds.name,
-        "version": __version__,
-        "seed": ds.seed,
-        "shard": _shard_json(shard),
-        "recipe": recipe.to_dict(),
-    }
-    atomic_write_json(out / MANIFEST, manifest, indent=2)
+    atomic_write_json(out / MANIFEST, _manifest(recipe, shard), indent=2)
     splits = assign_splits(recipe)
     plants = shard_plants(ds.num_plants, shard)
     todo = [p for p in plants if p not in done]
@@ -436,13 +433,8 @@ def finalize(out: Path, recipe: Recipe, results: list[PlantResult], shard: tuple
         }
     all_anns = [a for _, anns in per_split.values() for a in anns]
     manifest = {
-        "format": FORMAT,
+        **_manifest(recipe, shard),
         "complete": True,
-        "name": ds.name,
-        "version": __version__,
-        "seed": ds.seed,
-        "shard": _shard_json(shard),
-        "recipe": recipe.to_dict(),
         "plants": [[r.plant_id, r.berries, r.dropped_berries] for r in results],  # plant id, berries, dropped
         "counts": counts,
         "num_images": sum(c["images"] for c in counts.values()),
@@ -499,9 +491,7 @@ def merge(out: str | os.PathLike, shard_dirs: list[str | os.PathLike], overwrite
     if out.is_dir() and any(out.iterdir()):
         raise DatasetError(f"--out {out} holds an unfinished collection; pass --overwrite to replace it")
     out.mkdir(parents=True, exist_ok=True)
-    atomic_write_json(out / MANIFEST, {"format": FORMAT, "complete": False, "name": recipe.dataset.name,
-                                       "version": __version__, "seed": recipe.dataset.seed, "shard": None,
-                                       "recipe": recipe.to_dict()}, indent=2)
+    atomic_write_json(out / MANIFEST, _manifest(recipe, None), indent=2)
     results: dict[int, PlantResult] = {}
     for d, m in zip(shard_dirs, manifests):
         d = Path(d)
