@@ -115,3 +115,16 @@ def test_cli_errors_are_one_line(tmp_path, tiny_dataset):
         res = r.invoke(main, args)
         assert res.exit_code == 2, res.output
         assert res.output.startswith("error: ") and msg in res.output
+
+
+@pytest.mark.slow
+def test_multiscale_sgd_training_runs_and_records_its_epochs(tiny_dataset, tmp_path):
+    from berrydet.train import TrainConfig, train
+
+    out, _ = tiny_dataset
+    row = train(TrainConfig(data=str(out), out=str(tmp_path / "ms"), img=128, width=0.25, epochs=2, batch=4,
+                            workers=1, optimizer="sgd", multiscale=True, anchors="voc"), progress=False,
+                log=lambda *_: None)
+    assert row["epoch"] == 2 and np.isfinite(row["loss"])
+    ck = load_checkpoint(tmp_path / "ms" / "last.pt")
+    assert ck["args"]["multiscale"] is True and ck["epoch"] == 1 and len(ck["history"]) == 2
