@@ -31,7 +31,6 @@ __all__ = [
     "HUE_RANGES",
     "BerryAnnotation",
     "sphere_boxes",
-    "clip_boxes",
     "image_sphere_boxes",
     "sphere_outlines",
     "sphere_disc_mask",
@@ -200,14 +199,6 @@ def image_sphere_boxes(centers: np.ndarray, radii: np.ndarray, K: np.ndarray, wi
             out[i] = [max(0.0, xs[0]), max(0.0, ys[0]), min(float(width), xs[1]), min(float(height), ys[1])]
             in_frame[i] = True
     return out, in_frame
-
-
-def clip_boxes(boxes: np.ndarray, width: int, height: int) -> np.ndarray:
-    """Clip (N, 4) xyxy boxes to the image [0, W] x [0, H]."""
-    b = np.asarray(boxes, float).copy()
-    b[:, [0, 2]] = np.clip(b[:, [0, 2]], 0.0, width)
-    b[:, [1, 3]] = np.clip(b[:, [1, 3]], 0.0, height)
-    return b
 
 
 def _pixel_window(box, width, height):

@@ -180,8 +180,6 @@ class Scene:
         self.leaflet_size = leaflet_size
         self.client = pb.connect(pb.DIRECT)
         self._tmp = tempfile.TemporaryDirectory(prefix="berry-tex-")
-        self._renderer = pb.ER_TINY_RENDERER
-        self._pixel_offset = TINY_PIXEL_OFFSET
         self._texture_files = self._write_textures()
         self._textures = None
         self.plant: Plant | None = None
@@ -272,7 +270,7 @@ class Scene:
         _, _, rgba, _, seg = pb.getCameraImage(
             w, h,
             viewMatrix=camera.gl_view_matrix(),
-            projectionMatrix=camera.gl_projection_matrix(self._pixel_offset),
+            projectionMatrix=camera.gl_projection_matrix(TINY_PIXEL_OFFSET),
             lightDirection=list(lighting.direction),
             lightColor=list(lighting.color),
             lightDistance=3.0,
@@ -280,7 +278,7 @@ class Scene:
             lightAmbientCoeff=lighting.ambient,
             lightDiffuseCoeff=lighting.diffuse,
             lightSpecularCoeff=lighting.specular,
-            renderer=self._renderer,
+            renderer=pb.ER_TINY_RENDERER,
             physicsClientId=self.client,
         )
         rgb = np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[..., :3]

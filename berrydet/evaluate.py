@@ -100,7 +100,8 @@ def pr_curves(gt_doc: dict, results: list[dict], category_id: int, ious=PR_IOUS,
     """Pooled precision and recall (len(ious), len(confidences)) for one category, as the paper.
 
     Detections whose box lies mostly (>= 50 % of its area) inside an ignore region of its class are
-    left out; precision is 1.0 where nothing is detected.
+    left out, unless they also overlap a real box of the class by at least the lowest IoU criterion;
+    precision is 1.0 where nothing is detected.
     """
     xyxy = lambda b: [b[0], b[1], b[0] + b[2], b[1] + b[3]]  # noqa: E731
     gts, crowds, dets = {}, {}, {}
@@ -125,8 +126,8 @@ def pr_curves(gt_doc: dict, results: list[dict], category_id: int, ious=PR_IOUS,
             rb = np.minimum(d[:, None, 2:4], c[None, :, 2:])
             inter = np.prod(np.clip(rb - lt, 0, None), axis=2)
             da = np.maximum((d[:, 2] - d[:, 0]) * (d[:, 3] - d[:, 1]), 1e-9)
-            unmatched_ok = _iou_matrix(d[:, :4], g).max(1) if len(g) else np.zeros(len(d))
-            d = d[~(((inter / da[:, None]) >= 0.5).any(1) & (unmatched_ok < min(ious)))]
+            best_gt_iou = _iou_matrix(d[:, :4], g).max(1) if len(g) else np.zeros(len(d))
+            d = d[~(((inter / da[:, None]) >= 0.5).any(1) & (best_gt_iou < min(ious)))]
         ious_m = _iou_matrix(d[:, :4], g)
         for j, conf in enumerate(confidences):
             keep = d[:, 4] >= conf
