@@ -32,6 +32,7 @@ __all__ = [
     "BerryAnnotation",
     "sphere_boxes",
     "image_sphere_boxes",
+    "berry_visibility",
     "sphere_outlines",
     "sphere_disc_mask",
     "silhouette_mask",
@@ -302,6 +303,39 @@ def encode_rle(mask: np.ndarray) -> dict:
     rle = mask_utils.encode(np.asfortranarray(mask.astype(np.uint8)))
     rle["counts"] = rle["counts"].decode("ascii")
     return rle
+
+
+def berry_visibility(plant: Plant, camera: Camera, berry_mask: np.ndarray, berry_meshes: dict,
+                     category_id: int | None = None) -> list[tuple[int, float, int, tuple[float, float, float, float]]]:
+    """Exact visibility of the berries in one rendered view, without the rest of the annotation.
+
+    berry_mask: (H, W) int32 berry id per pixel (-1 elsewhere); berry_meshes: berry id -> trimesh in
+    world metres; ``category_id`` keeps only berries of that category (None: all).
+    Returns, for every berry with at least one visible pixel, (berry_id, visible_fraction,
+    visible_pixels, visible box xyxy pixels); visible_fraction is as in ``annotate_view``.
+    """
+    berries = [b for b in plant.berries if category_id is None or STAGES[b.stage].category_id == category_id]
+    if not berries:
+        return []
+    W, H = camera.size
+    K = camera.K
+    cam_c = camera.to_camera(np.array([b.center for b in berries]))
+    boxes, in_frame = image_sphere_boxes(cam_c, np.array([b.radius for b in berries]), K, W, H)
+    out = []
+    for i, berry in enumerate(berries):
+        if not in_frame[i]:
+            continue
+        c0, r0, c1, r1 = window = _pixel_window(boxes[i], W, H)
+        vis = berry_mask[r0:r1, c0:c1] == berry.berry_id
+        n_vis = int(vis.sum())
+        if n_vis == 0:
+            continue
+        m = berry_meshes[berry.berry_id]
+        n_sil = int(silhouette_mask(m.vertices, m.faces, camera, window).sum())
+        ys, xs = np.nonzero(vis)
+        vbox = (float(c0 + xs.min()), float(r0 + ys.min()), float(c0 + xs.max() + 1), float(r0 + ys.max() + 1))
+        out.append((berry.berry_id, min(1.0, n_vis / n_sil) if n_sil else 1.0, n_vis, vbox))
+    return out
 
 
 def annotate_view(plant: Plant, camera: Camera, rgb: np.ndarray, berry_mask: np.ndarray,

@@ -1,0 +1,211 @@
+"""The ``berryrl`` command line: thin over the library; user errors are one line and exit status 2."""
+
+from __future__ import annotations
+
+import functools
+import json
+import sys
+from pathlib import Path
+
+import click
+
+from . import __version__
+from .errors import RLError
+
+
+def _one_line_errors(fn):
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        from berrydata.errors import BerryError
+        from berrydet.errors import DetError
+
+        try:
+            return fn(*args, **kwargs)
+        except (RLError, DetError, BerryError) as e:
+            click.echo(f"error: {e}", err=True)
+            sys.exit(2)
+        except OSError as e:
+            click.echo(f"error: {e.strerror or e}" + (f": {e.filename}" if e.filename else ""), err=True)
+            sys.exit(2)
+    return wrapper
+
+
+def _env_options(image_size, render_size, frame_stack, previous_pose, max_steps) -> dict:
+    opts = {"image_size": image_size, "frame_stack": frame_stack, "previous_pose": previous_pose,
+            "max_steps": max_steps}
+    if render_size:
+        opts["render_size"] = render_size
+    return opts
+
+
+def _oracle(detector, oracle) -> str:
+    if detector and oracle == "truth":
+        raise RLError("give either --detector CKPT or --oracle truth, not both")
+    if detector:
+        if not Path(detector).is_file():
+            raise RLError(f"detector checkpoint {detector} does not exist")
+        return str(detector)
+    if oracle != "truth":
+        raise RLError("a reward oracle is needed: --detector CKPT (the paper's) or --oracle truth")
+    return "truth"
+
+
+def env_options_decorator(fn):
+    for opt in reversed([
+        click.option("--detector", type=click.Path(dir_okay=False), help="berrydet checkpoint: the reward oracle."),
+        click.option("--oracle", type=click.Choice(["truth"]), help="Ground-truth oracle from exact visibility."),
+        click.option("--image-size", default=256, show_default=True, type=int, help="Observation side, px."),
+        click.option("--render-size", default=None, type=int,
+                     help="Rendered side, px [default: the detector's input size; with --oracle truth the image size]."),
+        click.option("--frame-stack", default=1, show_default=True, type=int, help="Frames in the observation."),
+        click.option("--previous-pose", is_flag=True, help="Add the previous pose to the joints."),
+        click.option("--max-steps", default=100, show_default=True, type=int, help="Episode length."),
+    ]):
+        fn = opt(fn)
+    return fn
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="berryrl")
+def main():
+    """Viewpoint optimisation for strawberry harvesting: train a DDPG agent, evaluate it against the
+    paper's baselines. The environment is gymnasium's ``berryrl/Viewpoint-v0``."""
+
+
+@main.command()
+@env_options_decorator
+@click.option("--preset", default="paper", show_default=True, type=click.Choice(["paper", "modern"]))
+@click.option("--steps", required=True, type=int, help="Environment steps to train for.")
+@click.option("--out", required=True, type=click.Path(file_okay=False), help="Run folder.")
+@click.option("--seed", default=0, show_default=True, type=int)
+@click.option("--warmup", default=None, type=int, help="Random warm-up steps [default: the preset's].")
+@click.option("--buffer", default=None, type=int, help="Replay capacity, transitions [default: the preset's].")
+@click.option("--batch", default=None, type=int, help="Batch size [default: the preset's].")
+@click.option("--updates-per-step", default=None, type=float, help="Updates per environment step [default: 1].")
+@click.option("--serial", is_flag=True, help="One process, deterministic (default: actor and learner in parallel).")
+@click.option("--max-minutes", default=None, type=float, help="Stop cleanly after this much wall time.")
+@click.option("--checkpoint-every", default=5000, show_default=True, type=int, help="Steps between checkpoints.")
+@click.option("--device", default=None, help="torch device (default: cuda when present, else cpu).")
+@click.option("--resume", is_flag=True, help="Continue the run in --out from its agent.pt.")
+@click.option("--quiet", is_flag=True, help="No progress bar.")
+@_one_line_errors
+def train(detector, oracle, image_size, render_size, frame_stack, previous_pose, max_steps, preset, steps, out, seed,
+          warmup, buffer, batch, updates_per_step, serial, max_minutes, checkpoint_every, device, resume, quiet):
+    """Train a DDPG agent; OUT gets progress.csv, returns.png, agent.pt and config.json."""
+    from berrydet.train import pick_device
+
+    from . import ddpg
+    from .env import ViewpointEnv
+
+    if steps < 1:
+        raise RLError(f"--steps must be >= 1, got {steps}")
+    src = _oracle(detector, oracle)
+    dev = str(pick_device(device))
+    opts = _env_options(image_size, render_size, frame_stack, previous_pose, max_steps)
+    cfg = ddpg.preset(preset, warmup=warmup, buffer=buffer, batch=batch, updates_per_step=updates_per_step)
+    ViewpointEnv(src, device=dev, **opts).close()  # bad options fail here, in one line
+    out_p = Path(out)
+    if out_p.exists() and any(out_p.iterdir()) and not resume:
+        raise RLError(f"{out} is not empty: use --resume to continue it or choose another --out")
+    make_env = functools.partial(ViewpointEnv, src, device=dev, **opts)
+    summary = ddpg.train(make_env, cfg, steps, out, seed=seed, parallel=not serial, device=dev, resume=resume,
+                         checkpoint_every=checkpoint_every, env_options={"oracle": src, **opts},
+                         progress=not quiet, max_minutes=max_minutes)
+    click.echo(json.dumps(summary, indent=2))
+
+
+def make_policies(env, agent_path=None, device="cpu"):
+    """The baselines, then the agent and the hybrid when an agent checkpoint is given (picklable for workers)."""
+    from .policies import AgentPolicy, HybridPolicy, baselines
+
+    cfg = env.unwrapped.config
+    pols = baselines(cfg.workspace, cfg.action_bound)
+    if agent_path:
+        from .ddpg import load_agent
+
+        agent, _ = load_agent(agent_path, device)
+        pols += [AgentPolicy(agent, cfg.workspace, cfg.action_bound), HybridPolicy(agent, cfg.workspace, cfg.action_bound)]
+    return pols
+
+
+@main.command("eval")
+@click.option("--agent", "agent_path", type=click.Path(dir_okay=False), help="berryrl agent checkpoint (agent.pt).")
+@click.option("--detector", type=click.Path(dir_okay=False), help="berrydet checkpoint: the reward oracle.")
+@click.option("--oracle", type=click.Choice(["truth"]), help="Ground-truth oracle from exact visibility.")
+@click.option("--episodes", default=100, show_default=True, type=int, help="Unseen plants, the same for every policy.")
+@click.option("--out", required=True, type=click.Path(file_okay=False), help="Output folder.")
+@click.option("--policies", default=None, help="Comma-separated subset [default: all].")
+@click.option("--render-size", default=None, type=int, help="Rendered side, px [default: the oracle's, else the agent's].")
+@click.option("--seed", default=0, show_default=True, type=int)
+@click.option("--workers", default=None, type=int, help="Processes [default: usable cores].")
+@click.option("--trajectories", default=4, show_default=True, type=int, help="Episodes drawn per policy.")
+@click.option("--device", default="cpu", show_default=True, help="torch device of the agent and detector.")
+@click.option("--quiet", is_flag=True, help="No progress bar.")
+@_one_line_errors
+def eval_(agent_path, detector, oracle, episodes, out, policies, render_size, seed, workers, trajectories, device, quiet):
+    """Evaluate the baselines (and an agent and the hybrid) on the same unseen plants.
+
+    OUT gets results.csv, results.json, episodes.csv, trajectories.json, avg_return.png,
+    timesteps_to_reward.png and trajectories_<policy>.png.
+    """
+    import os
+
+    from berrydata.collect import plant_rng
+    from berrydata.plant import generate_plant
+
+    from . import evaluate as ev
+    from .env import ViewpointEnv
+
+    src = _oracle(detector, oracle)
+    if episodes < 1:
+        raise RLError(f"--episodes must be >= 1, got {episodes}")
+    opts = {"image_size": 64}
+    if agent_path:
+        from .ddpg import load_agent
+
+        _, c = load_agent(agent_path)
+        opts = {k: v for k, v in c["env"].items() if k != "oracle"}
+        if src != "truth":
+            opts.pop("render_size", None)  # the detector's input size
+    if render_size:
+        opts["render_size"] = render_size
+    opts["split"] = "eval"
+    env = ViewpointEnv(src, device=device, **opts)
+    names = [p.name for p in make_policies(env, agent_path, device)]
+    plant_cfg = env.unwrapped.config.plant
+    plant_seed = env.unwrapped.config.plant_seed
+    env.close()
+    if policies:
+        want = [p.strip() for p in policies.split(",") if p.strip()]
+        bad = [p for p in want if p not in names]
+        if bad:
+            raise RLError(f"unknown policy {bad[0]!r} (available: {', '.join(names)})")
+        names = [n for n in names if n in want]
+    workers = workers or len(os.sched_getaffinity(0))
+    make_env = functools.partial(ViewpointEnv, src, device=device, **opts)
+    make_pols = functools.partial(make_policies, agent_path=agent_path, device=device)
+    bar = None
+    if not quiet:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(names) * episodes, unit="episode", dynamic_ncols=True)
+    results = ev.evaluate(make_env, make_pols, names, episodes, seed, workers,
+                          progress=(lambda r: bar.update(1)) if bar else None)
+    if bar:
+        bar.close()
+    rows = ev.summarize(results, names)
+    meta = {"agent": agent_path, "oracle": src, "episodes": episodes, "seed": seed, "env": opts}
+    ev.write_results(out, results, rows, meta)
+    ev.plot_bars(rows, out)
+
+    def plant_for(pid):
+        return generate_plant(plant_cfg, plant_rng(plant_seed, pid), pid)
+
+    for n in names:
+        if trajectories > 0:
+            ev.plot_trajectories(results, n, Path(out) / f"trajectories_{n}.png", plant_for, trajectories)
+    click.echo(ev.summary_table(rows))
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()

@@ -1,0 +1,352 @@
+"""The viewpoint-optimisation environment: a camera on the hemisphere over a strawberry plant.
+
+Registered as ``berryrl/Viewpoint-v0``::
+
+    env = gym.make("berryrl/Viewpoint-v0", oracle="truth")              # no detector needed
+    env = gym.make("berryrl/Viewpoint-v0", oracle="runs/det/best.pt")   # the paper's reward oracle
+
+=================  ============================================================================
+Observation        ``Dict(image=Box(0, 255, (S, S, 3k), uint8), joints=Box((3,) or (6,), float32))``:
+                   the last k frames (``frame_stack``, newest last; 1 = the paper) resized to S
+                   (``image_size``, 256 as the original) and the pose as (sin θ, cos θ, φ), without
+                   the ±π wrap, followed by the previous pose when ``previous_pose``.
+Action             ``Box(-1, 1, (2,), float32)``: (Δθ, Δφ) in units of ``action_bound`` = 0.05 rad.
+Reward             R_invalid = -1 for a move out of J (the camera stays); else R_detect = +1 when the
+                   oracle's maximum ripe confidence is >= P_thresh = 0.6, else R_exist = -0.1.
+Start state        j0 = (θ = -π/4, φ = 0.1) over a new plant from berrydata's generator; lighting
+                   sampled once per episode from the scene config, pixel noise per frame.
+Termination        a move out of the workspace J (berrydata's ``Workspace``).
+Truncation         after ``max_steps`` = 100 steps (never reported as termination).
+Info               theta, phi (rad), confidence, detected (bool), ripe_boxes (K, 4) xyxy in [0, 1]
+                   image units and ripe_scores (K,) from the oracle, visible_ripe (ground truth: ripe
+                   berries with visible_fraction >= 0.5), invalid (bool), plant_id, step.
+=================  ============================================================================
+
+Plants: episode plants come from ``berrydata.collect.plant_rng(plant_seed, plant_id)``. Training
+plants (``split="train"``) draw ``plant_id`` in ``[0, EVAL_PLANT_BASE)`` from the environment's
+generator; evaluation plants (``split="eval"``) are ``EVAL_PLANT_BASE + k``, k = 0, 1, ... in order
+(or ``reset(options={"plant_id": ...})``), so evaluation plants are never trained on and every policy
+can be run on the very same plants.
+
+Oracles (``oracle=``): ``"truth"`` (``TruthOracle``: confidence = the largest visible fraction of a
+ripe berry, exact, from the segmentation; fast, for ablations and tests), a berrydet checkpoint path
+or ``berrydet.Detector`` (``DetectorOracle``: the paper's scheme, the frame rendered at the
+detector's input size), or any object with the ``Oracle`` protocol.
+
+Memory: pybullet never frees the visual shapes of removed bodies (~9 MB a plant, see berrydata.collect),
+so a process that runs thousands of episodes grows; long runs recycle their rendering processes.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields, replace
+from typing import Any, Protocol
+
+import cv2
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from berrydata.annotate import berry_visibility
+from berrydata.camera import Camera, CameraConfig, Workspace
+from berrydata.collect import plant_rng
+from berrydata.plant import PlantConfig, generate_plant
+from berrydata.scene import Lighting, Render, Scene, SceneConfig
+
+from .errors import RLError
+
+__all__ = ["EnvConfig", "ViewpointEnv", "Verdict", "Oracle", "TruthOracle", "DetectorOracle", "make_oracle",
+           "EVAL_PLANT_BASE", "RIPE", "encode_joints", "wrap_angle"]
+
+EVAL_PLANT_BASE = 1 << 30  # plant ids at or above this are evaluation plants ("previously unseen")
+RIPE = 2  # berrydata's category id of ripe berries
+
+
+def wrap_angle(a: float) -> float:
+    """Angle in [-pi, pi)."""
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+def encode_joints(theta: float, phi: float) -> np.ndarray:
+    """(sin θ, cos θ, φ) float32: continuous across θ = ±π."""
+    return np.array([math.sin(theta), math.cos(theta), phi], np.float32)
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """The environment's numbers; defaults from the paper and its original implementation."""
+
+    image_size: int = 256  # observation side, pixels (the original resized its frames to 256)
+    render_size: int | None = None  # rendered side, pixels; None: the oracle's (detector input size), else image_size
+    max_steps: int = 100  # the paper's episode length
+    action_bound: float = 0.05  # rad per step and joint, the paper's
+    start: tuple[float, float] = (-math.pi / 4, 0.1)  # j0 (theta, phi) rad, the paper's
+    r_invalid: float = -1.0
+    r_detect: float = 1.0
+    r_exist: float = -0.1
+    p_thresh: float = 0.6  # the paper's detection threshold on the ripe confidence
+    frame_stack: int = 1  # k last frames in the observation (the paper: 1)
+    previous_pose: bool = False  # append the previous pose to the joints (the paper: no)
+    split: str = "train"  # "train": random training plants; "eval": evaluation plants in order
+    plant_seed: int = 0  # the plant generator's seed (plants are plant_rng(plant_seed, plant_id))
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    workspace: Workspace = field(default_factory=Workspace)
+    plant: PlantConfig = field(default_factory=PlantConfig)
+    scene: SceneConfig = field(default_factory=SceneConfig)
+
+    def __post_init__(self):
+        def bad(name, what):
+            raise RLError(f"env.{name} must be {what}, got {getattr(self, name)!r}")
+
+        if not (isinstance(self.image_size, int) and 16 <= self.image_size <= 1024):
+            bad("image_size", "an integer in [16, 1024] pixels")
+        if self.render_size is not None and not (isinstance(self.render_size, int) and 16 <= self.render_size <= 2048):
+            bad("render_size", "None or an integer in [16, 2048] pixels")
+        if not (isinstance(self.max_steps, int) and self.max_steps >= 1):
+            bad("max_steps", "an integer >= 1")
+        if not (0 < self.action_bound <= 1):
+            bad("action_bound", "in (0, 1] rad")
+        if not (isinstance(self.frame_stack, int) and 1 <= self.frame_stack <= 16):
+            bad("frame_stack", "an integer in [1, 16]")
+        if self.split not in ("train", "eval"):
+            bad("split", "'train' or 'eval'")
+        if not (0 <= self.p_thresh <= 1):
+            bad("p_thresh", "in [0, 1]")
+        if not self.workspace.contains(*self.start):
+            bad("start", "a pose inside the workspace J")
+
+
+@dataclass
+class Verdict:
+    """An oracle's answer for one frame: the maximum ripe confidence and the ripe boxes.
+
+    boxes: (K, 4) xyxy in [0, 1] image units; scores: (K,) confidences.
+    """
+
+    confidence: float
+    boxes: np.ndarray
+    scores: np.ndarray
+
+
+class Oracle(Protocol):
+    """How confident is it that a ripe berry is in this frame?"""
+
+    render_size: int | None  # the size it wants frames rendered at (None: any)
+
+    def __call__(self, render: Render, camera: Camera, scene: Scene) -> Verdict: ...
+
+
+def _empty_verdict() -> Verdict:
+    return Verdict(0.0, np.zeros((0, 4), np.float32), np.zeros(0, np.float32))
+
+
+class TruthOracle:
+    """Ground truth from exact visibility: each ripe berry in frame scores its visible fraction
+    (segmentation pixels / unoccluded silhouette, as berrydata's annotation), so at P_thresh 0.6
+    a reward means a ripe berry at least 60 % unoccluded. Berries with fewer than ``min_pixels``
+    visible pixels do not count (too small to pick)."""
+
+    render_size = None
+
+    def __init__(self, min_pixels: int = 4):
+        self.min_pixels = int(min_pixels)
+
+    def __call__(self, render: Render, camera: Camera, scene: Scene) -> Verdict:
+        vis = [v for v in berry_visibility(scene.plant, camera, render.berry_mask, scene.berry_meshes, RIPE)
+               if v[2] >= self.min_pixels]
+        if not vis:
+            return _empty_verdict()
+        w, h = camera.size
+        boxes = np.array([v[3] for v in vis], np.float32) / np.array([w, h, w, h], np.float32)
+        scores = np.array([v[1] for v in vis], np.float32)
+        return Verdict(float(scores.max()), boxes, scores)
+
+
+class DetectorOracle:
+    """The paper's oracle: a berrydet detector's ripe confidences (objectness x class probability,
+    after class-wise NMS) on the frame rendered at the detector's input size. One forward pass a
+    frame; confidences below ``conf_thresh`` are not kept (the confidence is then reported as 0)."""
+
+    def __init__(self, detector, category: str = "ripe", conf_thresh: float = 0.01, device=None):
+        from berrydet import Detector
+
+        self.detector = detector if isinstance(detector, Detector) else Detector.load(detector, device=device)
+        if category not in self.detector.class_names:
+            raise RLError(f"the detector has no class {category!r} (it has {', '.join(self.detector.class_names)})")
+        self.category = self.detector.class_names.index(category)
+        self.conf_thresh = conf_thresh
+        self.render_size = self.detector.img_size
+
+    def __call__(self, render: Render, camera: Camera, scene: Scene) -> Verdict:
+        d = self.detector.detect(render.rgb, conf_thresh=self.conf_thresh)[0]
+        keep = d.classes == self.category
+        if not bool(keep.any()):
+            return _empty_verdict()
+        h, w = render.rgb.shape[:2]
+        boxes = (d.boxes[keep].numpy() / np.array([w, h, w, h], np.float32)).clip(0, 1).astype(np.float32)
+        scores = d.scores[keep].numpy().astype(np.float32)
+        return Verdict(float(scores.max()), boxes, scores)
+
+
+def make_oracle(oracle, device=None) -> Oracle:
+    """``"truth"``, a checkpoint path, a ``berrydet.Detector`` or an object with ``__call__`` and ``render_size``."""
+    if isinstance(oracle, str):
+        return TruthOracle() if oracle == "truth" else DetectorOracle(oracle, device=device)
+    try:
+        from berrydet import Detector
+
+        if isinstance(oracle, Detector):
+            return DetectorOracle(oracle)
+    except ImportError:  # pragma: no cover
+        pass
+    if callable(oracle) and hasattr(oracle, "render_size"):
+        return oracle
+    raise RLError(f"oracle must be 'truth', a detector checkpoint or an Oracle, got {oracle!r}")
+
+
+class ViewpointEnv(gym.Env):
+    """See the module docstring for the table of observation, action, reward and episode ends."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(self, oracle: Any = "truth", config: EnvConfig | None = None, render_mode: str | None = None,
+                 device=None, **overrides):
+        config = config or EnvConfig()
+        names = {f.name for f in fields(EnvConfig)}
+        unknown = sorted(set(overrides) - names)
+        if unknown:
+            raise RLError(f"unknown environment option(s): {', '.join(unknown)}")
+        overrides = {k: tuple(v) if isinstance(v, list) else v for k, v in overrides.items()}
+        self.config = cfg = replace(config, **overrides)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise RLError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.render_mode = render_mode
+        self.oracle = make_oracle(oracle, device=device)
+        size = cfg.render_size or self.oracle.render_size or cfg.image_size
+        self.camera_config = replace(cfg.camera, image_size=int(size))
+        self.workspace = cfg.workspace
+        s, k = cfg.image_size, cfg.frame_stack
+        ws = cfg.workspace
+        lo = np.array([-1, -1, ws.phi_min], np.float32)
+        hi = np.array([1, 1, ws.phi_max], np.float32)
+        if cfg.previous_pose:
+            lo, hi = np.concatenate([lo, lo]), np.concatenate([hi, hi])
+        self.observation_space = spaces.Dict({
+            "image": spaces.Box(0, 255, (s, s, 3 * k), np.uint8),
+            "joints": spaces.Box(lo, hi, dtype=np.float32),
+        })
+        self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+        self._scene: Scene | None = None
+        self._eval_next = 0
+        self.plant = None
+        self.theta = self.phi = 0.0
+        self._frames: list[np.ndarray] = []
+        self._last_rgb = None
+        self._last_verdict = _empty_verdict()
+
+    # -- helpers -------------------------------------------------------------------------------
+    @property
+    def scene(self) -> Scene:
+        if self._scene is None:
+            self._scene = Scene(self.config.scene, leaflet_size=self.config.plant.leaflet_size)
+        return self._scene
+
+    def _look(self):
+        """Render the current pose, ask the oracle; returns (frame at image_size, verdict, visible_ripe)."""
+        cam = self.camera_config.at(self.theta, self.phi)
+        r = self.scene.render(cam, self.np_random, self._lighting)
+        verdict = self.oracle(r, cam, self.scene)
+        truth = verdict if isinstance(self.oracle, TruthOracle) else None
+        if truth is None:
+            vis = berry_visibility(self.plant, cam, r.berry_mask, self.scene.berry_meshes, RIPE)
+            n_vis = sum(1 for v in vis if v[1] >= 0.5)
+        else:
+            n_vis = int((truth.scores >= 0.5).sum())
+        frame = r.rgb
+        s = self.config.image_size
+        if frame.shape[0] != s:
+            frame = cv2.resize(frame, (s, s), interpolation=cv2.INTER_AREA)
+        self._last_rgb, self._last_verdict, self._last_nvis = r.rgb, verdict, n_vis
+        return frame, verdict, n_vis
+
+    def _obs(self):
+        k = self.config.frame_stack
+        frames = self._frames[-k:]
+        frames = [frames[0]] * (k - len(frames)) + frames
+        j = encode_joints(self.theta, self.phi)
+        if self.config.previous_pose:
+            j = np.concatenate([j, encode_joints(*self._prev)])
+        return {"image": np.concatenate(frames, axis=2) if k > 1 else frames[0].copy(), "joints": j}
+
+    def _info(self, verdict: Verdict, n_vis: int, invalid: bool = False) -> dict:
+        return {
+            "theta": self.theta, "phi": self.phi, "confidence": verdict.confidence,
+            "detected": verdict.confidence >= self.config.p_thresh,
+            "ripe_boxes": verdict.boxes, "ripe_scores": verdict.scores, "visible_ripe": n_vis,
+            "invalid": invalid, "plant_id": self.plant_id, "step": self.t,
+        }
+
+    # -- gymnasium API ---------------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        if seed is not None:
+            self._eval_next = 0
+        options = options or {}
+        cfg = self.config
+        if "plant_id" in options:
+            self.plant_id = int(options["plant_id"])
+        elif cfg.split == "eval":
+            self.plant_id = EVAL_PLANT_BASE + self._eval_next
+            self._eval_next += 1
+        else:
+            self.plant_id = int(self.np_random.integers(0, EVAL_PLANT_BASE))
+        self.plant = generate_plant(cfg.plant, plant_rng(cfg.plant_seed, self.plant_id), self.plant_id)
+        self.scene.set_plant(self.plant)
+        self._lighting = Lighting.sample(cfg.scene, self.np_random)
+        self.theta, self.phi = float(cfg.start[0]), float(cfg.start[1])
+        self._prev = (self.theta, self.phi)
+        self.t = 0
+        frame, verdict, n_vis = self._look()
+        self._frames = [frame]
+        return self._obs(), self._info(verdict, n_vis)
+
+    def step(self, action):
+        if self.plant is None:
+            raise RuntimeError("call reset() before step()")
+        cfg = self.config
+        a = np.clip(np.asarray(action, dtype=np.float64).reshape(2), -1.0, 1.0) * cfg.action_bound
+        theta, phi = self.theta + float(a[0]), self.phi + float(a[1])
+        if self.workspace.full_circle:
+            theta = wrap_angle(theta)
+        self.t += 1
+        truncated = self.t >= cfg.max_steps
+        if not self.workspace.contains(theta, phi):
+            # the camera stays where it was and the episode ends
+            self._prev = (self.theta, self.phi)
+            self._frames.append(self._frames[-1])
+            v = self._last_verdict
+            return self._obs(), cfg.r_invalid, True, False, self._info(v, self._last_nvis, invalid=True)
+        self._prev = (self.theta, self.phi)
+        self.theta, self.phi = theta, phi
+        frame, verdict, n_vis = self._look()
+        self._frames.append(frame)
+        self._frames = self._frames[-cfg.frame_stack:]
+        reward = cfg.r_detect if verdict.confidence >= cfg.p_thresh else cfg.r_exist
+        return self._obs(), reward, False, truncated, self._info(verdict, n_vis)
+
+    def render(self):
+        if self.render_mode != "rgb_array" or self._last_rgb is None:
+            return None
+        img = self._last_rgb.copy()
+        h, w = img.shape[:2]
+        for b, s in zip(self._last_verdict.boxes, self._last_verdict.scores):
+            x0, y0, x1, y1 = (b * np.array([w, h, w, h])).astype(int)
+            col = (255, 255, 0) if s >= self.config.p_thresh else (255, 255, 255)
+            cv2.rectangle(img, (x0, y0), (x1, y1), col, 1)
+        return img
+
+    def close(self):
+        if self._scene is not None:
+            self._scene.close()
+            self._scene = None

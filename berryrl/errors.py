@@ -1,0 +1,5 @@
+"""berryrl's user-facing errors: the CLI prints them as one line and exits with status 2."""
+
+
+class RLError(ValueError):
+    """Bad options, a bad checkpoint or a bad run folder."""

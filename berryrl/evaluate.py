@@ -1,0 +1,290 @@
+"""The paper's evaluation: every policy on the same unseen plants, its two bar charts, trajectory
+pictures and a fixation analysis.
+
+Episode k of every policy runs on evaluation plant ``EVAL_PLANT_BASE + k`` with the environment reset
+by seed ``seed + k`` (so the same lighting and pixel noise stream) and the policy's own generator from
+``SeedSequence([seed, 5, k])``: policies differ only in what they do.
+
+Per episode: return, length, the step of the first +R_detect (``first_reward``, -1 if none), whether it
+terminated (left J), and the trajectory (theta, phi, reward per step).
+
+Fixation (episodes longer than ``FIX_MIN_LENGTH`` = 50 steps; the paper judged it by eye): the episode
+*fixates* when its last ``FIX_WINDOW`` = 25 camera positions all lie within ``FIX_RADIUS`` = 0.1 rad
+(great-circle, on the hemisphere) of their mean direction: two steps at the full action bound, while an
+unbiased random walk of 25 steps spreads about 0.2 rad. A fixation is *high-return* when at least half
+of those 25 steps earned +R_detect, else *low-return*; the other long episodes have *no fixation*.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import multiprocessing as mp
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from .env import EVAL_PLANT_BASE
+
+__all__ = ["EpisodeResult", "run_episode", "evaluate", "summarize", "fixation", "write_results", "plot_bars",
+           "plot_trajectories", "PAPER", "FIX_MIN_LENGTH", "FIX_WINDOW", "FIX_RADIUS", "mean_ci95"]
+
+FIX_MIN_LENGTH = 50
+FIX_WINDOW = 25
+FIX_RADIUS = 0.1  # rad
+
+# The paper's reported figures (Sather & Zhang), for the README table beside ours.
+PAPER = {
+    "agent_return_over_random": 8.7,  # the agent's mean return / random's
+    "agent_faster_than_best_baseline": 0.088,  # fewer timesteps until the first reward than the best baseline
+    "fixation": {"high": 82, "low": 64, "none": 67, "long_episodes": 213},
+}
+
+
+@dataclass
+class EpisodeResult:
+    policy: str
+    episode: int
+    plant_id: int
+    ret: float
+    length: int
+    first_reward: int  # step (1-based) of the first +R_detect, -1 if none
+    terminated: bool
+    trajectory: list = field(default_factory=list)  # [(theta, phi, reward)], the start pose first with reward 0
+
+
+def run_episode(env, policy, k: int, seed: int) -> EpisodeResult:
+    """Policy ``policy`` on evaluation episode ``k`` (plant EVAL_PLANT_BASE + k)."""
+    cfg = env.unwrapped.config
+    obs, info = env.reset(seed=seed + k, options={"plant_id": EVAL_PLANT_BASE + k})
+    policy.reset(np.random.default_rng(np.random.SeedSequence([seed, 5, k])))
+    traj = [(info["theta"], info["phi"], 0.0)]
+    ret, first, t, term = 0.0, -1, 0, False
+    while True:
+        a = policy.act(obs, info)
+        obs, r, term, trunc, info = env.step(a)
+        t += 1
+        ret += r
+        traj.append((info["theta"], info["phi"], float(r)))
+        if first < 0 and r == cfg.r_detect and not info["invalid"]:
+            first = t
+        if term or trunc:
+            break
+    return EpisodeResult(policy.name, k, EVAL_PLANT_BASE + k, float(ret), t, first, bool(term), traj)
+
+
+def fixation(ep: EpisodeResult, r_detect: float = 1.0) -> str | None:
+    """"high", "low" or "none" for an episode longer than FIX_MIN_LENGTH steps; None for shorter ones."""
+    if ep.length <= FIX_MIN_LENGTH:
+        return None
+    tail = np.array(ep.trajectory[-FIX_WINDOW:])
+    th, ph = tail[:, 0], tail[:, 1]
+    v = np.stack([np.sin(ph) * np.cos(th), np.sin(ph) * np.sin(th), np.cos(ph)], 1)
+    m = v.mean(0)
+    m /= np.linalg.norm(m)
+    ang = np.arccos(np.clip(v @ m, -1.0, 1.0))
+    if ang.max() > FIX_RADIUS:
+        return "none"
+    return "high" if np.mean(tail[:, 2] == r_detect) >= 0.5 else "low"
+
+
+def mean_ci95(x) -> tuple[float, float]:
+    """Mean and the half-width of its 95 % interval (Student t)."""
+    x = np.asarray(x, float)
+    if x.size == 0:
+        return float("nan"), float("nan")
+    if x.size == 1:
+        return float(x[0]), float("nan")
+    from scipy import stats
+
+    return float(x.mean()), float(stats.t.ppf(0.975, x.size - 1) * x.std(ddof=1) / math.sqrt(x.size))
+
+
+def summarize(results: list[EpisodeResult], order: list[str] | None = None) -> list[dict]:
+    """One row per policy: mean return +- 95 %, mean steps to the first reward (episodes without one
+    excluded, and their share), episode length, share terminated, fixation counts."""
+    names = order or sorted({r.policy for r in results})
+    rows = []
+    for name in names:
+        eps = [r for r in results if r.policy == name]
+        if not eps:
+            continue
+        mr, ci = mean_ci95([e.ret for e in eps])
+        firsts = [e.first_reward for e in eps if e.first_reward > 0]
+        mf, cif = mean_ci95(firsts)
+        fx = [fixation(e) for e in eps]
+        rows.append({
+            "policy": name, "episodes": len(eps), "mean_return": mr, "return_ci95": ci,
+            "mean_steps_to_reward": mf, "steps_ci95": cif, "episodes_without_reward": len(eps) - len(firsts),
+            "share_without_reward": (len(eps) - len(firsts)) / len(eps),
+            "mean_length": float(np.mean([e.length for e in eps])),
+            "share_terminated": float(np.mean([e.terminated for e in eps])),
+            "long_episodes": sum(f is not None for f in fx), "fixation_high": fx.count("high"),
+            "fixation_low": fx.count("low"), "fixation_none": fx.count("none"),
+        })
+    return rows
+
+
+# -- running many episodes ------------------------------------------------------------------------
+_W: dict = {}
+
+
+def _worker_init(make_env, make_policies):
+    import torch
+
+    torch.set_num_threads(1)
+    _W["env"] = make_env()
+    _W["policies"] = {p.name: p for p in make_policies(_W["env"])}
+
+
+def _worker_run(task):
+    name, k, seed = task
+    return run_episode(_W["env"], _W["policies"][name], k, seed)
+
+
+def evaluate(make_env: Callable, make_policies: Callable, names: list[str], episodes: int, seed: int = 0,
+             workers: int = 1, progress: Callable | None = None) -> list[EpisodeResult]:
+    """Every policy in ``names`` on episodes 0 .. episodes-1. ``make_env()`` builds an environment and
+    ``make_policies(env)`` the policies (both picklable for workers > 1). Results in (names, episode) order."""
+    tasks = [(n, k, seed) for n in names for k in range(episodes)]
+    out = []
+    if workers <= 1:
+        _worker_init(make_env, make_policies)
+        try:
+            for t in tasks:
+                out.append(_worker_run(t))
+                if progress:
+                    progress(out[-1])
+        finally:
+            _W["env"].close()
+    else:
+        ctx = mp.get_context("spawn")
+        # a rendering process is replaced every 40 episodes: pybullet keeps removed shapes' memory
+        with ctx.Pool(workers, _worker_init, (make_env, make_policies), maxtasksperchild=40) as pool:
+            for r in pool.imap_unordered(_worker_run, tasks, chunksize=1):
+                out.append(r)
+                if progress:
+                    progress(r)
+    rank = {n: i for i, n in enumerate(names)}
+    return sorted(out, key=lambda r: (rank[r.policy], r.episode))
+
+
+# -- writing --------------------------------------------------------------------------------------
+def write_results(out, results: list[EpisodeResult], rows: list[dict], meta: dict) -> None:
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    keys = list(rows[0]) if rows else ["policy"]
+    with open(out / "results.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, keys)
+        w.writeheader()
+        w.writerows(rows)
+    with open(out / "episodes.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["policy", "episode", "plant_id", "return", "length", "first_reward", "terminated", "fixation"])
+        for r in results:
+            fx = fixation(r)
+            w.writerow([r.policy, r.episode, r.plant_id, f"{r.ret:.4f}", r.length, r.first_reward, r.terminated,
+                        fx or ""])
+    (out / "results.json").write_text(json.dumps({"meta": meta, "policies": rows, "paper": PAPER}, indent=2))
+    (out / "trajectories.json").write_text(json.dumps(
+        [{"policy": r.policy, "episode": r.episode, "plant_id": r.plant_id,
+          "trajectory": [[round(a, 5), round(b, 5), c] for a, b, c in r.trajectory]} for r in results]))
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_bars(rows: list[dict], out) -> None:
+    """The paper's two bar charts: avg_return.png and timesteps_to_reward.png (95 % intervals)."""
+    plt = _plt()
+    out = Path(out)
+    names = [r["policy"] for r in rows]
+    x = np.arange(len(rows))
+    for key, ci, fname, ylabel in (("mean_return", "return_ci95", "avg_return.png", "mean return"),
+                                   ("mean_steps_to_reward", "steps_ci95", "timesteps_to_reward.png",
+                                    "mean timesteps until the first reward")):
+        fig, ax = plt.subplots(figsize=(1.2 * len(rows) + 2, 4))
+        vals = [r[key] for r in rows]
+        errs = [0 if not np.isfinite(r[ci]) else r[ci] for r in rows]
+        colors = ["tab:orange" if n in ("agent", "hybrid") else "tab:blue" for n in names]
+        ax.bar(x, vals, yerr=errs, capsize=4, color=colors)
+        for i, r in enumerate(rows):
+            label = f"{r[key]:.1f}"
+            if key == "mean_steps_to_reward":
+                label += f"\n({100 * r['share_without_reward']:.0f}% none)"
+            ax.annotate(label, (i, vals[i] if np.isfinite(vals[i]) else 0), ha="center", va="bottom",
+                        fontsize=8, xytext=(0, 3), textcoords="offset points")
+        ax.set_xticks(x, names, rotation=25, ha="right")
+        ax.set_ylabel(ylabel)
+        ax.axhline(0, color="k", lw=0.6)
+        ax.grid(axis="y", alpha=0.3)
+        ax.set_title(f"{ylabel} over {rows[0]['episodes']} unseen plants (95 % interval)", fontsize=9)
+        fig.tight_layout()
+        fig.savefig(out / fname, dpi=120)
+        plt.close(fig)
+
+
+def plot_trajectories(results: list[EpisodeResult], policy: str, path, plant_for: Callable | None = None,
+                      episodes: int = 4, radius: float = 0.35) -> None:
+    """The paper's trajectory figure: camera positions on the hemisphere over the plant, a star for
+    each +R_detect step, a circle otherwise; ``plant_for(plant_id)`` gives the plant to draw."""
+    plt = _plt()
+    eps = [r for r in results if r.policy == policy][:episodes]
+    if not eps:
+        return
+    n = len(eps)
+    fig = plt.figure(figsize=(4 * n, 4.2))
+    u, v = np.mgrid[-math.pi:math.pi:40j, 0:math.pi / 2:12j]
+    for i, ep in enumerate(eps):
+        ax = fig.add_subplot(1, n, i + 1, projection="3d")
+        ax.plot_wireframe(radius * np.sin(v) * np.cos(u), radius * np.sin(v) * np.sin(u), radius * np.cos(v),
+                          color="0.85", lw=0.4)
+        if plant_for is not None:
+            plant = plant_for(ep.plant_id)
+            for b in plant.berries:
+                c = "red" if b.stage_info.category_id == 2 else ("yellowgreen" if b.stage_info.name == "green" else "pink")
+                ax.scatter(*b.center, color=c, s=max(4.0, (b.radius * 900) ** 2 / 10), depthshade=False)
+            for ls in plant.leaf_stems:
+                ax.plot(*np.asarray(ls.path).T, color="green", lw=0.5, alpha=0.5)
+        t = np.array(ep.trajectory)
+        th, ph, rw = t[:, 0], t[:, 1], t[:, 2]
+        P = radius * np.stack([np.sin(ph) * np.cos(th), np.sin(ph) * np.sin(th), np.cos(ph)], 1)
+        ax.plot(P[:, 0], P[:, 1], P[:, 2], color="0.4", lw=0.8)
+        hit = rw > 0
+        ax.scatter(*P[~hit].T, marker="o", s=8, color="tab:blue", depthshade=False)
+        ax.scatter(*P[hit].T, marker="*", s=40, color="gold", edgecolor="k", linewidths=0.3, depthshade=False)
+        ax.scatter(*P[0], marker="^", s=40, color="k", depthshade=False)
+        ax.set_title(f"{policy}, plant {ep.episode}: return {ep.ret:.1f}", fontsize=9)
+        ax.set_box_aspect((1, 1, 0.55))
+        lim = radius * 1.05
+        ax.set_xlim(-lim, lim)
+        ax.set_ylim(-lim, lim)
+        ax.set_zlim(0, lim)
+        ax.set_axis_off()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def summary_table(rows: list[dict]) -> str:
+    """A Markdown table of the per-policy figures."""
+    lines = ["| policy | mean return (95 %) | steps to first reward (95 %) | no reward | long eps: high / low / no fixation |",
+             "|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['policy']} | {r['mean_return']:.2f} ± {r['return_ci95']:.2f} | "
+                     f"{r['mean_steps_to_reward']:.1f} ± {r['steps_ci95']:.1f} | {100 * r['share_without_reward']:.0f} % | "
+                     f"{r['fixation_high']} / {r['fixation_low']} / {r['fixation_none']} of {r['long_episodes']} |")
+    return "\n".join(lines)
+
+
+def _asdict(r: EpisodeResult) -> dict:  # pragma: no cover - convenience for notebooks
+    return asdict(r)

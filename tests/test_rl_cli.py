@@ -1,0 +1,121 @@
+"""berryrl's CLI and evaluation, end to end at tiny sizes."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from berryrl.cli import main
+from berryrl.evaluate import EpisodeResult, fixation, mean_ci95, summarize
+
+TINY = ["--image-size", "24", "--render-size", "48", "--max-steps", "8"]
+
+
+def run(*args):
+    return CliRunner().invoke(main, [str(a) for a in args], catch_exceptions=False)
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    out = tmp_path_factory.mktemp("rl") / "run"
+    r = run("train", "--oracle", "truth", *TINY, "--preset", "paper", "--steps", 40, "--warmup", 16, "--serial",
+            "--out", out, "--quiet", "--checkpoint-every", 20)
+    assert r.exit_code == 0, r.output
+    return out
+
+
+def test_train_writes_a_run_folder(trained):
+    for f in ("agent.pt", "progress.csv", "returns.png", "config.json"):
+        assert (trained / f).exists()
+    rows = list(csv.DictReader(open(trained / "progress.csv")))
+    assert rows and int(rows[-1]["step"]) <= 40
+    cfg = json.loads((trained / "config.json").read_text())
+    assert cfg["ddpg"]["preset"] == "paper" and cfg["env"]["image_size"] == 24
+
+
+def test_train_resume_continues(trained, tmp_path):
+    import shutil
+
+    out = tmp_path / "run"
+    shutil.copytree(trained, out)
+    r = run("train", "--oracle", "truth", *TINY, "--preset", "paper", "--steps", 50, "--warmup", 16, "--serial",
+            "--out", out, "--quiet", "--resume")
+    assert r.exit_code == 0, r.output
+    assert json.loads(r.output[r.output.index("{"):])["steps"] == 50
+
+
+def test_eval_every_policy_on_the_same_plants(trained, tmp_path):
+    out = tmp_path / "ev"
+    r = run("eval", "--agent", trained / "agent.pt", "--oracle", "truth", "--episodes", 3, "--out", out, "--workers", 1,
+            "--quiet", "--trajectories", 2)
+    assert r.exit_code == 0, r.output
+    for f in ("results.csv", "results.json", "episodes.csv", "trajectories.json", "avg_return.png",
+              "timesteps_to_reward.png", "trajectories_agent.png", "trajectories_hybrid.png"):
+        assert (out / f).exists(), f
+    res = json.loads((out / "results.json").read_text())
+    names = [p["policy"] for p in res["policies"]]
+    assert names == ["random", "random_in_bounds", "downward", "frozen_detector", "proportional_detector", "agent",
+                     "hybrid"]
+    eps = list(csv.DictReader(open(out / "episodes.csv")))
+    plants = {n: [e["plant_id"] for e in eps if e["policy"] == n] for n in names}
+    assert all(p == plants["random"] for p in plants.values()) and len(plants["random"]) == 3
+    assert int(plants["random"][0]) >= 1 << 30  # unseen plants
+    assert res["meta"]["env"]["image_size"] == 24  # the agent's observation settings
+    # the same seeds give the same result, and a second worker does not change it
+    r2 = run("eval", "--agent", trained / "agent.pt", "--oracle", "truth", "--episodes", 3, "--out", tmp_path / "ev2",
+             "--workers", 2, "--quiet", "--trajectories", 0, "--policies", "downward,agent")
+    assert r2.exit_code == 0, r2.output
+    eps2 = list(csv.DictReader(open(tmp_path / "ev2" / "episodes.csv")))
+    assert eps2 == [e for e in eps if e["policy"] in ("downward", "agent")]
+
+
+@pytest.mark.parametrize("args, msg", [
+    (["train", "--steps", 10, "--out", "X"], "oracle"),
+    (["train", "--detector", "nope.pt", "--steps", 10, "--out", "X"], "does not exist"),
+    (["train", "--oracle", "truth", "--steps", 0, "--out", "X"], "--steps"),
+    (["train", "--oracle", "truth", "--steps", 5, "--image-size", 4, "--out", "X"], "image_size"),
+    (["eval", "--oracle", "truth", "--episodes", 1, "--out", "E", "--policies", "dance"], "unknown policy"),
+    (["eval", "--oracle", "truth", "--agent", "missing.pt", "--episodes", 1, "--out", "E"], "does not exist"),
+])
+def test_bad_input_is_one_line_and_status_2(args, msg, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    r = CliRunner().invoke(main, [str(a) for a in args])
+    assert r.exit_code == 2, r.output
+    line = r.output.strip()
+    assert msg in line and "\n" not in line and "Traceback" not in line
+
+
+def test_train_refuses_a_non_empty_run_folder(trained):
+    r = CliRunner().invoke(main, ["train", "--oracle", "truth", *TINY, "--steps", "5", "--out", str(trained)])
+    assert r.exit_code == 2 and "--resume" in r.output
+    assert (trained / "agent.pt").exists()  # nothing already written is lost
+
+
+def _ep(traj, policy="p", k=0):
+    ret = sum(r for _, _, r in traj)
+    return EpisodeResult(policy, k, k, ret, len(traj) - 1, -1, False, traj)
+
+
+def test_fixation_rule():
+    still = [(0.3, 0.8, 1.0)] * 60 + [(0.3 + 0.01 * i, 0.8, 1.0) for i in range(5)]
+    assert fixation(_ep(still)) == "high"
+    dim = [(0.3, 0.8, -0.1)] * 70
+    assert fixation(_ep(dim)) == "low"
+    walk = [(0.05 * i, 0.8, 1.0) for i in range(70)]
+    assert fixation(_ep(walk)) == "none"
+    assert fixation(_ep([(0.0, 0.5, 1.0)] * 40)) is None  # 39 steps: not a long episode
+
+
+def test_summary_statistics():
+    eps = [EpisodeResult("a", k, k, float(k), 10, k if k else -1, False, [(0, 0, 0)] * 11) for k in range(5)]
+    row = summarize(eps)[0]
+    m, ci = mean_ci95([0, 1, 2, 3, 4])
+    assert row["mean_return"] == 2.0 and row["return_ci95"] == pytest.approx(ci)
+    assert ci == pytest.approx(2.776 * math.sqrt(2.5) / math.sqrt(5), rel=1e-3)
+    assert row["mean_steps_to_reward"] == 2.5 and row["episodes_without_reward"] == 1
+    assert row["share_without_reward"] == 0.2 and np.isnan(mean_ci95([])[0])

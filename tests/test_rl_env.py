@@ -1,0 +1,209 @@
+"""berryrl's environment: checkers, determinism, rewards, termination and truncation, oracles."""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import berryrl  # noqa: F401  (registers berryrl/Viewpoint-v0)
+from berrydata.annotate import AnnotateConfig, annotate_view
+from berrydata.camera import Workspace
+from berryrl.env import EVAL_PLANT_BASE, TruthOracle, Verdict, ViewpointEnv
+from berryrl.errors import RLError
+
+SMALL = dict(image_size=32, render_size=64, max_steps=12)
+
+
+class ScriptedOracle:
+    """An Oracle that answers a fixed sequence of confidences (to test the reward rule alone)."""
+
+    render_size = None
+
+    def __init__(self, confidences):
+        self.confidences = list(confidences)
+        self.calls = 0
+
+    def __call__(self, render, camera, scene):
+        c = self.confidences[self.calls % len(self.confidences)]
+        self.calls += 1
+        return Verdict(c, np.array([[0.4, 0.4, 0.6, 0.6]], np.float32), np.array([c], np.float32))
+
+
+def test_gymnasium_env_checker():
+    from gymnasium.utils.env_checker import check_env
+
+    env = gym.make("berryrl/Viewpoint-v0", oracle="truth", **SMALL)
+    check_env(env.unwrapped, skip_render_check=False)
+    env.close()
+
+
+@pytest.mark.parametrize("opts", [dict(image_size=48), dict(image_size=48, frame_stack=2, previous_pose=True)])
+def test_stable_baselines3_env_checker(opts):
+    from stable_baselines3.common.env_checker import check_env
+
+    env = ViewpointEnv("truth", render_size=64, max_steps=12, **opts)
+    check_env(env, warn=True)
+    env.close()
+
+
+def test_make_spaces_and_render():
+    env = gym.make("berryrl/Viewpoint-v0", oracle="truth", render_mode="rgb_array", **SMALL)
+    obs, info = env.reset(seed=1)
+    assert obs["image"].shape == (32, 32, 3) and obs["image"].dtype == np.uint8
+    assert np.allclose(obs["joints"], [math.sin(-math.pi / 4), math.cos(-math.pi / 4), 0.1], atol=1e-6)
+    assert (info["theta"], info["phi"]) == pytest.approx((-math.pi / 4, 0.1))
+    frame = env.render()
+    assert frame.shape == (64, 64, 3) and frame.dtype == np.uint8
+    assert env.action_space.shape == (2,)
+    env.close()
+
+
+def test_same_seed_same_episode():
+    def roll(seed):
+        env = ViewpointEnv("truth", **SMALL)
+        obs, info = env.reset(seed=seed)
+        out = [(obs["image"].copy(), info["plant_id"])]
+        rng = np.random.default_rng(0)
+        for _ in range(6):
+            obs, r, term, trunc, info = env.step(rng.uniform(-1, 1, 2))
+            out.append((obs["image"].copy(), r, term, info["confidence"], info["theta"], info["phi"]))
+            if term:
+                break
+        env.close()
+        return out
+
+    a, b, c = roll(5), roll(5), roll(6)
+    assert len(a) == len(b)
+    for x, y in zip(a, b):
+        assert np.array_equal(x[0], y[0]) and x[1:] == y[1:]
+    assert a[0][1] != c[0][1]  # another seed, another plant
+    assert a[0][1] < EVAL_PLANT_BASE
+
+
+def test_invalid_move_terminates_and_camera_stays():
+    env = ViewpointEnv("truth", **SMALL)
+    env.reset(seed=0)
+    _, r, term, trunc, info = env.step([0.0, -1.0])  # phi 0.1 -> 0.05
+    assert not term and info["phi"] == pytest.approx(0.05)
+    _, r, term, trunc, info = env.step([0.0, -1.0])  # -> 0.0, the edge of J, still inside
+    assert not term and info["phi"] == pytest.approx(0.0, abs=1e-12)
+    theta = info["theta"]
+    obs, r, term, trunc, info = env.step([0.5, -1.0])  # -> -0.05: out of J
+    assert r == -1.0 and term and not trunc and info["invalid"]
+    assert info["theta"] == theta and info["phi"] == pytest.approx(0.0, abs=1e-12)
+    env.close()
+
+
+def test_theta_wraps_on_full_circle_and_bounds_otherwise():
+    env = ViewpointEnv("truth", start=(math.pi - 0.01, 0.5), **SMALL)
+    env.reset(seed=0)
+    _, _, term, _, info = env.step([1.0, 0.0])
+    assert not term and info["theta"] == pytest.approx(-math.pi + 0.04)
+    env.close()
+    env = ViewpointEnv("truth", workspace=Workspace(theta_min=-1.0, theta_max=0.0), start=(-0.02, 0.5), **SMALL)
+    env.reset(seed=0)
+    _, r, term, _, _ = env.step([1.0, 0.0])
+    assert term and r == -1.0
+    env.close()
+
+
+def test_truncation_after_max_steps_never_termination():
+    env = ViewpointEnv("truth", image_size=32, render_size=48, max_steps=5, start=(0.0, 0.6))
+    env.reset(seed=2)
+    for t in range(1, 6):
+        _, _, term, trunc, info = env.step([0.2, 0.0])
+        assert not term and trunc == (t == 5) and info["step"] == t
+    env.close()
+
+
+def test_reward_is_the_oracles_verdict():
+    oracle = ScriptedOracle([0.0, 0.7, 0.59, 0.6, 1.0, 0.1])
+    env = ViewpointEnv(oracle, **SMALL, r_detect=2.0, r_exist=-0.25)
+    env.reset(seed=0)
+    rewards = [env.step([0.1, 0.5])[1] for _ in range(5)]
+    assert rewards == [2.0, -0.25, 2.0, 2.0, -0.25]  # confidences 0.7, 0.59, 0.6, 1.0, 0.1 against 0.6
+    env.close()
+
+
+def test_truth_oracle_agrees_with_berrydata_annotation():
+    env = ViewpointEnv("truth", image_size=64, render_size=160, max_steps=20, start=(0.3, 0.8))
+    env.reset(seed=4)
+    u = env.unwrapped
+    seen = 0
+    for k in range(6):
+        env.step([0.6, 0.1])
+        cam = u.camera_config.at(u.theta, u.phi)
+        r = u.scene.render(cam, np.random.default_rng(k), u._lighting)
+        verdict = u.oracle(r, cam, u.scene)
+        anns = annotate_view(u.plant, cam, r.rgb, r.berry_mask, u.scene.berry_meshes, AnnotateConfig())
+        ripe = [a.visible_fraction for a in anns if a.category_id == 2 and a.visible_pixels >= u.oracle.min_pixels]
+        assert verdict.confidence == pytest.approx(max(ripe, default=0.0))
+        assert len(verdict.scores) == len(ripe)
+        seen += len(ripe)
+    assert seen > 0  # the pose sequence does see ripe berries
+    env.close()
+
+
+def test_detector_oracle_reward(tmp_path):
+    import torch
+
+    from berrydet import Detector
+    from berrydet.checkpoint import save_checkpoint
+    from berrydet.model import YOLO
+
+    torch.manual_seed(0)
+    p = tmp_path / "det.pt"
+    save_checkpoint(p, YOLO("yolov2-tiny", 2, width=0.25).eval(), 64, ["unripe", "ripe"], [1, 2])
+    from berryrl.env import DetectorOracle
+
+    env = ViewpointEnv(DetectorOracle(str(p), conf_thresh=0.0), image_size=32, max_steps=6, p_thresh=0.0005)
+    assert env.camera_config.image_size == 64  # rendered at the detector's input size
+    env.reset(seed=0)
+    det = Detector.load(p)
+    for _ in range(3):
+        _, r, _, _, info = env.step([0.3, 0.5])
+        conf = float(det.max_confidence(env._last_rgb)[0])
+        assert info["confidence"] == pytest.approx(conf, rel=1e-4, abs=1e-6)
+        assert r == (1.0 if conf >= 0.0005 else -0.1)
+    env.close()
+
+
+def test_eval_split_plants_are_unseen_and_in_order():
+    env = ViewpointEnv("truth", split="eval", **SMALL)
+    ids = []
+    for s in (None, None, None):
+        ids.append(env.reset(seed=s)[1]["plant_id"])
+    assert ids == [EVAL_PLANT_BASE, EVAL_PLANT_BASE + 1, EVAL_PLANT_BASE + 2]
+    assert env.reset(options={"plant_id": 7})[1]["plant_id"] == 7
+    env.close()
+
+
+def test_frame_stack_and_previous_pose():
+    env = ViewpointEnv("truth", frame_stack=3, previous_pose=True, **SMALL)
+    obs, _ = env.reset(seed=0)
+    assert obs["image"].shape == (32, 32, 9) and obs["joints"].shape == (6,)
+    assert np.array_equal(obs["image"][..., :3], obs["image"][..., 6:])  # padded with the first frame
+    first = obs["image"][..., 6:].copy()
+    obs, *_ = env.step([1.0, 1.0])
+    assert np.array_equal(obs["image"][..., 3:6], first)
+    assert np.allclose(obs["joints"][3:], [math.sin(-math.pi / 4), math.cos(-math.pi / 4), 0.1], atol=1e-6)
+    env.close()
+
+
+@pytest.mark.parametrize("bad", [dict(image_size=3), dict(frame_stack=0), dict(split="test"), dict(start=(0.0, 1.5)),
+                                 dict(nonsense=1)])
+def test_bad_options_are_one_line_errors(bad):
+    with pytest.raises(RLError) as e:
+        ViewpointEnv("truth", **bad)
+    assert "\n" not in str(e.value)
+
+
+def test_truth_oracle_counts_only_visible_ripe():
+    o = TruthOracle(min_pixels=10 ** 9)
+    env = ViewpointEnv(o, **SMALL, start=(0.0, 0.8))
+    _, info = env.reset(seed=0)
+    assert info["confidence"] == 0.0 and len(info["ripe_scores"]) == 0
+    env.close()
