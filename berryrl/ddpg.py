@@ -40,7 +40,7 @@ import multiprocessing as mp
 import os
 import queue as queue_mod
 import time
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 from typing import Callable
 

@@ -2,14 +2,23 @@
 
 from __future__ import annotations
 
-import functools
-
 import numpy as np
 import pytest
 import torch
 
-from berryrl.ddpg import (Agent, CheckpointError, DDPGConfig, GaussianNoise, OUNoise, Replay, load_agent, preset,
-                          random_shift, save_agent, train)
+from berryrl.ddpg import (
+    Agent,
+    CheckpointError,
+    DDPGConfig,
+    GaussianNoise,
+    OUNoise,
+    Replay,
+    load_agent,
+    preset,
+    random_shift,
+    save_agent,
+    train,
+)
 from berryrl.env import ViewpointEnv
 from berryrl.errors import RLError
 

@@ -9,8 +9,17 @@ import pytest
 
 from berrydata.camera import Workspace
 from berryrl.env import ViewpointEnv
-from berryrl.policies import (PHI_STAR, DownwardPolicy, FrozenDetectorPolicy, HybridPolicy, InBoundsRandomPolicy,
-                              ProportionalPolicy, RandomPolicy, baselines, in_bounds)
+from berryrl.policies import (
+    PHI_STAR,
+    DownwardPolicy,
+    FrozenDetectorPolicy,
+    HybridPolicy,
+    InBoundsRandomPolicy,
+    ProportionalPolicy,
+    RandomPolicy,
+    baselines,
+    in_bounds,
+)
 
 WS = Workspace()
 
