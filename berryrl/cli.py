@@ -85,13 +85,17 @@ def main():
 @click.option("--serial", is_flag=True, help="One process, deterministic (default: actor and learner in parallel).")
 @click.option("--max-minutes", default=None, type=float, help="Stop cleanly after this much wall time.")
 @click.option("--checkpoint-every", default=5000, show_default=True, type=int, help="Steps between checkpoints.")
+@click.option("--validate-episodes", default=5, show_default=True, type=int,
+              help="Validation plants run at each checkpoint; the best by mean return is kept as best.pt (0: off).")
 @click.option("--device", default=None, help="torch device (default: cuda when present, else cpu).")
 @click.option("--resume", is_flag=True, help="Continue the run in --out from its agent.pt.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @_one_line_errors
 def train(detector, oracle, image_size, render_size, frame_stack, previous_pose, max_steps, preset, steps, out, seed,
-          warmup, buffer, batch, updates_per_step, serial, max_minutes, checkpoint_every, device, resume, quiet):
-    """Train a DDPG agent; OUT gets progress.csv, returns.png, agent.pt and config.json."""
+          warmup, buffer, batch, updates_per_step, serial, max_minutes, checkpoint_every, validate_episodes, device,
+          resume, quiet):
+    """Train a DDPG agent; OUT gets progress.csv, returns.png, agent.pt (latest), best.pt (best on the
+    validation plants), validation.csv and config.json."""
     from berrydet.train import pick_device
 
     from . import ddpg
@@ -99,6 +103,8 @@ def train(detector, oracle, image_size, render_size, frame_stack, previous_pose,
 
     if steps < 1:
         raise RLError(f"--steps must be >= 1, got {steps}")
+    if validate_episodes < 0 or checkpoint_every < 1:
+        raise RLError("--validate-episodes must be >= 0 and --checkpoint-every >= 1")
     src = _oracle(detector, oracle)
     dev = str(pick_device(device))
     opts = _env_options(image_size, render_size, frame_stack, previous_pose, max_steps)
@@ -110,7 +116,7 @@ def train(detector, oracle, image_size, render_size, frame_stack, previous_pose,
     make_env = functools.partial(ViewpointEnv, src, device=dev, **opts)
     summary = ddpg.train(make_env, cfg, steps, out, seed=seed, parallel=not serial, device=dev, resume=resume,
                          checkpoint_every=checkpoint_every, env_options={"oracle": src, **opts},
-                         progress=not quiet, max_minutes=max_minutes)
+                         progress=not quiet, max_minutes=max_minutes, validate_episodes=validate_episodes)
     click.echo(json.dumps(summary, indent=2))
 
 

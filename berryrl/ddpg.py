@@ -52,7 +52,7 @@ import torch.nn.functional as F
 from .errors import RLError
 
 __all__ = ["DDPGConfig", "PRESETS", "preset", "Replay", "Actor", "Critic", "Agent", "OUNoise", "GaussianNoise",
-           "train", "save_agent", "load_agent", "AGENT_FORMAT"]
+           "train", "validate", "save_agent", "load_agent", "AGENT_FORMAT"]
 
 AGENT_FORMAT = "berryrl-agent-1"
 
@@ -641,11 +641,38 @@ def _plot_returns(rows: list[EpisodeLog], path: Path, window: int = 20) -> None:
     plt.close(fig)
 
 
+def validate(env, agent: Agent, episodes: int, seed: int = 0) -> dict:
+    """The deterministic actor on validation plants VALID_PLANT_BASE + k (never trained on, never used
+    by the final evaluation): mean return, mean steps to the first reward, share without one."""
+    from .env import VALID_PLANT_BASE
+
+    rets, firsts = [], []
+    r_detect = env.unwrapped.config.r_detect
+    for k in range(episodes):
+        obs, info = env.reset(seed=seed + k, options={"plant_id": VALID_PLANT_BASE + k})
+        ret, first, t, done = 0.0, -1, 0, False
+        while not done:
+            obs, r, term, trunc, info = env.step(agent.act(obs))
+            t += 1
+            ret += r
+            if first < 0 and r == r_detect and not info["invalid"]:
+                first = t
+            done = term or trunc
+        rets.append(ret)
+        firsts.append(first)
+    got = [f for f in firsts if f > 0]
+    return {"mean_return": float(np.mean(rets)), "mean_steps_to_reward": float(np.mean(got)) if got else float("nan"),
+            "share_without_reward": 1.0 - len(got) / episodes}
+
+
 def train(make_env: Callable, cfg: DDPGConfig, steps: int, out, seed: int = 0, parallel: bool = True,
           device="cpu", resume: bool = False, checkpoint_every: int = 5000, env_options: dict | None = None,
-          episodes_per_process: int = 300, progress: bool = True, max_minutes: float | None = None) -> dict:
+          episodes_per_process: int = 300, progress: bool = True, max_minutes: float | None = None,
+          validate_episodes: int = 5) -> dict:
     """Train for ``steps`` environment steps; the run folder ``out`` gets progress.csv, returns.png,
-    agent.pt (latest, every ``checkpoint_every`` steps and at the end) and config.json.
+    agent.pt (latest, every ``checkpoint_every`` steps and at the end) and config.json; with
+    ``validate_episodes`` > 0 each checkpoint is also run on that many validation plants
+    (validation.csv) and the best by mean return is kept as best.pt.
 
     ``make_env`` is a picklable zero-argument callable returning the environment. ``resume`` continues
     from ``out/agent.pt`` (networks, optimisers, counters; the replay is refilled, without updates, by
@@ -713,8 +740,31 @@ def train(make_env: Callable, cfg: DDPGConfig, steps: int, out, seed: int = 0, p
             stats = agent.update(replay.sample(cfg.batch, cfg.n_step, cfg.gamma))
         return stats
 
+    best = {"ret": -math.inf}
+    if resume and (out / "validation.csv").exists():
+        with open(out / "validation.csv") as f:
+            best["ret"] = max((float(r["mean_return"]) for r in csv.DictReader(f) if int(r["step"]) <= step0),
+                              default=-math.inf)
+    venv = {}
+
     def checkpoint():
-        save_agent(out / "agent.pt", agent, env_options or {}, {"steps": state["step"], "episodes": state["episode"]})
+        extra = {"steps": state["step"], "episodes": state["episode"]}
+        save_agent(out / "agent.pt", agent, env_options or {}, extra)
+        if validate_episodes > 0 and state["step"] > warmup and state.get("validated") != state["step"]:
+            state["validated"] = state["step"]
+            if "env" not in venv:
+                venv["env"] = make_env()
+            v = validate(venv["env"], agent, validate_episodes, seed)
+            new = not (out / "validation.csv").exists()
+            with open(out / "validation.csv", "a", newline="") as f:
+                w = csv.writer(f)
+                if new:
+                    w.writerow(["step", "mean_return", "mean_steps_to_reward", "share_without_reward"])
+                w.writerow([state["step"], f"{v['mean_return']:.4f}", f"{v['mean_steps_to_reward']:.3f}",
+                            f"{v['share_without_reward']:.3f}"])
+            if v["mean_return"] > best["ret"]:
+                best["ret"] = v["mean_return"]
+                save_agent(out / "best.pt", agent, env_options or {}, {**extra, "validation": v})
         fcsv.flush()
         _plot_returns(rows, out / "returns.png")
         state["last_ckpt"] = state["step"]
@@ -807,7 +857,10 @@ def train(make_env: Callable, cfg: DDPGConfig, steps: int, out, seed: int = 0, p
         bar.close()
     checkpoint()
     fcsv.close()
+    if "env" in venv:
+        venv["env"].close()
     wall = time.perf_counter() - t0
     return {"steps": state["step"], "episodes": state["episode"], "updates": agent.updates, "wall_s": wall,
             "steps_per_s": (state["step"] - step0) / max(wall, 1e-9), "replay_bytes_per_transition": replay.bytes_per_transition,
-            "mean_return_last20": float(np.mean([r.ret for r in rows[-20:]])) if rows else float("nan")}
+            "mean_return_last20": float(np.mean([r.ret for r in rows[-20:]])) if rows else float("nan"),
+            "best_validation_return": best["ret"] if math.isfinite(best["ret"]) else None}

@@ -26,7 +26,8 @@ Plants: episode plants come from ``berrydata.collect.plant_rng(plant_seed, plant
 plants (``split="train"``) draw ``plant_id`` in ``[0, EVAL_PLANT_BASE)`` from the environment's
 generator; evaluation plants (``split="eval"``) are ``EVAL_PLANT_BASE + k``, k = 0, 1, ... in order
 (or ``reset(options={"plant_id": ...})``), so evaluation plants are never trained on and every policy
-can be run on the very same plants.
+can be run on the very same plants. Training picks its best checkpoint on validation plants
+``VALID_PLANT_BASE + k``, disjoint from both.
 
 Oracles (``oracle=``): ``"truth"`` (``TruthOracle``: confidence = the largest visible fraction of a
 ripe berry, exact, from the segmentation; fast, for ablations and tests), a berrydet checkpoint path
@@ -57,9 +58,10 @@ from berrydata.scene import Lighting, Render, Scene, SceneConfig
 from .errors import RLError
 
 __all__ = ["EnvConfig", "ViewpointEnv", "Verdict", "Oracle", "TruthOracle", "DetectorOracle", "make_oracle",
-           "EVAL_PLANT_BASE", "RIPE", "encode_joints", "wrap_angle"]
+           "EVAL_PLANT_BASE", "VALID_PLANT_BASE", "RIPE", "encode_joints", "wrap_angle"]
 
 EVAL_PLANT_BASE = 1 << 30  # plant ids at or above this are evaluation plants ("previously unseen")
+VALID_PLANT_BASE = EVAL_PLANT_BASE + (1 << 29)  # validation plants (model selection during training)
 RIPE = 2  # berrydata's category id of ripe berries
 
 

@@ -24,14 +24,16 @@ def run(*args):
 def trained(tmp_path_factory):
     out = tmp_path_factory.mktemp("rl") / "run"
     r = run("train", "--oracle", "truth", *TINY, "--preset", "paper", "--steps", 40, "--warmup", 16, "--serial",
-            "--out", out, "--quiet", "--checkpoint-every", 20)
+            "--out", out, "--quiet", "--checkpoint-every", 20, "--validate-episodes", 1)
     assert r.exit_code == 0, r.output
     return out
 
 
 def test_train_writes_a_run_folder(trained):
-    for f in ("agent.pt", "progress.csv", "returns.png", "config.json"):
+    for f in ("agent.pt", "best.pt", "validation.csv", "progress.csv", "returns.png", "config.json"):
         assert (trained / f).exists()
+    val = list(csv.DictReader(open(trained / "validation.csv")))
+    assert [int(v["step"]) for v in val] == [20, 40]
     rows = list(csv.DictReader(open(trained / "progress.csv")))
     assert rows and int(rows[-1]["step"]) <= 40
     cfg = json.loads((trained / "config.json").read_text())
