@@ -200,7 +200,8 @@ def eval_(agent_path, detector, oracle, episodes, out, policies, render_size, se
     if bar:
         bar.close()
     rows = ev.summarize(results, names)
-    meta = {"agent": agent_path, "oracle": src, "episodes": episodes, "seed": seed, "env": opts}
+    meta = {"agent": agent_path, "oracle": src, "episodes": episodes, "seed": seed, "env": opts,
+            "headline": ev.headline(rows)}
     ev.write_results(out, results, rows, meta)
     ev.plot_bars(rows, out)
 
@@ -211,6 +212,8 @@ def eval_(agent_path, detector, oracle, episodes, out, policies, render_size, se
         if trajectories > 0:
             ev.plot_trajectories(results, n, Path(out) / f"trajectories_{n}.png", plant_for, trajectories)
     click.echo(ev.summary_table(rows))
+    if meta["headline"]:
+        click.echo(json.dumps(meta["headline"], indent=2))
 
 
 if __name__ == "__main__":  # pragma: no cover

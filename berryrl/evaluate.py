@@ -30,11 +30,16 @@ import numpy as np
 from .env import EVAL_PLANT_BASE
 
 __all__ = ["EpisodeResult", "run_episode", "evaluate", "summarize", "fixation", "write_results", "plot_bars",
-           "plot_trajectories", "PAPER", "FIX_MIN_LENGTH", "FIX_WINDOW", "FIX_RADIUS", "mean_ci95"]
+           "plot_trajectories", "headline", "summary_table", "PAPER", "FIX_MIN_LENGTH", "FIX_WINDOW", "FIX_RADIUS", "mean_ci95"]
 
 FIX_MIN_LENGTH = 50
 FIX_WINDOW = 25
 FIX_RADIUS = 0.1  # rad
+
+BASELINES = ("random", "random_in_bounds", "downward", "frozen_detector", "proportional_detector")
+LABELS = {"random": "π1 random", "random_in_bounds": "π2 random\nin bounds", "downward": "π3 downward",
+          "frozen_detector": "π4 frozen\ndetector", "proportional_detector": "π5 proportional\ndetector",
+          "agent": "agent", "hybrid": "hybrid"}
 
 # The paper's reported figures (Sather & Zhang), for the README table beside ours.
 PAPER = {
@@ -223,7 +228,7 @@ def plot_bars(rows: list[dict], out) -> None:
                 label += f"\n({100 * r['share_without_reward']:.0f}% none)"
             ax.annotate(label, (i, vals[i] if np.isfinite(vals[i]) else 0), ha="center", va="bottom",
                         fontsize=8, xytext=(0, 3), textcoords="offset points")
-        ax.set_xticks(x, names, rotation=25, ha="right")
+        ax.set_xticks(x, [LABELS.get(n, n) for n in names], fontsize=8)
         ax.set_ylabel(ylabel)
         ax.axhline(0, color="k", lw=0.6)
         ax.grid(axis="y", alpha=0.3)
@@ -273,6 +278,30 @@ def plot_trajectories(results: list[EpisodeResult], policy: str, path, plant_for
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+
+
+def headline(rows: list[dict]) -> dict:
+    """The paper's comparisons: the agent's return over random's, how much faster the agent reaches its
+    first reward than the best baseline (relative), and the issue's two targets: the agent beats every
+    baseline on mean timesteps until the first reward, the hybrid beats every baseline on mean return."""
+    by = {r["policy"]: r for r in rows}
+    base = [by[n] for n in BASELINES if n in by]
+    out: dict = {}
+    if "agent" in by and "random" in by and by["random"]["mean_return"] != 0:
+        out["agent_return_over_random"] = by["agent"]["mean_return"] / by["random"]["mean_return"]
+    if "agent" in by and base:
+        best = min(base, key=lambda r: r["mean_steps_to_reward"])
+        out["best_baseline_steps"] = {"policy": best["policy"], "steps": best["mean_steps_to_reward"]}
+        out["agent_faster_than_best_baseline"] = 1.0 - by["agent"]["mean_steps_to_reward"] / best["mean_steps_to_reward"]
+        out["agent_beats_every_baseline_on_steps"] = all(
+            by["agent"]["mean_steps_to_reward"] < r["mean_steps_to_reward"] for r in base)
+    if "hybrid" in by and base:
+        best = max(base, key=lambda r: r["mean_return"])
+        out["best_baseline_return"] = {"policy": best["policy"], "return": best["mean_return"]}
+        out["hybrid_beats_every_baseline_on_return"] = all(by["hybrid"]["mean_return"] > r["mean_return"] for r in base)
+    return out
 
 
 def summary_table(rows: list[dict]) -> str:

@@ -68,6 +68,8 @@ def test_eval_every_policy_on_the_same_plants(trained, tmp_path):
     assert all(p == plants["random"] for p in plants.values()) and len(plants["random"]) == 3
     assert int(plants["random"][0]) >= 1 << 30  # unseen plants
     assert res["meta"]["env"]["image_size"] == 24  # the agent's observation settings
+    h = res["meta"]["headline"]
+    assert {"agent_beats_every_baseline_on_steps", "hybrid_beats_every_baseline_on_return"} <= set(h)
     # the same seeds give the same result, and a second worker does not change it
     r2 = run("eval", "--agent", trained / "agent.pt", "--oracle", "truth", "--episodes", 3, "--out", tmp_path / "ev2",
              "--workers", 2, "--quiet", "--trajectories", 0, "--policies", "downward,agent")
