@@ -675,8 +675,8 @@ def train(make_env: Callable, cfg: DDPGConfig, steps: int, out, seed: int = 0, p
     (validation.csv) and the best by mean return is kept as best.pt.
 
     ``make_env`` is a picklable zero-argument callable returning the environment. ``resume`` continues
-    from ``out/agent.pt`` (networks, optimisers, counters; the replay is refilled, without updates, by
-    the restored policy for ``min(warmup, 2 batch)`` steps, as it is not saved).
+    from ``out/agent.pt`` (networks, optimisers, counters; the replay, which is not saved, is refilled
+    without updates by ``min(warmup, 2 batch)`` steps of uniform random actions, then learning resumes).
     ``max_minutes`` stops earlier, cleanly (checkpoint and logs written), after that much wall time.
     Returns a summary dict."""
     deadline = math.inf if max_minutes is None else time.monotonic() + 60.0 * max_minutes
@@ -702,7 +702,7 @@ def train(make_env: Callable, cfg: DDPGConfig, steps: int, out, seed: int = 0, p
             rows = [EpisodeLog(int(r["episode"]), int(r["step"]), float(r["return"]), int(r["length"]),
                     int(r["first_reward"]), r["terminated"] == "True", float(r["wall"])) for r in csv.DictReader(f)
                     if int(r["step"]) <= step0]
-        warmup = step0 + min(cfg.warmup, 2 * cfg.batch)  # refill: actions from the restored actor + noise
+        warmup = step0 + min(cfg.warmup, 2 * cfg.batch)  # refill the replay (random actions), then learn
     (out / "config.json").write_text(json.dumps({"ddpg": asdict(cfg), "env": env_options or {}, "steps": steps,
                                                  "seed": seed, "parallel": parallel}, indent=2))
     replay = Replay(min(cfg.buffer, max(steps, 1)), (img_shape[0], img_shape[1], 3), joints_dim, k, seed)
