@@ -644,22 +644,10 @@ def _plot_returns(rows: list[EpisodeLog], path: Path, window: int = 20) -> None:
 def validate(env, agent: Agent, episodes: int, seed: int = 0) -> dict:
     """The deterministic actor on validation plants VALID_PLANT_BASE + k (never trained on, never used
     by the final evaluation): mean return, mean steps to the first reward, share without one."""
-    from .env import VALID_PLANT_BASE
+    from .env import VALID_PLANT_BASE, rollout
 
-    rets, firsts = [], []
-    r_detect = env.unwrapped.config.r_detect
-    for k in range(episodes):
-        obs, info = env.reset(seed=seed + k, options={"plant_id": VALID_PLANT_BASE + k})
-        ret, first, t, done = 0.0, -1, 0, False
-        while not done:
-            obs, r, term, trunc, info = env.step(agent.act(obs))
-            t += 1
-            ret += r
-            if first < 0 and r == r_detect and not info["invalid"]:
-                first = t
-            done = term or trunc
-        rets.append(ret)
-        firsts.append(first)
+    eps = [rollout(env, lambda obs, info: agent.act(obs), seed + k, VALID_PLANT_BASE + k) for k in range(episodes)]
+    rets, firsts = [e.ret for e in eps], [e.first_reward for e in eps]
     got = [f for f in firsts if f > 0]
     return {"mean_return": float(np.mean(rets)), "mean_steps_to_reward": float(np.mean(got)) if got else float("nan"),
             "share_without_reward": 1.0 - len(got) / episodes}
@@ -689,7 +677,7 @@ def train(make_env: Callable, cfg: DDPGConfig, steps: int, out, seed: int = 0, p
     k = img_shape[2] // 3
     env.close()
     agent = Agent(cfg, img_shape, joints_dim, device, seed)
-    step0, episode0, rows = 0, 0, []
+    step0, episode0, rows, kept = 0, 0, [], []
     warmup = cfg.warmup
     if resume:
         if not (out / "agent.pt").exists():
@@ -699,27 +687,20 @@ def train(make_env: Callable, cfg: DDPGConfig, steps: int, out, seed: int = 0, p
             raise CheckpointError(f"{out / 'agent.pt'} was trained with another DDPG configuration")
         step0, episode0 = int(c["extra"]["steps"]), int(c["extra"]["episodes"])
         with open(out / "progress.csv") as f:
-            rows = [EpisodeLog(int(r["episode"]), int(r["step"]), float(r["return"]), int(r["length"]),
-                    int(r["first_reward"]), r["terminated"] == "True", float(r["wall"])) for r in csv.DictReader(f)
-                    if int(r["step"]) <= step0]
+            kept = [r for r in csv.DictReader(f) if int(r["step"]) <= step0]  # episodes up to the checkpoint
+        rows = [EpisodeLog(int(r["episode"]), int(r["step"]), float(r["return"]), int(r["length"]),
+                           int(r["first_reward"]), r["terminated"] == "True", float(r["wall"])) for r in kept]
         warmup = step0 + min(cfg.warmup, 2 * cfg.batch)  # refill the replay (random actions), then learn
     (out / "config.json").write_text(json.dumps({"ddpg": asdict(cfg), "env": env_options or {}, "steps": steps,
                                                  "seed": seed, "parallel": parallel}, indent=2))
     replay = Replay(min(cfg.buffer, max(steps, 1)), (img_shape[0], img_shape[1], 3), joints_dim, k, seed)
     if steps <= step0:
         return {"steps": step0, "episodes": episode0}
-    csv_new = not (resume and (out / "progress.csv").exists())
-    fcsv = open(out / "progress.csv", "w" if csv_new else "a", newline="")
+    header = ["episode", "step", "return", "length", "first_reward", "terminated", "wall", "updates"]
+    fcsv = open(out / "progress.csv", "w", newline="")  # on resume: rewritten without episodes after the checkpoint
     writer = csv.writer(fcsv)
-    if csv_new:
-        writer.writerow(["episode", "step", "return", "length", "first_reward", "terminated", "wall", "updates"])
-    elif rows:  # rewrite without episodes after the checkpoint
-        fcsv.close()
-        fcsv = open(out / "progress.csv", "w", newline="")
-        writer = csv.writer(fcsv)
-        writer.writerow(["episode", "step", "return", "length", "first_reward", "terminated", "wall", "updates"])
-        for r in rows:
-            writer.writerow([r.episode, r.step, r.ret, r.length, r.first_reward, r.terminated, r.wall, ""])
+    writer.writerow(header)
+    writer.writerows([r.get(h, "") for h in header] for r in kept)
     t0 = time.perf_counter()
     state = {"step": step0, "episode": episode0, "last_ckpt": step0}
     bar = None

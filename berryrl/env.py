@@ -58,7 +58,7 @@ from berrydata.scene import Lighting, Render, Scene, SceneConfig
 from .errors import RLError
 
 __all__ = ["EnvConfig", "ViewpointEnv", "Verdict", "Oracle", "TruthOracle", "DetectorOracle", "make_oracle",
-           "EVAL_PLANT_BASE", "VALID_PLANT_BASE", "RIPE", "encode_joints", "wrap_angle"]
+           "EVAL_PLANT_BASE", "VALID_PLANT_BASE", "RIPE", "Rollout", "rollout", "encode_joints", "wrap_angle"]
 
 EVAL_PLANT_BASE = 1 << 30  # plant ids at or above this are evaluation plants ("previously unseen")
 VALID_PLANT_BASE = EVAL_PLANT_BASE + (1 << 29)  # validation plants (model selection during training)
@@ -189,6 +189,35 @@ class DetectorOracle:
         boxes = (d.boxes[keep].numpy() / np.array([w, h, w, h], np.float32)).clip(0, 1).astype(np.float32)
         scores = d.scores[keep].numpy().astype(np.float32)
         return Verdict(float(scores.max()), boxes, scores)
+
+
+@dataclass
+class Rollout:
+    """One episode: return, length, the step (1-based) of the first +R_detect (-1 if none), whether it
+    terminated, and the trajectory [(theta, phi, reward)], the start pose first with reward 0."""
+
+    ret: float
+    length: int
+    first_reward: int
+    terminated: bool
+    trajectory: list
+
+
+def rollout(env, act, seed: int | None, plant_id: int) -> Rollout:
+    """Run ``act(obs, info) -> action`` for one episode on plant ``plant_id``, reset with ``seed``."""
+    r_detect = env.unwrapped.config.r_detect
+    obs, info = env.reset(seed=seed, options={"plant_id": plant_id})
+    traj = [(info["theta"], info["phi"], 0.0)]
+    ret, first, t = 0.0, -1, 0
+    while True:
+        obs, r, term, trunc, info = env.step(act(obs, info))
+        t += 1
+        ret += r
+        traj.append((info["theta"], info["phi"], float(r)))
+        if first < 0 and r == r_detect and not info["invalid"]:
+            first = t
+        if term or trunc:
+            return Rollout(float(ret), t, first, bool(term), traj)
 
 
 def make_oracle(oracle, device=None) -> Oracle:

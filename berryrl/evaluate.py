@@ -27,7 +27,7 @@ from typing import Callable
 
 import numpy as np
 
-from .env import EVAL_PLANT_BASE
+from .env import EVAL_PLANT_BASE, rollout
 
 __all__ = ["EpisodeResult", "run_episode", "evaluate", "summarize", "fixation", "write_results", "plot_bars",
            "plot_trajectories", "headline", "summary_table", "PAPER", "FIX_MIN_LENGTH", "FIX_WINDOW", "FIX_RADIUS", "mean_ci95"]
@@ -63,22 +63,10 @@ class EpisodeResult:
 
 def run_episode(env, policy, k: int, seed: int) -> EpisodeResult:
     """Policy ``policy`` on evaluation episode ``k`` (plant EVAL_PLANT_BASE + k)."""
-    cfg = env.unwrapped.config
-    obs, info = env.reset(seed=seed + k, options={"plant_id": EVAL_PLANT_BASE + k})
     policy.reset(np.random.default_rng(np.random.SeedSequence([seed, 5, k])))
-    traj = [(info["theta"], info["phi"], 0.0)]
-    ret, first, t, term = 0.0, -1, 0, False
-    while True:
-        a = policy.act(obs, info)
-        obs, r, term, trunc, info = env.step(a)
-        t += 1
-        ret += r
-        traj.append((info["theta"], info["phi"], float(r)))
-        if first < 0 and r == cfg.r_detect and not info["invalid"]:
-            first = t
-        if term or trunc:
-            break
-    return EpisodeResult(policy.name, k, EVAL_PLANT_BASE + k, float(ret), t, first, bool(term), traj)
+    r = rollout(env, policy.act, seed + k, EVAL_PLANT_BASE + k)
+    return EpisodeResult(policy.name, k, EVAL_PLANT_BASE + k, r.ret, r.length, r.first_reward, r.terminated,
+                         r.trajectory)
 
 
 def fixation(ep: EpisodeResult, r_detect: float = 1.0) -> str | None:

@@ -81,10 +81,9 @@ class InBoundsRandomPolicy(Policy):
         return in_bounds(self.rng.uniform(-1.0, 1.0, 2), info["theta"], info["phi"], self.workspace, self.bound)
 
 
-class DownwardPolicy(InBoundsRandomPolicy):
-    """π3: straight down to φ*, then π2. The flag is reset every episode."""
-
-    name = "downward"
+class _DescendFirst:
+    """Straight down, (U(-1, 1), +1), until φ >= φ* is first reached in the episode; the "crossed"
+    flag is reset every episode. ``after(obs, info)`` acts from then on; every action is in-bounds flipped."""
 
     def reset(self, rng=None):
         super().reset(rng)
@@ -93,10 +92,17 @@ class DownwardPolicy(InBoundsRandomPolicy):
     def act(self, obs, info):
         if not self.crossed and info["phi"] >= PHI_STAR:
             self.crossed = True
-        if not self.crossed:
-            return in_bounds(np.array([self.rng.uniform(-1.0, 1.0), 1.0]), info["theta"], info["phi"],
-                             self.workspace, self.bound)
-        return super().act(obs, info)
+        a = self.after(obs, info) if self.crossed else np.array([self.rng.uniform(-1.0, 1.0), 1.0])
+        return in_bounds(a, info["theta"], info["phi"], self.workspace, self.bound)
+
+
+class DownwardPolicy(_DescendFirst, Policy):
+    """π3: straight down to φ*, then π2."""
+
+    name = "downward"
+
+    def after(self, obs, info):
+        return self.rng.uniform(-1.0, 1.0, 2)  # π2 (the flip is applied by act)
 
 
 def _best_box(info, conf=DETECT_CONF):
@@ -143,23 +149,13 @@ class AgentPolicy(Policy):
         return self.agent.act(obs)
 
 
-class HybridPolicy(AgentPolicy):
-    """Downward to φ*, then the learned policy with the in-bounds flip. The flag is reset every episode."""
+class HybridPolicy(_DescendFirst, AgentPolicy):
+    """Downward to φ*, then the learned policy, both with the in-bounds flip."""
 
     name = "hybrid"
 
-    def reset(self, rng=None):
-        super().reset(rng)
-        self.crossed = False
-
-    def act(self, obs, info):
-        if not self.crossed and info["phi"] >= PHI_STAR:
-            self.crossed = True
-        if not self.crossed:
-            a = np.array([self.rng.uniform(-1.0, 1.0), 1.0])
-        else:
-            a = self.agent.act(obs)
-        return in_bounds(a, info["theta"], info["phi"], self.workspace, self.bound)
+    def after(self, obs, info):
+        return self.agent.act(obs)
 
 
 def baselines(workspace: Workspace | None = None, bound: float = 0.05) -> list[Policy]:
