@@ -30,9 +30,9 @@ def _one_line_errors(fn):
     return wrapper
 
 
-def _env_options(image_size, render_size, frame_stack, previous_pose, max_steps) -> dict:
+def _env_options(image_size, render_size, frame_stack, previous_pose, observe_confidence, max_steps) -> dict:
     opts = {"image_size": image_size, "frame_stack": frame_stack, "previous_pose": previous_pose,
-            "max_steps": max_steps}
+            "observe_confidence": observe_confidence, "max_steps": max_steps}
     if render_size:
         opts["render_size"] = render_size
     return opts
@@ -59,6 +59,8 @@ def env_options_decorator(fn):
                      help="Rendered side, px [default: the detector's input size; with --oracle truth the image size]."),
         click.option("--frame-stack", default=1, show_default=True, type=int, help="Frames in the observation."),
         click.option("--previous-pose", is_flag=True, help="Add the previous pose to the joints."),
+        click.option("--observe-confidence", is_flag=True,
+                     help="Add the oracle's ripe confidence on the current frame to the joints (what π4/π5 see)."),
         click.option("--max-steps", default=100, show_default=True, type=int, help="Episode length."),
     ]):
         fn = opt(fn)
@@ -91,7 +93,7 @@ def main():
 @click.option("--resume", is_flag=True, help="Continue the run in --out from its agent.pt.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @_one_line_errors
-def train(detector, oracle, image_size, render_size, frame_stack, previous_pose, max_steps, preset, steps, out, seed,
+def train(detector, oracle, image_size, render_size, frame_stack, previous_pose, observe_confidence, max_steps, preset, steps, out, seed,
           warmup, buffer, batch, updates_per_step, serial, max_minutes, checkpoint_every, validate_episodes, device,
           resume, quiet):
     """Train a DDPG agent; OUT gets progress.csv, returns.png, agent.pt (latest), best.pt (best on the
@@ -107,7 +109,7 @@ def train(detector, oracle, image_size, render_size, frame_stack, previous_pose,
         raise RLError("--validate-episodes must be >= 0 and --checkpoint-every >= 1")
     src = _oracle(detector, oracle)
     dev = str(pick_device(device))
-    opts = _env_options(image_size, render_size, frame_stack, previous_pose, max_steps)
+    opts = _env_options(image_size, render_size, frame_stack, previous_pose, observe_confidence, max_steps)
     cfg = ddpg.preset(preset, warmup=warmup, buffer=buffer, batch=batch, updates_per_step=updates_per_step)
     ViewpointEnv(src, device=dev, **opts).close()  # bad options fail here, in one line
     out_p = Path(out)

@@ -6,10 +6,12 @@ Registered as ``berryrl/Viewpoint-v0``::
     env = gym.make("berryrl/Viewpoint-v0", oracle="runs/det/best.pt")   # the paper's reward oracle
 
 =================  ============================================================================
-Observation        ``Dict(image=Box(0, 255, (S, S, 3k), uint8), joints=Box((3,) or (6,), float32))``:
+Observation        ``Dict(image=Box(0, 255, (S, S, 3k), uint8), joints=Box((3 to 7,), float32))``:
                    the last k frames (``frame_stack``, newest last; 1 = the paper) resized to S
                    (``image_size``, 256 as the original) and the pose as (sin θ, cos θ, φ), without
-                   the ±π wrap, followed by the previous pose when ``previous_pose``.
+                   the ±π wrap, followed by the previous pose when ``previous_pose``, followed by the
+                   oracle's ripe confidence on the current frame when ``observe_confidence`` (what π4
+                   and π5 act on; the paper's agent saw only the image and the pose).
 Action             ``Box(-1, 1, (2,), float32)``: (Δθ, Δφ) in units of ``action_bound`` = 0.05 rad.
 Reward             R_invalid = -1 for a move out of J (the camera stays); else R_detect = +1 when the
                    oracle's maximum ripe confidence is >= P_thresh = 0.6, else R_exist = -0.1.
@@ -90,6 +92,7 @@ class EnvConfig:
     p_thresh: float = 0.6  # the paper's detection threshold on the ripe confidence
     frame_stack: int = 1  # k last frames in the observation (the paper: 1)
     previous_pose: bool = False  # append the previous pose to the joints (the paper: no)
+    observe_confidence: bool = False  # append the oracle's current ripe confidence to the joints (the paper: no)
     split: str = "train"  # "train": random training plants; "eval": evaluation plants in order
     plant_seed: int = 0  # the plant generator's seed (plants are plant_rng(plant_seed, plant_id))
     camera: CameraConfig = field(default_factory=CameraConfig)
@@ -263,6 +266,8 @@ class ViewpointEnv(gym.Env):
         hi = np.array([1, 1, ws.phi_max], np.float32)
         if cfg.previous_pose:
             lo, hi = np.concatenate([lo, lo]), np.concatenate([hi, hi])
+        if cfg.observe_confidence:
+            lo, hi = np.append(lo, np.float32(0)), np.append(hi, np.float32(1))
         self.observation_space = spaces.Dict({
             "image": spaces.Box(0, 255, (s, s, 3 * k), np.uint8),
             "joints": spaces.Box(lo, hi, dtype=np.float32),
@@ -308,6 +313,8 @@ class ViewpointEnv(gym.Env):
         j = encode_joints(self.theta, self.phi)
         if self.config.previous_pose:
             j = np.concatenate([j, encode_joints(*self._prev)])
+        if self.config.observe_confidence:
+            j = np.append(j, np.float32(min(max(self._last_verdict.confidence, 0.0), 1.0)))
         return {"image": np.concatenate(frames, axis=2) if k > 1 else frames[0].copy(), "joints": j}
 
     def _info(self, verdict: Verdict, n_vis: int, invalid: bool = False) -> dict:

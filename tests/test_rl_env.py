@@ -40,7 +40,8 @@ def test_gymnasium_env_checker():
     env.close()
 
 
-@pytest.mark.parametrize("opts", [dict(image_size=48), dict(image_size=48, frame_stack=2, previous_pose=True)])
+@pytest.mark.parametrize("opts", [dict(image_size=48),
+                                  dict(image_size=48, frame_stack=2, previous_pose=True, observe_confidence=True)])
 def test_stable_baselines3_env_checker(opts):
     from stable_baselines3.common.env_checker import check_env
 
@@ -190,6 +191,24 @@ def test_frame_stack_and_previous_pose():
     obs, *_ = env.step([1.0, 1.0])
     assert np.array_equal(obs["image"][..., 3:6], first)
     assert np.allclose(obs["joints"][3:], [math.sin(-math.pi / 4), math.cos(-math.pi / 4), 0.1], atol=1e-6)
+    env.close()
+
+
+def test_observe_confidence_is_the_oracles_verdict_on_the_current_frame():
+    env = ViewpointEnv("truth", observe_confidence=True, previous_pose=True, **SMALL)
+    assert env.observation_space["joints"].shape == (7,)
+    obs, info = env.reset(seed=3, options={"plant_id": 1})
+    seen = [(obs["joints"][-1], info["confidence"])]
+    for a in ([0.0, 1.0],) * 12 + ([0.0, -1.0],) * 30:  # down, then up and out of J (the camera stays)
+        obs, r, term, trunc, info = env.step(a)
+        seen.append((obs["joints"][-1], info["confidence"]))
+        assert env.observation_space.contains(obs)
+        if term:
+            assert info["invalid"] and obs["joints"][-1] == pytest.approx(seen[-2][0])
+            break
+    assert term
+    assert all(j == pytest.approx(c, abs=1e-6) for j, c in seen)
+    assert max(c for _, c in seen) > 0  # a ripe berry was in view at some pose: the test can see a difference
     env.close()
 
 
