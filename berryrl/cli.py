@@ -89,13 +89,14 @@ def main():
 @click.option("--checkpoint-every", default=5000, show_default=True, type=int, help="Steps between checkpoints.")
 @click.option("--validate-episodes", default=5, show_default=True, type=int,
               help="Validation plants run at each checkpoint; the best by mean return is kept as best.pt (0: off).")
+@click.option("--keep-checkpoints", is_flag=True, help="Also keep every checkpoint as checkpoints/agent-STEP.pt.")
 @click.option("--device", default=None, help="torch device (default: cuda when present, else cpu).")
 @click.option("--resume", is_flag=True, help="Continue the run in --out from its agent.pt.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @_one_line_errors
-def train(detector, oracle, image_size, render_size, frame_stack, previous_pose, observe_confidence, max_steps, preset, steps, out, seed,
-          warmup, buffer, batch, updates_per_step, serial, max_minutes, checkpoint_every, validate_episodes, device,
-          resume, quiet):
+def train(detector, oracle, image_size, render_size, frame_stack, previous_pose, observe_confidence, max_steps,
+          preset, steps, out, seed, warmup, buffer, batch, updates_per_step, serial, max_minutes, checkpoint_every, validate_episodes,
+          keep_checkpoints, device, resume, quiet):
     """Train a DDPG agent; OUT gets progress.csv, returns.png, agent.pt (latest), best.pt (best on the
     validation plants), validation.csv and config.json."""
     from berrydet.train import pick_device
@@ -118,7 +119,8 @@ def train(detector, oracle, image_size, render_size, frame_stack, previous_pose,
     make_env = functools.partial(ViewpointEnv, src, device=dev, **opts)
     summary = ddpg.train(make_env, cfg, steps, out, seed=seed, parallel=not serial, device=dev, resume=resume,
                          checkpoint_every=checkpoint_every, env_options={"oracle": src, **opts},
-                         progress=not quiet, max_minutes=max_minutes, validate_episodes=validate_episodes)
+                         progress=not quiet, max_minutes=max_minutes, validate_episodes=validate_episodes,
+                         keep_checkpoints=keep_checkpoints)
     click.echo(json.dumps(summary, indent=2))
 
 

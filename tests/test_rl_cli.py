@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 import pytest
+import torch
 from click.testing import CliRunner
 
 from berryrl.cli import main
@@ -24,7 +25,7 @@ def run(*args):
 def trained(tmp_path_factory):
     out = tmp_path_factory.mktemp("rl") / "run"
     r = run("train", "--oracle", "truth", *TINY, "--preset", "paper", "--steps", 40, "--warmup", 16, "--serial",
-            "--out", out, "--quiet", "--checkpoint-every", 20, "--validate-episodes", 1)
+            "--out", out, "--quiet", "--checkpoint-every", 20, "--validate-episodes", 1, "--keep-checkpoints")
     assert r.exit_code == 0, r.output
     return out
 
@@ -34,6 +35,13 @@ def test_train_writes_a_run_folder(trained):
         assert (trained / f).exists()
     val = list(csv.DictReader(open(trained / "validation.csv")))
     assert [int(v["step"]) for v in val] == [20, 40]
+    kept = sorted(p.name for p in (trained / "checkpoints").iterdir())
+    assert kept == ["agent-0000020.pt", "agent-0000040.pt"]
+    from berryrl.ddpg import load_agent
+
+    (last, c_last), (final, c_final) = load_agent(trained / "checkpoints" / kept[-1]), load_agent(trained / "agent.pt")
+    assert c_last["extra"]["steps"] == c_final["extra"]["steps"] == 40
+    assert all(torch.equal(a, b) for a, b in zip(last.actor.state_dict().values(), final.actor.state_dict().values()))
     rows = list(csv.DictReader(open(trained / "progress.csv")))
     assert rows and int(rows[-1]["step"]) <= 40
     cfg = json.loads((trained / "config.json").read_text())
