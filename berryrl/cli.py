@@ -83,6 +83,7 @@ def main():
 @click.option("--warmup", default=None, type=int, help="Random warm-up steps [default: the preset's].")
 @click.option("--buffer", default=None, type=int, help="Replay capacity, transitions [default: the preset's].")
 @click.option("--batch", default=None, type=int, help="Batch size [default: the preset's].")
+@click.option("--gamma", default=None, type=float, help="Discount factor [default: the preset's, 0.99].")
 @click.option("--updates-per-step", default=None, type=float, help="Updates per environment step [default: 1].")
 @click.option("--serial", is_flag=True, help="One process, deterministic (default: actor and learner in parallel).")
 @click.option("--max-minutes", default=None, type=float, help="Stop cleanly after this much wall time.")
@@ -95,7 +96,7 @@ def main():
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @_one_line_errors
 def train(detector, oracle, image_size, render_size, frame_stack, previous_pose, observe_confidence, max_steps,
-          preset, steps, out, seed, warmup, buffer, batch, updates_per_step, serial, max_minutes, checkpoint_every,
+          preset, steps, out, seed, warmup, buffer, batch, gamma, updates_per_step, serial, max_minutes, checkpoint_every,
           validate_episodes, keep_checkpoints, device, resume, quiet):
     """Train a DDPG agent; OUT gets progress.csv, returns.png, agent.pt (latest), best.pt (best on the
     validation plants), validation.csv and config.json."""
@@ -111,7 +112,8 @@ def train(detector, oracle, image_size, render_size, frame_stack, previous_pose,
     src = _oracle(detector, oracle)
     dev = str(pick_device(device))
     opts = _env_options(image_size, render_size, frame_stack, previous_pose, observe_confidence, max_steps)
-    cfg = ddpg.preset(preset, warmup=warmup, buffer=buffer, batch=batch, updates_per_step=updates_per_step)
+    cfg = ddpg.preset(preset, warmup=warmup, buffer=buffer, batch=batch, gamma=gamma,
+                      updates_per_step=updates_per_step)
     ViewpointEnv(src, device=dev, **opts).close()  # bad options fail here, in one line
     out_p = Path(out)
     if out_p.exists() and any(out_p.iterdir()) and not resume:

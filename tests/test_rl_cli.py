@@ -25,7 +25,7 @@ def run(*args):
 def trained(tmp_path_factory):
     out = tmp_path_factory.mktemp("rl") / "run"
     r = run("train", "--oracle", "truth", *TINY, "--preset", "paper", "--steps", 40, "--warmup", 16, "--serial",
-            "--out", out, "--quiet", "--checkpoint-every", 20, "--validate-episodes", 1, "--keep-checkpoints")
+            "--gamma", 0.9, "--out", out, "--quiet", "--checkpoint-every", 20, "--validate-episodes", 1, "--keep-checkpoints")
     assert r.exit_code == 0, r.output
     return out
 
@@ -45,7 +45,7 @@ def test_train_writes_a_run_folder(trained):
     rows = list(csv.DictReader(open(trained / "progress.csv")))
     assert rows and int(rows[-1]["step"]) <= 40
     cfg = json.loads((trained / "config.json").read_text())
-    assert cfg["ddpg"]["preset"] == "paper" and cfg["env"]["image_size"] == 24
+    assert cfg["ddpg"]["preset"] == "paper" and cfg["env"]["image_size"] == 24 and cfg["ddpg"]["gamma"] == 0.9
 
 
 def test_train_resume_continues(trained, tmp_path):
@@ -91,6 +91,7 @@ def test_eval_every_policy_on_the_same_plants(trained, tmp_path):
     (["train", "--detector", "nope.pt", "--steps", 10, "--out", "X"], "does not exist"),
     (["train", "--oracle", "truth", "--steps", 0, "--out", "X"], "--steps"),
     (["train", "--oracle", "truth", "--steps", 5, "--image-size", 4, "--out", "X"], "image_size"),
+    (["train", "--oracle", "truth", "--steps", 5, "--gamma", 1.5, "--out", "X"], "ddpg.gamma"),
     (["eval", "--oracle", "truth", "--episodes", 1, "--out", "E", "--policies", "dance"], "unknown policy"),
     (["eval", "--oracle", "truth", "--agent", "missing.pt", "--episodes", 1, "--out", "E"], "does not exist"),
 ])
