@@ -1,6 +1,7 @@
 """Pick the best of a run's saved agent snapshots on the validation plants (not a test).
 
     python bench/select_snapshot.py SNAPSHOT.pt ... [--episodes 20] [--rule return|targets] [--out best.pt]
+                                    [--cache results.json]
 
 Validation plants are VALID_PLANT_BASE + k, disjoint from the training and the evaluation plants, with
 the seeds ``ddpg.validate`` uses (so ``--rule return`` reproduces ``berryrl train``'s validation.csv).
@@ -12,6 +13,11 @@ the seeds ``ddpg.validate`` uses (so ``--rule return`` reproduces ``berryrl trai
   (best baseline's mean steps to first reward - the agent's) / best baseline's, and
   (hybrid's mean return - best baseline's) / |best baseline's|; the largest margin wins.
 
+``--cache FILE`` keeps every (policy, snapshot) result as it finishes, so a later call with more
+snapshots (e.g. while training still writes them) runs only what is new. A baseline's result is keyed
+by the environment options and the number of plants (it does not depend on the snapshot), an agent's
+or hybrid's by the snapshot's path, size and modification time as well.
+
 Prints one line per snapshot.
 """
 
@@ -19,7 +25,9 @@ from __future__ import annotations
 
 import argparse
 import functools
+import json
 import multiprocessing as mp
+import os
 import shutil
 import sys
 from pathlib import Path
@@ -51,6 +59,20 @@ def _job(job, episodes):
             float(np.mean(got)) if got else float("nan"), 1.0 - len(got) / episodes)
 
 
+def _key(job, episodes, baselines):
+    """The cache key of a job: baselines by environment options, snapshots by file identity."""
+    import torch
+
+    path, name = job
+    env = torch.load(path, map_location="cpu", weights_only=False)["env"]
+    env = {k: (str(v) if k == "oracle" else v) for k, v in env.items()}
+    if name in baselines:
+        return json.dumps({"policy": name, "episodes": episodes, "env": env}, sort_keys=True)
+    st = os.stat(path)
+    return json.dumps({"policy": name, "episodes": episodes, "env": env, "snapshot": str(Path(path).resolve()),
+                       "size": st.st_size, "mtime": st.st_mtime}, sort_keys=True)
+
+
 def main():
     from berryrl.evaluate import BASELINES
 
@@ -60,13 +82,24 @@ def main():
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--rule", choices=["return", "targets"], default="return")
     ap.add_argument("--out", default=None, help="copy the chosen snapshot here")
+    ap.add_argument("--cache", default=None, help="JSON file of finished results, read and extended")
     a = ap.parse_args()
     jobs = [(p, "agent") for p in a.snapshots]
     if a.rule == "targets":
         jobs = [(a.snapshots[0], b) for b in BASELINES] + jobs + [(p, "hybrid") for p in a.snapshots]
-    with mp.get_context("spawn").Pool(a.workers, maxtasksperchild=2) as pool:
-        res = pool.map(functools.partial(_job, episodes=a.episodes), jobs, chunksize=1)
-    by = {(r[0], r[1]): r for r in res}
+    keys = {job: _key(job, a.episodes, BASELINES) for job in jobs}
+    cache = json.loads(Path(a.cache).read_text()) if a.cache and Path(a.cache).exists() else {}
+    by = {job: (job[0], job[1], *cache[keys[job]]) for job in jobs if keys[job] in cache}
+    todo = [job for job in jobs if job not in by]
+    if todo:
+        with mp.get_context("spawn").Pool(a.workers, maxtasksperchild=2) as pool:
+            for r in pool.imap_unordered(functools.partial(_job, episodes=a.episodes), todo, chunksize=1):
+                by[(r[0], r[1])] = r
+                if a.cache:
+                    cache[keys[(r[0], r[1])]] = list(r[2:])
+                    tmp = Path(a.cache + ".tmp")
+                    tmp.write_text(json.dumps(cache, indent=1))
+                    tmp.replace(a.cache)
     fmt = "{:>22} {:>8} return {:7.2f}  steps to first reward {:5.2f}  without {:.2f}"
     score = {}
     if a.rule == "targets":
