@@ -21,7 +21,7 @@ Termination        a move out of the workspace J (berrydata's ``Workspace``).
 Truncation         after ``max_steps`` = 100 steps (never reported as termination).
 Info               theta, phi (rad), confidence, detected (bool), ripe_boxes (K, 4) xyxy in [0, 1]
                    image units and ripe_scores (K,) from the oracle, visible_ripe (ground truth: ripe
-                   berries with visible_fraction >= 0.5), invalid (bool), plant_id, step.
+                   berries with visible_fraction >= 0.5 and >= 4 visible pixels), invalid (bool), plant_id, step.
 =================  ============================================================================
 
 Plants: episode plants come from ``berrydata.collect.plant_rng(plant_seed, plant_id)``. Training
@@ -146,6 +146,10 @@ def _empty_verdict() -> Verdict:
     return Verdict(0.0, np.zeros((0, 4), np.float32), np.zeros(0, np.float32))
 
 
+MIN_PICK_PIXELS = 4   # a ripe berry with fewer visible pixels is too small to pick: it neither rewards
+                      # under the truth oracle nor counts in info["visible_ripe"]
+
+
 class TruthOracle:
     """Ground truth from exact visibility: each ripe berry in frame scores its visible fraction
     (segmentation pixels / unoccluded silhouette, as berrydata's annotation), so at P_thresh 0.6
@@ -154,7 +158,7 @@ class TruthOracle:
 
     render_size = None
 
-    def __init__(self, min_pixels: int = 4):
+    def __init__(self, min_pixels: int = MIN_PICK_PIXELS):
         self.min_pixels = int(min_pixels)
 
     def __call__(self, render: Render, camera: Camera, scene: Scene) -> Verdict:
@@ -296,7 +300,7 @@ class ViewpointEnv(gym.Env):
         truth = verdict if isinstance(self.oracle, TruthOracle) else None
         if truth is None:
             vis = berry_visibility(self.plant, cam, r.berry_mask, self.scene.berry_meshes, RIPE)
-            n_vis = sum(1 for v in vis if v[1] >= 0.5)
+            n_vis = sum(1 for v in vis if v[1] >= 0.5 and v[2] >= MIN_PICK_PIXELS)
         else:
             n_vis = int((truth.scores >= 0.5).sum())
         frame = r.rgb

@@ -226,3 +226,20 @@ def test_truth_oracle_counts_only_visible_ripe():
     _, info = env.reset(seed=0)
     assert info["confidence"] == 0.0 and len(info["ripe_scores"]) == 0
     env.close()
+
+
+def test_visible_ripe_is_the_same_count_whatever_the_oracle():
+    # info["visible_ripe"] is ground truth: an oracle other than the truth one (here a scripted one, as a
+    # detector would be) must report the same count, small berries excluded alike, pose for pose
+    counts = []
+    for oracle in ("truth", ScriptedOracle([0.0])):
+        env = ViewpointEnv(oracle, **SMALL, start=(0.0, 0.8))
+        _, info = env.reset(seed=3)
+        seen = [info["visible_ripe"]]
+        for a in ([1, 0], [0, -1], [-1, 1], [0.5, 0.5]):
+            _, _, _, _, info = env.step(np.array(a, np.float32))
+            seen.append(info["visible_ripe"])
+        counts.append(seen)
+        env.close()
+    assert counts[0] == counts[1]
+    assert sum(counts[0]) > 0, "the poses should see at least one ripe berry"
