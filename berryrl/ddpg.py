@@ -685,7 +685,10 @@ def train(make_env: Callable, cfg: DDPGConfig, steps: int, out, seed: int = 0, p
             raise CheckpointError(f"nothing to resume: {out / 'agent.pt'} does not exist")
         agent, c = load_agent(out / "agent.pt", device)
         if c["config"] != asdict(cfg):
-            raise CheckpointError(f"{out / 'agent.pt'} was trained with another DDPG configuration")
+            diff = ", ".join(f"{k}: {c['config'].get(k)!r} there, {v!r} here" for k, v in asdict(cfg).items()
+                             if c["config"].get(k) != v)
+            raise CheckpointError(f"{out / 'agent.pt'} was trained with another DDPG configuration ({diff}); "
+                                  "give the run's options again to resume it")
         step0, episode0 = int(c["extra"]["steps"]), int(c["extra"]["episodes"])
         with open(out / "progress.csv") as f:
             kept = [r for r in csv.DictReader(f) if int(r["step"]) <= step0]  # episodes up to the checkpoint

@@ -46,6 +46,7 @@ def test_overfitting_a_handful_of_images_finds_their_boxes(tiny_dataset):
 
 
 def test_checkpoint_round_trip_and_corrupt_files(tmp_path):
+    torch.manual_seed(0)
     m = YOLO("yolov2-tiny", 2, width=0.25).eval()
     p = tmp_path / "a.pt"
     save_checkpoint(p, m, 96, ["unripe", "ripe"], [1, 2], epoch=3)
@@ -56,7 +57,9 @@ def test_checkpoint_round_trip_and_corrupt_files(tmp_path):
     with torch.no_grad():
         a = det.max_confidence([img, img[:50]])
         assert a.shape == (2,) and np.all((a >= 0) & (a <= 1))
-        assert det.max_confidence(img)[0] == pytest.approx(a[0])
+        # alone or in a batch of two: the same image, the same answer up to float32 convolution
+        # rounding (the batched kernels may sum in another order)
+        assert det.max_confidence(img)[0] == pytest.approx(a[0], rel=1e-4, abs=1e-7)
     (tmp_path / "junk.pt").write_bytes(b"not a checkpoint at all")
     with pytest.raises(DetError, match="not a readable"):
         load_checkpoint(tmp_path / "junk.pt")

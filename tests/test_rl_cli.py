@@ -53,8 +53,11 @@ def test_train_resume_continues(trained, tmp_path):
 
     out = tmp_path / "run"
     shutil.copytree(trained, out)
-    r = run("train", "--oracle", "truth", *TINY, "--preset", "paper", "--steps", 50, "--warmup", 16, "--serial",
-            "--out", out, "--quiet", "--resume")
+    args = ["train", "--oracle", "truth", *TINY, "--preset", "paper", "--steps", 50, "--warmup", 16, "--serial",
+            "--out", out, "--quiet", "--resume"]
+    r = run(*args)  # without the run's --gamma 0.9: another configuration, refused, naming the difference
+    assert r.exit_code == 2 and "gamma" in r.output and "Traceback" not in r.output
+    r = run(*args, "--gamma", 0.9)
     assert r.exit_code == 0, r.output
     assert json.loads(r.output[r.output.index("{"):])["steps"] == 50
 
