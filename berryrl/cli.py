@@ -96,8 +96,8 @@ def main():
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @_one_line_errors
 def train(detector, oracle, image_size, render_size, frame_stack, previous_pose, observe_confidence, max_steps,
-          preset, steps, out, seed, warmup, buffer, batch, gamma, updates_per_step, serial, max_minutes, checkpoint_every,
-          validate_episodes, keep_checkpoints, device, resume, quiet):
+          preset, steps, out, seed, warmup, buffer, batch, gamma, updates_per_step, serial, max_minutes,
+          checkpoint_every, validate_episodes, keep_checkpoints, device, resume, quiet):
     """Train a DDPG agent; OUT gets progress.csv, returns.png, agent.pt (latest), best.pt (best on the
     validation plants), validation.csv and config.json."""
     from berrydet.train import pick_device

@@ -25,7 +25,8 @@ def run(*args):
 def trained(tmp_path_factory):
     out = tmp_path_factory.mktemp("rl") / "run"
     r = run("train", "--oracle", "truth", *TINY, "--preset", "paper", "--steps", 40, "--warmup", 16, "--serial",
-            "--gamma", 0.9, "--out", out, "--quiet", "--checkpoint-every", 20, "--validate-episodes", 1, "--keep-checkpoints")
+            "--gamma", 0.9, "--out", out, "--quiet", "--checkpoint-every", 20, "--validate-episodes", 1,
+            "--keep-checkpoints")
     assert r.exit_code == 0, r.output
     return out
 
