@@ -377,6 +377,18 @@ class ViewpointEnv(gym.Env):
         reward = cfg.r_detect if verdict.confidence >= cfg.p_thresh else cfg.r_exist
         return self._obs(), reward, False, truncated, self._info(verdict, n_vis)
 
+    def probe(self, theta: float, phi: float) -> Verdict:
+        """The oracle's verdict at pose (theta, phi) rad on the current plant, as a step there would
+        get it, without moving the camera or touching the episode (its own pixel-noise generator, the
+        episode's lighting). For analysis: reward maps, the shortest way to a first reward."""
+        if self.plant is None:
+            raise RuntimeError("call reset() before probe()")
+        if not self.workspace.contains(theta, phi):
+            raise RLError(f"pose (theta={theta:.4f}, phi={phi:.4f}) lies outside the workspace J")
+        cam = self.camera_config.at(wrap_angle(theta) if self.workspace.full_circle else theta, phi)
+        r = self.scene.render(cam, np.random.default_rng(0), self._lighting)
+        return self.oracle(r, cam, self.scene)
+
     def render(self):
         if self.render_mode != "rgb_array" or self._last_rgb is None:
             return None

@@ -29,7 +29,7 @@ import numpy as np
 
 from .env import EVAL_PLANT_BASE, rollout
 
-__all__ = ["EpisodeResult", "run_episode", "evaluate", "summarize", "fixation", "write_results", "plot_bars",
+__all__ = ["EpisodeResult", "run_episode", "shortest_first_reward", "evaluate", "summarize", "fixation", "write_results", "plot_bars",
            "plot_trajectories", "headline", "summary_table", "PAPER", "FIX_MIN_LENGTH", "FIX_WINDOW", "FIX_RADIUS", "mean_ci95"]
 
 FIX_MIN_LENGTH = 50
@@ -68,6 +68,37 @@ def run_episode(env, policy, k: int, seed: int, plant_base: int = EVAL_PLANT_BAS
     r = rollout(env, policy.act, seed + k, plant_base + k)
     return EpisodeResult(policy.name, k, plant_base + k, r.ret, r.length, r.first_reward, r.terminated,
                          r.trajectory)
+
+
+def shortest_first_reward(env, plant_id: int, max_steps: int = 20, grid: int = 2,
+                          seed: int = 0) -> tuple[int, float, float, int]:
+    """The fewest steps to a first +R_detect on plant ``plant_id`` for a policy that knows the reward
+    map (an omniscient planner: a lower reference for any policy's ``first_reward``).
+
+    A pose within Chebyshev distance k * action_bound of the start (in (theta, phi)) is reachable in
+    exactly k steps along the straight line (J is a box in (theta, phi), the line stays inside it).
+    Poses are probed ring by ring, k = 1, 2, ... ``max_steps``, on a grid of spacing
+    action_bound / ``grid`` (ring 1 includes the start: a standing step is rewarded there). Returns
+    (k, theta, phi, probes) of the first rewarded grid pose, or (-1, nan, nan, probes) when none is
+    found within ``max_steps``. On a finer grid k can only shrink: a reward region narrower than the
+    spacing can be missed, so k is exact up to the grid."""
+    base = env.unwrapped
+    base.reset(seed=seed, options={"plant_id": plant_id})
+    cfg = base.config
+    th0, ph0, d = base.theta, base.phi, cfg.action_bound / grid
+    probes = 0
+    for k in range(1, max_steps + 1):
+        n, inner = k * grid, (k - 1) * grid if k > 1 else -1
+        ring = [(i, j) for i in range(-n, n + 1) for j in range(-n, n + 1) if max(abs(i), abs(j)) > inner]
+        ring.sort(key=lambda ij: (abs(ij[0]) + abs(ij[1]), ij))  # nearer offsets first: fewer probes on average
+        for i, j in ring:
+            th, ph = th0 + i * d, ph0 + j * d
+            if not base.workspace.contains(th, ph):
+                continue
+            probes += 1
+            if base.probe(th, ph).confidence >= cfg.p_thresh:
+                return k, th, ph, probes
+    return -1, float("nan"), float("nan"), probes
 
 
 def fixation(ep: EpisodeResult, r_detect: float = 1.0) -> str | None:

@@ -243,3 +243,46 @@ def test_visible_ripe_is_the_same_count_whatever_the_oracle():
         env.close()
     assert counts[0] == counts[1]
     assert sum(counts[0]) > 0, "the poses should see at least one ripe berry"
+
+
+def test_probe_answers_as_a_step_there_would_and_leaves_the_episode_alone():
+    env = ViewpointEnv("truth", **SMALL)
+    a = np.array([0.6, 1.0], np.float32)
+    env.reset(seed=5, options={"plant_id": 7})
+    _, _, _, _, stepped = env.step(a)
+    _, _, _, _, after = env.step(a)
+    env.reset(seed=5, options={"plant_id": 7})
+    th, ph = env.theta + 0.6 * 0.05, env.phi + 0.05
+    probed = env.probe(th, ph)
+    assert (env.theta, env.phi, env.t) == (-math.pi / 4, 0.1, 0)
+    assert probed.confidence == pytest.approx(stepped["confidence"])
+    _, _, _, _, info = env.step(a)
+    assert info["confidence"] == pytest.approx(stepped["confidence"])
+    _, _, _, _, info = env.step(a)  # the episode goes on exactly as without the probe
+    assert info["confidence"] == pytest.approx(after["confidence"]) and info["step"] == 2
+    with pytest.raises(RLError, match="outside the workspace"):
+        env.probe(0.0, 1.5)
+    env.close()
+
+
+def test_shortest_first_reward_is_reachable_and_nothing_nearer_rewards():
+    from berryrl.evaluate import shortest_first_reward
+
+    env = ViewpointEnv("truth", image_size=32, render_size=64, split="eval")
+    b = env.config.action_bound
+    k, th, ph, probes = shortest_first_reward(env, EVAL_PLANT_BASE, max_steps=8, grid=1)
+    assert k >= 2, "the test wants a plant whose start view is not rewarded"
+    th0, ph0 = env.config.start
+    assert max(abs(th - th0), abs(ph - ph0)) <= k * b + 1e-9
+    # a straight line of k equal steps gets its first reward at step k ...
+    env.reset(seed=0, options={"plant_id": EVAL_PLANT_BASE})
+    a = np.array([(th - th0) / (k * b), (ph - ph0) / (k * b)], np.float32)
+    rewards = [env.step(a)[1] for _ in range(k)]
+    assert rewards[-1] == env.config.r_detect
+    # ... and no grid pose in the nearer rings is rewarded
+    for i in range(-(k - 1), k):
+        for j in range(-(k - 1), k):
+            if env.workspace.contains(th0 + i * b, ph0 + j * b):
+                assert env.probe(th0 + i * b, ph0 + j * b).confidence < env.config.p_thresh
+    assert probes >= 1
+    env.close()

@@ -1,0 +1,105 @@
+"""How fast could any policy reach its first reward? An omniscient planner on the evaluation plants
+(not a test).
+
+    python bench/first_reward_bound.py [--agent agent.pt | --image-size 64 --render-size 128]
+                                       [--episodes 100] [--max-steps 20] [--grid 2] [--workers 2]
+                                       [--compare runs/x/eval/episodes.csv ...] [--out bound.csv]
+
+For each evaluation plant ``EVAL_PLANT_BASE + k`` (the plants ``berryrl eval`` uses, with its seeds),
+``berryrl.evaluate.shortest_first_reward`` probes the truth oracle ring by ring around j0 and gives
+the fewest steps to a rewarded pose (exact up to the probe grid, action_bound / ``--grid``). Its mean
+is what a policy that knew every plant's reward map would score on "timesteps until first reward".
+
+``--compare`` reads eval ``episodes.csv`` files and prints, per policy, its mean steps over the plants
+it rewards beside the planner's mean on those same plants and on all plants: the paper's metric leaves
+out the episodes without a reward, so a policy that gives up on the hard plants is measured on easier
+ones. ``--out`` writes one row per plant (and is read back to skip finished plants).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import functools
+import multiprocessing as mp
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+
+def _env_options(a) -> dict:
+    if a.agent:
+        from berryrl.ddpg import load_agent
+
+        _, c = load_agent(a.agent)
+        return {k: v for k, v in c["env"].items() if k != "oracle"}
+    return {"image_size": a.image_size, "render_size": a.render_size}
+
+
+def _plant(k, opts, max_steps, grid, seed):
+    from berryrl.env import EVAL_PLANT_BASE, ViewpointEnv
+    from berryrl.evaluate import shortest_first_reward
+
+    env = _plant.env = getattr(_plant, "env", None) or ViewpointEnv("truth", **opts)
+    steps, th, ph, probes = shortest_first_reward(env, EVAL_PLANT_BASE + k, max_steps, grid, seed + k)
+    return k, EVAL_PLANT_BASE + k, steps, th, ph, probes
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--agent", default=None, help="take the environment options from this agent checkpoint")
+    ap.add_argument("--image-size", type=int, default=64)
+    ap.add_argument("--render-size", type=int, default=128)
+    ap.add_argument("--episodes", type=int, default=100)
+    ap.add_argument("--max-steps", type=int, default=20)
+    ap.add_argument("--grid", type=int, default=2, help="probes per action bound")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--compare", nargs="*", default=[])
+    ap.add_argument("--out", default=None)
+    a = ap.parse_args()
+    opts = _env_options(a)
+    done: dict[int, tuple] = {}
+    if a.out and Path(a.out).exists():
+        for r in csv.DictReader(open(a.out)):
+            done[int(r["episode"])] = (int(r["episode"]), int(r["plant_id"]), int(r["steps"]), float(r["theta"]),
+                                       float(r["phi"]), int(r["probes"]))
+    todo = [k for k in range(a.episodes) if k not in done]
+    job = functools.partial(_plant, opts=opts, max_steps=a.max_steps, grid=a.grid, seed=a.seed)
+    with mp.get_context("spawn").Pool(a.workers) as pool:
+        for r in pool.imap_unordered(job, todo, chunksize=1):
+            done[r[0]] = r
+            print(f"plant {r[0]:3d}: {r[2]:3d} steps ({r[5]} probes)", flush=True)
+            if a.out:
+                tmp = Path(a.out + ".tmp")
+                with open(tmp, "w", newline="") as f:
+                    w = csv.writer(f)
+                    w.writerow(["episode", "plant_id", "steps", "theta", "phi", "probes"])
+                    w.writerows(done[k] for k in sorted(done))
+                tmp.replace(a.out)
+    rows = [done[k] for k in range(a.episodes)]
+    best = {r[1]: r[2] for r in rows}
+    found = [s for s in best.values() if s > 0]
+    print(f"planner ({a.episodes} plants, grid {opts.get('render_size')} px render, spacing 1/{a.grid} bound): "
+          f"mean {np.mean(found):.2f} steps to the first reward, {len(best) - len(found)} plants above "
+          f"{a.max_steps}; start view rewarded on {sum(s == 1 for s in found)}")
+    for path in a.compare:
+        by: dict[str, dict[int, int]] = {}
+        for r in csv.DictReader(open(path)):
+            by.setdefault(r["policy"], {})[int(r["plant_id"])] = int(r["first_reward"])
+        for pol, fr in by.items():
+            got = [p for p, s in fr.items() if s > 0 and p in best]
+            if not got:
+                continue
+            mine = np.mean([fr[p] for p in got])
+            opt = [best[p] if best[p] > 0 else a.max_steps + 1 for p in got]
+            print(f"{pol:>22}: {mine:5.2f} steps on the {len(got)} plants it rewards; the planner "
+                  f"{np.mean(opt):5.2f} on those ({mine / np.mean(opt):.2f}x)")
+
+
+if __name__ == "__main__":
+    main()
