@@ -84,9 +84,9 @@ def main():
     rows = [done[k] for k in range(a.episodes)]
     best = {r[1]: r[2] for r in rows}
     found = [s for s in best.values() if s > 0]
-    print(f"planner ({a.episodes} plants, grid {opts.get('render_size')} px render, spacing 1/{a.grid} bound): "
+    print(f"planner ({a.episodes} plants, {opts.get('render_size')} px renders, probes every 1/{a.grid} action bound): "
           f"mean {np.mean(found):.2f} steps to the first reward, {len(best) - len(found)} plants above "
-          f"{a.max_steps}; start view rewarded on {sum(s == 1 for s in found)}")
+          f"{a.max_steps}; a reward within one step on {sum(s == 1 for s in found)}")
     for path in a.compare:
         by: dict[str, dict[int, int]] = {}
         for r in csv.DictReader(open(path)):

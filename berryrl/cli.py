@@ -30,9 +30,12 @@ def _one_line_errors(fn):
     return wrapper
 
 
-def _env_options(image_size, render_size, frame_stack, previous_pose, observe_confidence, max_steps) -> dict:
+def _env_options(image_size, render_size, frame_stack, previous_pose, observe_confidence, observe_boxes,
+                 max_steps) -> dict:
     opts = {"image_size": image_size, "frame_stack": frame_stack, "previous_pose": previous_pose,
             "observe_confidence": observe_confidence, "max_steps": max_steps}
+    if observe_boxes:
+        opts["observe_boxes"] = observe_boxes
     if render_size:
         opts["render_size"] = render_size
     return opts
@@ -61,6 +64,8 @@ def env_options_decorator(fn):
         click.option("--previous-pose", is_flag=True, help="Add the previous pose to the joints."),
         click.option("--observe-confidence", is_flag=True,
                      help="Add the oracle's ripe confidence on the current frame to the joints (what π4/π5 see)."),
+        click.option("--observe-boxes", default=0, show_default=True, type=int,
+                     help="Add the oracle's K best ripe boxes (cx, cy, w, h, score) to the joints (what π5 steers by)."),
         click.option("--max-steps", default=100, show_default=True, type=int, help="Episode length."),
     ]):
         fn = opt(fn)
@@ -95,8 +100,8 @@ def main():
 @click.option("--resume", is_flag=True, help="Continue the run in --out from its agent.pt.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @_one_line_errors
-def train(detector, oracle, image_size, render_size, frame_stack, previous_pose, observe_confidence, max_steps,
-          preset, steps, out, seed, warmup, buffer, batch, gamma, updates_per_step, serial, max_minutes,
+def train(detector, oracle, image_size, render_size, frame_stack, previous_pose, observe_confidence, observe_boxes,
+          max_steps, preset, steps, out, seed, warmup, buffer, batch, gamma, updates_per_step, serial, max_minutes,
           checkpoint_every, validate_episodes, keep_checkpoints, device, resume, quiet):
     """Train a DDPG agent; OUT gets progress.csv, returns.png, agent.pt (latest), best.pt (best on the
     validation plants), validation.csv and config.json."""
@@ -111,7 +116,8 @@ def train(detector, oracle, image_size, render_size, frame_stack, previous_pose,
         raise RLError("--validate-episodes must be >= 0 and --checkpoint-every >= 1")
     src = _oracle(detector, oracle)
     dev = str(pick_device(device))
-    opts = _env_options(image_size, render_size, frame_stack, previous_pose, observe_confidence, max_steps)
+    opts = _env_options(image_size, render_size, frame_stack, previous_pose, observe_confidence, observe_boxes,
+                        max_steps)
     cfg = ddpg.preset(preset, warmup=warmup, buffer=buffer, batch=batch, gamma=gamma,
                       updates_per_step=updates_per_step)
     ViewpointEnv(src, device=dev, **opts).close()  # bad options fail here, in one line

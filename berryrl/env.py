@@ -11,7 +11,8 @@ Observation        ``Dict(image=Box(0, 255, (S, S, 3k), uint8), joints=Box((3 to
                    (``image_size``, 256 as the original) and the pose as (sin θ, cos θ, φ), without
                    the ±π wrap, followed by the previous pose when ``previous_pose``, followed by the
                    oracle's ripe confidence on the current frame when ``observe_confidence`` (what π4
-                   and π5 act on; the paper's agent saw only the image and the pose).
+                   and π5 act on; the paper's agent saw only the image and the pose), followed by
+                   its ``observe_boxes`` best ripe boxes as (cx, cy, w, h, score) (what π5 steers by).
 Action             ``Box(-1, 1, (2,), float32)``: (Δθ, Δφ) in units of ``action_bound`` = 0.05 rad.
 Reward             R_invalid = -1 for a move out of J (the camera stays); else R_detect = +1 when the
                    oracle's maximum ripe confidence is >= P_thresh = 0.6, else R_exist = -0.1.
@@ -60,7 +61,7 @@ from berrydata.scene import Lighting, Render, Scene, SceneConfig
 from .errors import RLError
 
 __all__ = ["EnvConfig", "ViewpointEnv", "Verdict", "Oracle", "TruthOracle", "DetectorOracle", "make_oracle",
-           "EVAL_PLANT_BASE", "VALID_PLANT_BASE", "RIPE", "Rollout", "rollout", "encode_joints", "wrap_angle"]
+           "EVAL_PLANT_BASE", "VALID_PLANT_BASE", "RIPE", "box_features", "Rollout", "rollout", "encode_joints", "wrap_angle"]
 
 EVAL_PLANT_BASE = 1 << 30  # plant ids at or above this are evaluation plants ("previously unseen")
 VALID_PLANT_BASE = EVAL_PLANT_BASE + (1 << 29)  # validation plants (model selection during training)
@@ -93,6 +94,7 @@ class EnvConfig:
     frame_stack: int = 1  # k last frames in the observation (the paper: 1)
     previous_pose: bool = False  # append the previous pose to the joints (the paper: no)
     observe_confidence: bool = False  # append the oracle's current ripe confidence to the joints (the paper: no)
+    observe_boxes: int = 0  # append the oracle's k best ripe boxes (cx, cy, w, h, score) to the joints (the paper: 0)
     split: str = "train"  # "train": random training plants; "eval": evaluation plants in order
     plant_seed: int = 0  # the plant generator's seed (plants are plant_rng(plant_seed, plant_id))
     camera: CameraConfig = field(default_factory=CameraConfig)
@@ -114,6 +116,8 @@ class EnvConfig:
             bad("action_bound", "in (0, 1] rad")
         if not (isinstance(self.frame_stack, int) and 1 <= self.frame_stack <= 16):
             bad("frame_stack", "an integer in [1, 16]")
+        if not (isinstance(self.observe_boxes, int) and 0 <= self.observe_boxes <= 8):
+            bad("observe_boxes", "an integer in [0, 8]")
         if self.split not in ("train", "eval"):
             bad("split", "'train' or 'eval'")
         if not (0 <= self.p_thresh <= 1):
@@ -140,6 +144,17 @@ class Oracle(Protocol):
     render_size: int | None  # the size it wants frames rendered at (None: any)
 
     def __call__(self, render: Render, camera: Camera, scene: Scene) -> Verdict: ...
+
+
+def box_features(verdict: Verdict, k: int) -> np.ndarray:
+    """The k highest-scoring boxes of a verdict as (cx, cy, w, h, score) in [0, 1], best first, zeros
+    where there are fewer: (5k,) float32. What π5 steers by, as an observation."""
+    out = np.zeros((k, 5), np.float32)
+    order = np.argsort(-np.asarray(verdict.scores), kind="stable")[:k]
+    for row, i in enumerate(order):
+        x0, y0, x1, y1 = np.clip(verdict.boxes[i], 0.0, 1.0)
+        out[row] = ((x0 + x1) / 2, (y0 + y1) / 2, x1 - x0, y1 - y0, min(max(float(verdict.scores[i]), 0.0), 1.0))
+    return out.reshape(-1)
 
 
 def _empty_verdict() -> Verdict:
@@ -272,6 +287,9 @@ class ViewpointEnv(gym.Env):
             lo, hi = np.concatenate([lo, lo]), np.concatenate([hi, hi])
         if cfg.observe_confidence:
             lo, hi = np.append(lo, np.float32(0)), np.append(hi, np.float32(1))
+        if cfg.observe_boxes:
+            lo = np.concatenate([lo, np.zeros(5 * cfg.observe_boxes, np.float32)])
+            hi = np.concatenate([hi, np.ones(5 * cfg.observe_boxes, np.float32)])
         self.observation_space = spaces.Dict({
             "image": spaces.Box(0, 255, (s, s, 3 * k), np.uint8),
             "joints": spaces.Box(lo, hi, dtype=np.float32),
@@ -319,6 +337,8 @@ class ViewpointEnv(gym.Env):
             j = np.concatenate([j, encode_joints(*self._prev)])
         if self.config.observe_confidence:
             j = np.append(j, np.float32(min(max(self._last_verdict.confidence, 0.0), 1.0)))
+        if self.config.observe_boxes:
+            j = np.concatenate([j, box_features(self._last_verdict, self.config.observe_boxes)])
         return {"image": np.concatenate(frames, axis=2) if k > 1 else frames[0].copy(), "joints": j}
 
     def _info(self, verdict: Verdict, n_vis: int, invalid: bool = False) -> dict:

@@ -41,7 +41,8 @@ def test_gymnasium_env_checker():
 
 
 @pytest.mark.parametrize("opts", [dict(image_size=48),
-                                  dict(image_size=48, frame_stack=2, previous_pose=True, observe_confidence=True)])
+                                  dict(image_size=48, frame_stack=2, previous_pose=True, observe_confidence=True,
+                                       observe_boxes=2)])
 def test_stable_baselines3_env_checker(opts):
     from stable_baselines3.common.env_checker import check_env
 
@@ -213,6 +214,7 @@ def test_observe_confidence_is_the_oracles_verdict_on_the_current_frame():
 
 
 @pytest.mark.parametrize("bad", [dict(image_size=3), dict(frame_stack=0), dict(split="test"), dict(start=(0.0, 1.5)),
+                                 dict(observe_boxes=-1),
                                  dict(nonsense=1)])
 def test_bad_options_are_one_line_errors(bad):
     with pytest.raises(RLError) as e:
@@ -286,3 +288,29 @@ def test_shortest_first_reward_is_reachable_and_nothing_nearer_rewards():
                 assert env.probe(th0 + i * b, ph0 + j * b).confidence < env.config.p_thresh
     assert probes >= 1
     env.close()
+
+
+def test_observe_boxes_are_the_oracles_best_boxes_on_the_current_frame():
+    oracle = ScriptedOracle([0.3, 0.7])
+    env = ViewpointEnv(oracle, observe_confidence=True, observe_boxes=2, **SMALL)
+    assert env.observation_space["joints"].shape == (3 + 1 + 10,)
+    obs, info = env.reset(seed=0)
+    for _ in range(2):
+        j = obs["joints"]
+        assert j[3] == pytest.approx(info["confidence"])
+        # the scripted oracle answers one box, centred (0.5, 0.5), 0.2 wide and high; the second slot is empty
+        np.testing.assert_allclose(j[4:9], [0.5, 0.5, 0.2, 0.2, info["confidence"]], atol=1e-6)
+        assert not j[9:].any()
+        assert env.observation_space.contains(obs)
+        obs, _, _, _, info = env.step(np.zeros(2, np.float32))
+    env.close()
+
+
+def test_box_features_take_the_best_first():
+    from berryrl.env import box_features
+
+    v = Verdict(0.9, np.array([[0.0, 0.0, 0.2, 0.4], [0.5, 0.5, 1.0, 1.0], [0.1, 0.1, 0.2, 0.2]], np.float32),
+                np.array([0.3, 0.9, 0.6], np.float32))
+    f = box_features(v, 2).reshape(2, 5)
+    np.testing.assert_allclose(f[0], [0.75, 0.75, 0.5, 0.5, 0.9], atol=1e-6)
+    np.testing.assert_allclose(f[1], [0.15, 0.15, 0.1, 0.1, 0.6], atol=1e-6)
