@@ -771,6 +771,7 @@ def train(make_env: Callable, cfg: DDPGConfig, steps: int, out, seed: int = 0, p
             row = EpisodeLog(state["episode"], state["step"], ret, length, first, term, time.perf_counter() - t0)
             rows.append(row)
             writer.writerow([row.episode, row.step, f"{ret:.4f}", length, first, term, f"{row.wall:.2f}", agent.updates])
+            fcsv.flush()  # a live run's progress.csv is readable episode by episode
             if bar is not None:
                 ma = np.mean([r.ret for r in rows[-20:]])
                 bar.set_postfix(episodes=state["episode"], ret20=f"{ma:.2f}")
