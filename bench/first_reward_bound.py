@@ -11,9 +11,10 @@ the fewest steps to a rewarded pose (exact up to the probe grid, action_bound / 
 is what a policy that knew every plant's reward map would score on "timesteps until first reward".
 
 ``--compare`` reads eval ``episodes.csv`` files and prints, per policy, its mean steps over the plants
-it rewards beside the planner's mean on those same plants and on all plants: the paper's metric leaves
-out the episodes without a reward, so a policy that gives up on the hard plants is measured on easier
-ones. ``--out`` writes one row per plant (and is read back to skip finished plants).
+it rewards beside the planner's mean on those same plants (its mean on all plants is printed first):
+the paper's metric leaves out the episodes without a reward, so a policy that gives up on the hard
+plants is measured on easier ones. ``--out`` writes one row per plant (and is read back to skip plants finished with the same
+render size, grid and step limit).
 """
 
 from __future__ import annotations
@@ -31,11 +32,22 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 
+def _fail(msg: str):
+    print(f"error: {msg}", file=sys.stderr)
+    sys.exit(2)
+
+
 def _env_options(a) -> dict:
     if a.agent:
-        from berryrl.ddpg import load_agent
+        from berryrl.ddpg import CheckpointError, load_agent
 
-        _, c = load_agent(a.agent)
+        try:
+            _, c = load_agent(a.agent)
+        except CheckpointError as e:
+            _fail(str(e))
+        if c["env"].get("oracle", "truth") != "truth":
+            _fail(f"{a.agent} was trained with the oracle {c['env']['oracle']}; the planner probes the "
+                     "truth oracle, so compare it with truth-rewarded runs only")
         return {k: v for k, v in c["env"].items() if k != "oracle"}
     return {"image_size": a.image_size, "render_size": a.render_size}
 
@@ -63,11 +75,15 @@ def main():
     ap.add_argument("--out", default=None)
     a = ap.parse_args()
     opts = _env_options(a)
+    if a.episodes < 1 or a.max_steps < 1 or a.grid < 1:
+        _fail("--episodes, --max-steps and --grid must be >= 1")
+    setting = [str(opts.get("render_size") or opts.get("image_size")), str(a.grid), str(a.max_steps)]
     done: dict[int, tuple] = {}
     if a.out and Path(a.out).exists():
         for r in csv.DictReader(open(a.out)):
-            done[int(r["episode"])] = (int(r["episode"]), int(r["plant_id"]), int(r["steps"]), float(r["theta"]),
-                                       float(r["phi"]), int(r["probes"]))
+            if [r.get("render_size"), r.get("grid"), r.get("max_steps")] == setting:
+                done[int(r["episode"])] = (int(r["episode"]), int(r["plant_id"]), int(r["steps"]),
+                                           float(r["theta"]), float(r["phi"]), int(r["probes"]))
     todo = [k for k in range(a.episodes) if k not in done]
     job = functools.partial(_plant, opts=opts, max_steps=a.max_steps, grid=a.grid, seed=a.seed)
     with mp.get_context("spawn").Pool(a.workers) as pool:
@@ -78,8 +94,9 @@ def main():
                 tmp = Path(a.out + ".tmp")
                 with open(tmp, "w", newline="") as f:
                     w = csv.writer(f)
-                    w.writerow(["episode", "plant_id", "steps", "theta", "phi", "probes"])
-                    w.writerows(done[k] for k in sorted(done))
+                    w.writerow(["episode", "plant_id", "steps", "theta", "phi", "probes", "render_size", "grid",
+                                "max_steps"])
+                    w.writerows([*done[k], *setting] for k in sorted(done))
                 tmp.replace(a.out)
     rows = [done[k] for k in range(a.episodes)]
     best = {r[1]: r[2] for r in rows}

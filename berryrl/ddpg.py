@@ -517,6 +517,15 @@ def save_agent(path, agent: Agent, env_options: dict, extra: dict | None = None)
     os.replace(tmp, path)
 
 
+def _env_key(options: dict | None) -> dict:
+    """Environment options as compared on resume. observe_boxes came after the first runs: a run
+    without it had 0; render_size None is the same as absent."""
+    key = {k: v for k, v in (options or {}).items() if not (k == "render_size" and v is None)}
+    if options is not None:
+        key.setdefault("observe_boxes", 0)
+    return key
+
+
 def load_agent(path, device="cpu") -> tuple[Agent, dict]:
     """(agent, checkpoint dict). Foreign, corrupt or truncated files raise CheckpointError."""
     path = Path(path)
@@ -684,11 +693,16 @@ def train(make_env: Callable, cfg: DDPGConfig, steps: int, out, seed: int = 0, p
         if not (out / "agent.pt").exists():
             raise CheckpointError(f"nothing to resume: {out / 'agent.pt'} does not exist")
         agent, c = load_agent(out / "agent.pt", device)
-        if c["config"] != asdict(cfg):
-            diff = ", ".join(f"{k}: {c['config'].get(k)!r} there, {v!r} here" for k, v in asdict(cfg).items()
-                             if c["config"].get(k) != v)
-            raise CheckpointError(f"{out / 'agent.pt'} was trained with another DDPG configuration ({diff}); "
-                                  "give the run's options again to resume it")
+        for what, there, here in (("DDPG configuration", c["config"], asdict(cfg)),
+                                  ("environment", _env_key(c.get("env")), _env_key(env_options))):
+            if there != here:
+                diff = ", ".join(f"{k}: {there.get(k)!r} there, {here.get(k)!r} here"
+                                 for k in sorted(set(there) | set(here)) if there.get(k) != here.get(k))
+                raise CheckpointError(f"{out / 'agent.pt'} was trained with another {what} ({diff}); "
+                                      "give the run's options again to resume it")
+        if tuple(c["image_shape"]) != tuple(img_shape) or int(c["joints_dim"]) != joints_dim:
+            raise CheckpointError(f"{out / 'agent.pt'} expects observations {tuple(c['image_shape'])} + "
+                                  f"{c['joints_dim']} joints, the environment gives {tuple(img_shape)} + {joints_dim}")
         step0, episode0 = int(c["extra"]["steps"]), int(c["extra"]["episodes"])
         with open(out / "progress.csv") as f:
             kept = [r for r in csv.DictReader(f) if int(r["step"]) <= step0]  # episodes up to the checkpoint

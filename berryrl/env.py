@@ -6,7 +6,7 @@ Registered as ``berryrl/Viewpoint-v0``::
     env = gym.make("berryrl/Viewpoint-v0", oracle="runs/det/best.pt")   # the paper's reward oracle
 
 =================  ============================================================================
-Observation        ``Dict(image=Box(0, 255, (S, S, 3k), uint8), joints=Box((3 to 7,), float32))``:
+Observation        ``Dict(image=Box(0, 255, (S, S, 3k), uint8), joints=Box((3 + ...,), float32))``:
                    the last k frames (``frame_stack``, newest last; 1 = the paper) resized to S
                    (``image_size``, 256 as the original) and the pose as (sin θ, cos θ, φ), without
                    the ±π wrap, followed by the previous pose when ``previous_pose``, followed by the
@@ -398,9 +398,10 @@ class ViewpointEnv(gym.Env):
         return self._obs(), reward, False, truncated, self._info(verdict, n_vis)
 
     def probe(self, theta: float, phi: float) -> Verdict:
-        """The oracle's verdict at pose (theta, phi) rad on the current plant, as a step there would
-        get it, without moving the camera or touching the episode (its own pixel-noise generator, the
-        episode's lighting). For analysis: reward maps, the shortest way to a first reward."""
+        """The oracle's verdict at pose (theta, phi) rad in J on the current plant, without moving the
+        camera or touching the episode. It renders with the episode's lighting and its own pixel-noise
+        generator: the truth oracle answers exactly as a step there would, a detector sees other
+        noise. For analysis: reward maps, the shortest way to a first reward."""
         if self.plant is None:
             raise RuntimeError("call reset() before probe()")
         if not self.workspace.contains(theta, phi):

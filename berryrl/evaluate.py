@@ -76,16 +76,20 @@ def shortest_first_reward(env, plant_id: int, max_steps: int = 20, grid: int = 2
     map (an omniscient planner: a lower reference for any policy's ``first_reward``).
 
     A pose within Chebyshev distance k * action_bound of the start (in (theta, phi)) is reachable in
-    exactly k steps along the straight line (J is a box in (theta, phi), the line stays inside it).
+    exactly k steps along the straight line, which stays in J when the pose does (phi is an interval;
+    theta wraps on the full circle, and on a partial range the pose is taken unwrapped, on the
+    start's side of the gap).
     Poses are probed ring by ring, k = 1, 2, ... ``max_steps``, on a grid of spacing
     action_bound / ``grid`` (ring 1 includes the start: a standing step is rewarded there). Returns
     (k, theta, phi, probes) of the first rewarded grid pose, or (-1, nan, nan, probes) when none is
-    found within ``max_steps``. On a finer grid k can only shrink: a reward region narrower than the
-    spacing can be missed, so k is exact up to the grid."""
+    found within ``max_steps``. Refining the grid by an integer factor can only lower k: a reward region
+    narrower than the spacing can be missed, so k is exact up to the grid."""
     base = env.unwrapped
     base.reset(seed=seed, options={"plant_id": plant_id})
     cfg = base.config
     th0, ph0, d = base.theta, base.phi, cfg.action_bound / grid
+    ws = base.workspace
+    rel0 = (th0 - ws.theta_min) % (2 * math.pi)  # the start's theta above theta_min, unwrapped
     probes = 0
     for k in range(1, max_steps + 1):
         n, inner = k * grid, (k - 1) * grid if k > 1 else -1
@@ -93,7 +97,7 @@ def shortest_first_reward(env, plant_id: int, max_steps: int = 20, grid: int = 2
         ring.sort(key=lambda ij: (abs(ij[0]) + abs(ij[1]), ij))  # nearer offsets first: fewer probes on average
         for i, j in ring:
             th, ph = th0 + i * d, ph0 + j * d
-            if not base.workspace.contains(th, ph):
+            if not ws.contains(th, ph) or not (ws.full_circle or 0 <= rel0 + i * d <= ws.theta_max - ws.theta_min):
                 continue
             probes += 1
             if base.probe(th, ph).confidence >= cfg.p_thresh:

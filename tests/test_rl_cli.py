@@ -58,6 +58,8 @@ def test_train_resume_continues(trained, tmp_path):
             "--out", out, "--quiet", "--resume"]
     r = run(*args)  # without the run's --gamma 0.9: another configuration, refused, naming the difference
     assert r.exit_code == 2 and "gamma" in r.output and "Traceback" not in r.output
+    r = run(*args, "--gamma", 0.9, "--observe-boxes", 1)  # another observation: refused, not a shape error
+    assert r.exit_code == 2 and "observe_boxes: 0 there, 1 here" in r.output and "Traceback" not in r.output
     r = run(*args, "--gamma", 0.9)
     assert r.exit_code == 0, r.output
     assert json.loads(r.output[r.output.index("{"):])["steps"] == 50

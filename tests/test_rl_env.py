@@ -35,9 +35,10 @@ class ScriptedOracle:
 def test_gymnasium_env_checker():
     from gymnasium.utils.env_checker import check_env
 
-    env = gym.make("berryrl/Viewpoint-v0", oracle="truth", **SMALL)
-    check_env(env.unwrapped, skip_render_check=False)
-    env.close()
+    for extra in ({}, {"observe_confidence": True, "observe_boxes": 3}):
+        env = gym.make("berryrl/Viewpoint-v0", oracle="truth", **SMALL, **extra)
+        check_env(env.unwrapped, skip_render_check=False)
+        env.close()
 
 
 @pytest.mark.parametrize("opts", [dict(image_size=48),
@@ -251,17 +252,18 @@ def test_probe_answers_as_a_step_there_would_and_leaves_the_episode_alone():
     env = ViewpointEnv("truth", **SMALL)
     a = np.array([0.6, 1.0], np.float32)
     env.reset(seed=5, options={"plant_id": 7})
-    _, _, _, _, stepped = env.step(a)
-    _, _, _, _, after = env.step(a)
+    without = [env.step(a) for _ in range(2)]
     env.reset(seed=5, options={"plant_id": 7})
     th, ph = env.theta + 0.6 * 0.05, env.phi + 0.05
+    rng_state = env.np_random.bit_generator.state
     probed = env.probe(th, ph)
     assert (env.theta, env.phi, env.t) == (-math.pi / 4, 0.1, 0)
-    assert probed.confidence == pytest.approx(stepped["confidence"])
-    _, _, _, _, info = env.step(a)
-    assert info["confidence"] == pytest.approx(stepped["confidence"])
-    _, _, _, _, info = env.step(a)  # the episode goes on exactly as without the probe
-    assert info["confidence"] == pytest.approx(after["confidence"]) and info["step"] == 2
+    assert env.np_random.bit_generator.state == rng_state  # the episode's pixel noise stream is untouched
+    assert probed.confidence == pytest.approx(without[0][4]["confidence"])
+    for (obs0, r0, *_, info0) in without:  # the episode goes on exactly as without the probe, pixel for pixel
+        obs, r, _, _, info = env.step(a)
+        np.testing.assert_array_equal(obs["image"], obs0["image"])
+        assert r == r0 and info["confidence"] == pytest.approx(info0["confidence"])
     with pytest.raises(RLError, match="outside the workspace"):
         env.probe(0.0, 1.5)
     env.close()
@@ -276,12 +278,12 @@ def test_shortest_first_reward_is_reachable_and_nothing_nearer_rewards():
     assert k >= 2, "the test wants a plant whose start view is not rewarded"
     th0, ph0 = env.config.start
     assert max(abs(th - th0), abs(ph - ph0)) <= k * b + 1e-9
-    # a straight line of k equal steps gets its first reward at step k ...
+    # a straight line of k equal steps ends on a rewarded pose at step k ...
     env.reset(seed=0, options={"plant_id": EVAL_PLANT_BASE})
     a = np.array([(th - th0) / (k * b), (ph - ph0) / (k * b)], np.float32)
     rewards = [env.step(a)[1] for _ in range(k)]
     assert rewards[-1] == env.config.r_detect
-    # ... and no grid pose in the nearer rings is rewarded
+    # ... and no grid pose in the nearer rings is rewarded (an off-grid pose on the way may be)
     for i in range(-(k - 1), k):
         for j in range(-(k - 1), k):
             if env.workspace.contains(th0 + i * b, ph0 + j * b):
@@ -309,8 +311,26 @@ def test_observe_boxes_are_the_oracles_best_boxes_on_the_current_frame():
 def test_box_features_take_the_best_first():
     from berryrl.env import box_features
 
-    v = Verdict(0.9, np.array([[0.0, 0.0, 0.2, 0.4], [0.5, 0.5, 1.0, 1.0], [0.1, 0.1, 0.2, 0.2]], np.float32),
-                np.array([0.3, 0.9, 0.6], np.float32))
-    f = box_features(v, 2).reshape(2, 5)
-    np.testing.assert_allclose(f[0], [0.75, 0.75, 0.5, 0.5, 0.9], atol=1e-6)
+    v = Verdict(1.2, np.array([[0.0, 0.0, 0.2, 0.4], [0.5, 0.5, 1.3, 1.0], [0.1, 0.1, 0.2, 0.2]], np.float32),
+                np.array([0.3, 1.2, 0.6], np.float32))
+    f = box_features(v, 4).reshape(4, 5)
+    np.testing.assert_allclose(f[0], [0.75, 0.75, 0.5, 0.5, 1.0], atol=1e-6)  # clipped to the image and to 1
     np.testing.assert_allclose(f[1], [0.15, 0.15, 0.1, 0.1, 0.6], atol=1e-6)
+    np.testing.assert_allclose(f[2], [0.1, 0.2, 0.2, 0.4, 0.3], atol=1e-6)
+    assert not f[3].any()
+
+
+def test_shortest_first_reward_does_not_jump_the_gap_of_a_partial_theta_range():
+    from berryrl.evaluate import shortest_first_reward
+
+    th0 = -math.pi / 4
+    # theta in [th0 - 0.01, th0 - 0.19 + 2 pi]: a 0.18 rad gap just below the start. th0 - 0.2 lies in J
+    # (beyond the gap) but the straight line to it crosses the gap: the planner must not count it
+    ws = Workspace(theta_min=th0 - 0.01, theta_max=th0 - 0.01 + 2 * math.pi - 0.18)
+    assert ws.contains(th0 - 0.2, 0.1) and not ws.contains(th0 - 0.1, 0.1)
+    env = ViewpointEnv(ScriptedOracle([0.0]), **SMALL, workspace=ws)
+    k, _, _, probes = shortest_first_reward(env, 3, max_steps=4, grid=1)
+    assert k == -1
+    # theta offsets 0..4 steps (none below: the gap), phi offsets -2..4 steps (phi >= 0): 5 x 7 poses
+    assert probes == 5 * 7
+    env.close()
