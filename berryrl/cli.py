@@ -89,6 +89,8 @@ def main():
 @click.option("--buffer", default=None, type=int, help="Replay capacity, transitions [default: the preset's].")
 @click.option("--batch", default=None, type=int, help="Batch size [default: the preset's].")
 @click.option("--gamma", default=None, type=float, help="Discount factor [default: the preset's, 0.99].")
+@click.option("--pre-tanh-l2", default=None, type=float,
+              help="Weight of the actor's pre-tanh L2 penalty (keeps it out of saturation) [default: 0, off].")
 @click.option("--updates-per-step", default=None, type=float, help="Updates per environment step [default: 1].")
 @click.option("--serial", is_flag=True, help="One process, deterministic (default: actor and learner in parallel).")
 @click.option("--max-minutes", default=None, type=float, help="Stop cleanly after this much wall time.")
@@ -101,7 +103,7 @@ def main():
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @_one_line_errors
 def train(detector, oracle, image_size, render_size, frame_stack, previous_pose, observe_confidence, observe_boxes,
-          max_steps, preset, steps, out, seed, warmup, buffer, batch, gamma, updates_per_step, serial, max_minutes,
+          max_steps, preset, steps, out, seed, warmup, buffer, batch, gamma, pre_tanh_l2, updates_per_step, serial, max_minutes,
           checkpoint_every, validate_episodes, keep_checkpoints, device, resume, quiet):
     """Train a DDPG agent; OUT gets progress.csv, returns.png, agent.pt (latest), best.pt (best on the
     validation plants), validation.csv and config.json."""
@@ -118,7 +120,7 @@ def train(detector, oracle, image_size, render_size, frame_stack, previous_pose,
     dev = str(pick_device(device))
     opts = _env_options(image_size, render_size, frame_stack, previous_pose, observe_confidence, observe_boxes,
                         max_steps)
-    cfg = ddpg.preset(preset, warmup=warmup, buffer=buffer, batch=batch, gamma=gamma,
+    cfg = ddpg.preset(preset, warmup=warmup, buffer=buffer, batch=batch, gamma=gamma, pre_tanh_l2=pre_tanh_l2,
                       updates_per_step=updates_per_step)
     ViewpointEnv(src, device=dev, **opts).close()  # bad options fail here, in one line
     out_p = Path(out)

@@ -88,6 +88,7 @@ class DDPGConfig:
     target_noise_clip: float = 0.5
     augment: bool = False  # random shift
     shared_encoder: bool = False  # the actor reads the critic's (detached) conv features
+    pre_tanh_l2: float = 0.0  # [pre-tanh-L2] weight of mean(pre-activation^2) in the actor's loss (0: off)
     max_lag: int = 32  # parallel: how many steps the actor may run ahead of the updates owed
 
     def __post_init__(self):
@@ -103,6 +104,8 @@ class DDPGConfig:
             raise RLError(f"ddpg.warmup must be an integer >= 0, got {self.warmup!r}")
         if not self.updates_per_step > 0:
             raise RLError(f"ddpg.updates_per_step must be > 0, got {self.updates_per_step!r}")
+        if not (isinstance(self.pre_tanh_l2, (int, float)) and self.pre_tanh_l2 >= 0):
+            raise RLError(f"ddpg.pre_tanh_l2 must be >= 0, got {self.pre_tanh_l2!r}")
         if self.noise not in ("ou", "gaussian"):
             raise RLError(f"ddpg.noise must be 'ou' or 'gaussian', got {self.noise!r}")
 
@@ -309,13 +312,17 @@ class Actor(nn.Module):
         """The parameters the actor's optimiser trains."""
         return [p for n, p in self.named_parameters() if not (self.shared and n.startswith("enc."))]
 
-    def forward(self, img, joints, feat: torch.Tensor | None = None):
+    def pre_activation(self, img, joints, feat: torch.Tensor | None = None):
+        """The output layer before the tanh: (B, 2)."""
         if feat is None:
             feat = self.enc(img)
         if self.shared:
             feat = feat.detach()
         h = torch.cat([feat, joints], 1)
-        return torch.tanh(self.out(F.relu(self.fc2(F.relu(self.fc1(h))))))
+        return self.out(F.relu(self.fc2(F.relu(self.fc1(h)))))
+
+    def forward(self, img, joints, feat: torch.Tensor | None = None):
+        return torch.tanh(self.pre_activation(img, joints, feat))
 
 
 class Critic(nn.Module):
@@ -473,8 +480,13 @@ class Agent:
         # The actor's loss: -Q(s, mu(s)). Its gradient reaches the actor only through the action, so the
         # critic's image features are reused, detached (exactly the same gradient, one encoder pass less).
         feat = feat.detach()
-        a = self.actor(img, t["joints"], feat=feat if self.actor.shared else None)
-        actor_loss = -self.critic(img, t["joints"], a, feat=feat)[:, 0].mean()
+        pre = self.actor.pre_activation(img, t["joints"], feat=feat if self.actor.shared else None)
+        actor_loss = -self.critic(img, t["joints"], torch.tanh(pre), feat=feat)[:, 0].mean()
+        if self.cfg.pre_tanh_l2 > 0:
+            # [pre-tanh-L2] (rlkit's policy_pre_activation_weight): a saturated tanh passes no gradient
+            # from Q, so an actor pinned at a corner of the action box would stay there; the penalty
+            # pulls the pre-activation back where Q's gradient reaches it
+            actor_loss = actor_loss + self.cfg.pre_tanh_l2 * (pre ** 2).mean()
         self.actor_opt.zero_grad(set_to_none=True)
         actor_loss.backward()
         self.actor_opt.step()
@@ -521,8 +533,7 @@ def _env_key(options: dict | None) -> dict:
     """Environment options as compared on resume. observe_boxes came after the first runs: a run
     without it had 0; render_size None is the same as absent."""
     key = {k: v for k, v in (options or {}).items() if not (k == "render_size" and v is None)}
-    if options is not None:
-        key.setdefault("observe_boxes", 0)
+    key.setdefault("observe_boxes", 0)
     return key
 
 
@@ -693,7 +704,7 @@ def train(make_env: Callable, cfg: DDPGConfig, steps: int, out, seed: int = 0, p
         if not (out / "agent.pt").exists():
             raise CheckpointError(f"nothing to resume: {out / 'agent.pt'} does not exist")
         agent, c = load_agent(out / "agent.pt", device)
-        for what, there, here in (("DDPG configuration", c["config"], asdict(cfg)),
+        for what, there, here in (("DDPG configuration", asdict(DDPGConfig(**c["config"])), asdict(cfg)),
                                   ("environment", _env_key(c.get("env")), _env_key(env_options))):
             if there != here:
                 diff = ", ".join(f"{k}: {there.get(k)!r} there, {here.get(k)!r} here"

@@ -231,3 +231,19 @@ def test_agent_learns_a_tiny_task_with_the_truth_oracle(tmp_path):
     learned = np.mean([r.ret for r in res["agent"]])
     assert learned > rand + 1.0
     assert np.mean([r.terminated for r in res["agent"]]) <= 0.25
+
+
+def test_pre_tanh_penalty_brings_a_saturated_actor_back():
+    b = _batch()
+    pres = {}
+    for w in (0.0, 1e-3):
+        agent = Agent(preset("modern", pre_tanh_l2=w), (16, 16, 3), 3, seed=0)
+        with torch.no_grad():
+            agent.actor.out.bias.fill_(10.0)  # pinned at the corner (+1, +1): tanh' ~ 8e-9
+        for _ in range(40):
+            agent.update(b)
+        img, _, t = agent._tensors(b)
+        with torch.no_grad():
+            pres[w] = float(agent.actor.pre_activation(img, t["joints"]).mean())
+    assert pres[0.0] > 9.95  # Q's gradient cannot reach it: it stays saturated
+    assert pres[1e-3] < pres[0.0] - 0.05  # the penalty pulls it back (Adam: ~lr a step and weight)
