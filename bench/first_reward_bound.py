@@ -13,8 +13,8 @@ is what a policy that knew every plant's reward map would score on "timesteps un
 ``--compare`` reads eval ``episodes.csv`` files and prints, per policy, its mean steps over the plants
 it rewards beside the planner's mean on those same plants (its mean on all plants is printed first):
 the paper's metric leaves out the episodes without a reward, so a policy that gives up on the hard
-plants is measured on easier ones. ``--out`` writes one row per plant (and is read back to skip plants finished with the same
-render size, grid and step limit).
+plants is measured on easier ones. ``--out`` writes one row per plant (and is read back to skip
+plants finished with the same render size, grid and step limit).
 """
 
 from __future__ import annotations
@@ -101,7 +101,7 @@ def main():
     rows = [done[k] for k in range(a.episodes)]
     best = {r[1]: r[2] for r in rows}
     found = [s for s in best.values() if s > 0]
-    print(f"planner ({a.episodes} plants, {opts.get('render_size')} px renders, probes every 1/{a.grid} action bound): "
+    print(f"planner ({a.episodes} plants, {setting[0]} px renders, probes every 1/{a.grid} action bound): "
           f"mean {np.mean(found):.2f} steps to the first reward, {len(best) - len(found)} plants above "
           f"{a.max_steps}; a reward within one step on {sum(s == 1 for s in found)}")
     for path in a.compare:

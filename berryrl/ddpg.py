@@ -40,7 +40,7 @@ import multiprocessing as mp
 import os
 import queue as queue_mod
 import time
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import MISSING, asdict, dataclass, fields, replace
 from pathlib import Path
 from typing import Callable
 
@@ -530,11 +530,11 @@ def save_agent(path, agent: Agent, env_options: dict, extra: dict | None = None)
 
 
 def _env_key(options: dict | None) -> dict:
-    """Environment options as compared on resume. observe_boxes came after the first runs: a run
-    without it had 0; render_size None is the same as absent."""
-    key = {k: v for k, v in (options or {}).items() if not (k == "render_size" and v is None)}
-    key.setdefault("observe_boxes", 0)
-    return key
+    """Environment options as compared on resume: every EnvConfig option at its default unless given,
+    so a run saved before an option existed (it had the default) compares equal."""
+    from .env import EnvConfig
+
+    return {**{f.name: f.default for f in fields(EnvConfig) if f.default is not MISSING}, **(options or {})}
 
 
 def load_agent(path, device="cpu") -> tuple[Agent, dict]:
