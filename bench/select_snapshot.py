@@ -44,13 +44,14 @@ def _job(job, episodes):
 
     from berryrl.cli import make_policies
     from berryrl.ddpg import load_agent
-    from berryrl.env import VALID_PLANT_BASE, ViewpointEnv
+    from berryrl.env import VALID_PLANT_BASE, ViewpointEnv, evaluation_options
     from berryrl.evaluate import run_episode
 
     torch.set_num_threads(1)
     path, name = job
     _, c = load_agent(path)
-    env = ViewpointEnv(c["env"].get("oracle", "truth"), **{k: v for k, v in c["env"].items() if k != "oracle"})
+    env = ViewpointEnv(c["env"].get("oracle", "truth"),
+                       **evaluation_options({k: v for k, v in c["env"].items() if k != "oracle"}))
     pol = next(p for p in make_policies(env, path) if p.name == name)
     eps = [run_episode(env, pol, k, 0, VALID_PLANT_BASE) for k in range(episodes)]
     env.close()
@@ -64,7 +65,9 @@ def _key(job, episodes, baselines):
     import torch
 
     path, name = job
-    env = torch.load(path, map_location="cpu", weights_only=False)["env"]
+    from berryrl.env import evaluation_options
+
+    env = evaluation_options(torch.load(path, map_location="cpu", weights_only=False)["env"])
     env = {k: (str(v) if k == "oracle" else v) for k, v in env.items()}
     if name in baselines:
         return json.dumps({"policy": name, "episodes": episodes, "env": env}, sort_keys=True)

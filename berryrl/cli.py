@@ -66,7 +66,9 @@ def env_options_decorator(fn):
                      help="Add the oracle's ripe confidence on the current frame to the joints (what π4/π5 see)."),
         click.option("--observe-boxes", default=0, show_default=True, type=int,
                      help="Add the oracle's K best ripe boxes (cx, cy, w, h, score) to the joints (what π5 steers by)."),
-        click.option("--max-steps", default=100, show_default=True, type=int, help="Episode length."),
+        click.option("--max-steps", default=100, show_default=True, type=int,
+                     help="Training episode length (truncated, bootstrapped); validation and `berryrl eval` run "
+                          "the paper's 100 steps whatever it is."),
     ]):
         fn = opt(fn)
     return fn
@@ -110,7 +112,7 @@ def train(detector, oracle, image_size, render_size, frame_stack, previous_pose,
     from berrydet.train import pick_device
 
     from . import ddpg
-    from .env import ViewpointEnv
+    from .env import ViewpointEnv, evaluation_options
 
     if steps < 1:
         raise RLError(f"--steps must be >= 1, got {steps}")
@@ -127,10 +129,11 @@ def train(detector, oracle, image_size, render_size, frame_stack, previous_pose,
     if out_p.exists() and any(out_p.iterdir()) and not resume:
         raise RLError(f"{out} is not empty: use --resume to continue it or choose another --out")
     make_env = functools.partial(ViewpointEnv, src, device=dev, **opts)
+    make_validation_env = functools.partial(ViewpointEnv, src, device=dev, **evaluation_options(opts))
     summary = ddpg.train(make_env, cfg, steps, out, seed=seed, parallel=not serial, device=dev, resume=resume,
                          checkpoint_every=checkpoint_every, env_options={"oracle": src, **opts},
                          progress=not quiet, max_minutes=max_minutes, validate_episodes=validate_episodes,
-                         keep_checkpoints=keep_checkpoints)
+                         keep_checkpoints=keep_checkpoints, make_validation_env=make_validation_env)
     click.echo(json.dumps(summary, indent=2))
 
 
@@ -156,13 +159,15 @@ def make_policies(env, agent_path=None, device="cpu"):
 @click.option("--out", required=True, type=click.Path(file_okay=False), help="Output folder.")
 @click.option("--policies", default=None, help="Comma-separated subset [default: all].")
 @click.option("--render-size", default=None, type=int, help="Rendered side, px [default: the oracle's, else the agent's].")
+@click.option("--max-steps", default=100, show_default=True, type=int,
+              help="Episode length (the paper's 100, whatever the agent was trained on).")
 @click.option("--seed", default=0, show_default=True, type=int)
 @click.option("--workers", default=None, type=int, help="Processes [default: usable cores].")
 @click.option("--trajectories", default=4, show_default=True, type=int, help="Episodes drawn per policy.")
 @click.option("--device", default="cpu", show_default=True, help="torch device of the agent and detector.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @_one_line_errors
-def eval_(agent_path, detector, oracle, episodes, out, policies, render_size, seed, workers, trajectories, device, quiet):
+def eval_(agent_path, detector, oracle, episodes, out, policies, render_size, max_steps, seed, workers, trajectories, device, quiet):
     """Evaluate the baselines (and an agent and the hybrid) on the same unseen plants.
 
     OUT gets results.csv, results.json, episodes.csv, trajectories.json, avg_return.png,
@@ -174,11 +179,13 @@ def eval_(agent_path, detector, oracle, episodes, out, policies, render_size, se
     from berrydata.plant import generate_plant
 
     from . import evaluate as ev
-    from .env import ViewpointEnv
+    from .env import ViewpointEnv, evaluation_options
 
     src = _oracle(detector, oracle)
     if episodes < 1:
         raise RLError(f"--episodes must be >= 1, got {episodes}")
+    if max_steps < 1:
+        raise RLError(f"--max-steps must be >= 1, got {max_steps}")
     opts = {"image_size": 64}
     if agent_path:
         from .ddpg import load_agent
@@ -189,6 +196,7 @@ def eval_(agent_path, detector, oracle, episodes, out, policies, render_size, se
             opts.pop("render_size", None)  # the detector's input size
     if render_size:
         opts["render_size"] = render_size
+    opts = evaluation_options(opts, max_steps)
     opts["split"] = "eval"
     env = ViewpointEnv(src, device=device, **opts)
     names = [p.name for p in make_policies(env, agent_path, device)]

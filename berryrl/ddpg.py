@@ -676,12 +676,15 @@ def validate(env, agent: Agent, episodes: int, seed: int = 0) -> dict:
 def train(make_env: Callable, cfg: DDPGConfig, steps: int, out, seed: int = 0, parallel: bool = True,
           device="cpu", resume: bool = False, checkpoint_every: int = 5000, env_options: dict | None = None,
           episodes_per_process: int = 300, progress: bool = True, max_minutes: float | None = None,
-          validate_episodes: int = 5, keep_checkpoints: bool = False) -> dict:
+          validate_episodes: int = 5, keep_checkpoints: bool = False,
+          make_validation_env: Callable | None = None) -> dict:
     """Train for ``steps`` environment steps; the run folder ``out`` gets progress.csv, returns.png,
     agent.pt (latest, every ``checkpoint_every`` steps and at the end) and config.json; with
     ``validate_episodes`` > 0 each checkpoint is also run on that many validation plants
     (validation.csv) and the best by mean return is kept as best.pt. ``keep_checkpoints`` also keeps
     every checkpoint as checkpoints/agent-<step>.pt (for a later choice, e.g. bench/select_snapshot.py).
+    Validation runs in ``make_validation_env()`` (default ``make_env``; the CLI gives it the paper's
+    100-step episodes when training episodes are shorter).
 
     ``make_env`` is a picklable zero-argument callable returning the environment. ``resume`` continues
     from ``out/agent.pt`` (networks, optimisers, counters; the replay, which is not saved, is refilled
@@ -766,7 +769,7 @@ def train(make_env: Callable, cfg: DDPGConfig, steps: int, out, seed: int = 0, p
         if validate_episodes > 0 and state["step"] > warmup and state.get("validated") != state["step"]:
             state["validated"] = state["step"]
             if "env" not in venv:
-                venv["env"] = make_env()
+                venv["env"] = (make_validation_env or make_env)()
             v = validate(venv["env"], agent, validate_episodes, seed)
             new = not (out / "validation.csv").exists()
             with open(out / "validation.csv", "a", newline="") as f:

@@ -68,7 +68,7 @@ def test_train_resume_continues(trained, tmp_path):
 def test_eval_every_policy_on_the_same_plants(trained, tmp_path):
     out = tmp_path / "ev"
     r = run("eval", "--agent", trained / "agent.pt", "--oracle", "truth", "--episodes", 3, "--out", out, "--workers", 1,
-            "--quiet", "--trajectories", 2)
+            "--quiet", "--trajectories", 2, "--max-steps", 8)
     assert r.exit_code == 0, r.output
     for f in ("results.csv", "results.json", "episodes.csv", "trajectories.json", "avg_return.png",
               "timesteps_to_reward.png", "trajectories_agent.png", "trajectories_hybrid.png"):
@@ -86,10 +86,24 @@ def test_eval_every_policy_on_the_same_plants(trained, tmp_path):
     assert {"agent_beats_every_baseline_on_steps", "hybrid_beats_every_baseline_on_return"} <= set(h)
     # the same seeds give the same result, and a second worker does not change it
     r2 = run("eval", "--agent", trained / "agent.pt", "--oracle", "truth", "--episodes", 3, "--out", tmp_path / "ev2",
-             "--workers", 2, "--quiet", "--trajectories", 0, "--policies", "downward,agent")
+             "--workers", 2, "--quiet", "--trajectories", 0, "--policies", "downward,agent", "--max-steps", 8)
     assert r2.exit_code == 0, r2.output
     eps2 = list(csv.DictReader(open(tmp_path / "ev2" / "episodes.csv")))
     assert eps2 == [e for e in eps if e["policy"] in ("downward", "agent")]
+
+
+def test_eval_runs_the_papers_episode_whatever_the_training_length(trained, tmp_path):
+    """The fixture trained on 8-step episodes; eval runs 100 steps unless told otherwise."""
+    out = tmp_path / "ev100"
+    r = run("eval", "--agent", trained / "agent.pt", "--oracle", "truth", "--episodes", 1, "--out", out,
+            "--workers", 1, "--quiet", "--trajectories", 0, "--policies", "downward")
+    assert r.exit_code == 0, r.output
+    (ep,) = list(csv.DictReader(open(out / "episodes.csv")))
+    assert int(ep["length"]) == 100  # π3 descends to φ* and stays in J: a whole episode
+    res = json.loads((out / "results.json").read_text())
+    assert res["meta"]["env"]["max_steps"] == 100 and res["meta"]["env"]["image_size"] == 24
+    r = run("eval", "--oracle", "truth", "--episodes", 1, "--out", tmp_path / "e0", "--max-steps", 0)
+    assert r.exit_code == 2 and "--max-steps" in r.output
 
 
 @pytest.mark.parametrize("args, msg", [

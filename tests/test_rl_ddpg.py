@@ -206,6 +206,36 @@ def test_serial_training_is_deterministic_and_resumes(tmp_path):
     assert ck["extra"]["steps"] == 90 and (tmp_path / "a" / "returns.png").exists()
 
 
+class _Factory:
+    """A real environment factory that counts its calls and the lengths of the episodes it saw."""
+
+    def __init__(self, max_steps):
+        self.max_steps, self.calls, self.envs = max_steps, 0, []
+
+    def __call__(self):
+        self.calls += 1
+        env = ViewpointEnv("truth", image_size=32, render_size=64, max_steps=self.max_steps)
+        self.envs.append(env)
+        return env
+
+
+def test_validation_runs_in_its_own_environment(tmp_path):
+    """Short training episodes, validation in the evaluation's episode length (berryrl train --max-steps)."""
+    import csv
+
+    cfg = preset("paper", warmup=10, buffer=200)
+    make_val = _Factory(max_steps=15)
+    train(lambda: ViewpointEnv("truth", image_size=32, render_size=64, max_steps=5), cfg, 30, tmp_path / "v",
+          seed=0, parallel=False, progress=False, checkpoint_every=15, validate_episodes=1,
+          make_validation_env=make_val)
+    rows = list(csv.DictReader(open(tmp_path / "v" / "progress.csv")))
+    assert rows and all(int(r["length"]) <= 5 for r in rows)
+    assert make_val.calls == 1  # built once, reused at every checkpoint
+    val = list(csv.DictReader(open(tmp_path / "v" / "validation.csv")))
+    assert [int(v["step"]) for v in val] == [15, 30]
+    assert make_val.envs[0].unwrapped.config.max_steps == 15 and make_val.envs[0].unwrapped.t >= 1
+
+
 @pytest.mark.slow
 def test_parallel_actor_and_learner_keep_the_update_ratio(tmp_path):
     cfg = preset("modern", warmup=40, buffer=1000, batch=8, updates_per_step=0.5, max_lag=8)
