@@ -152,3 +152,19 @@ def test_summary_statistics():
     assert ci == pytest.approx(2.776 * math.sqrt(2.5) / math.sqrt(5), rel=1e-3)
     assert row["mean_steps_to_reward"] == 2.5 and row["episodes_without_reward"] == 1
     assert row["share_without_reward"] == 0.2 and np.isnan(mean_ci95([])[0])
+
+
+def test_bench_first_moves_reports_each_checkpoint(trained, capsys):
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "bench" / "first_moves.py"
+    spec = importlib.util.spec_from_file_location("first_moves", path)
+    fm = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(fm)
+    r = fm.first_moves(str(trained / "agent.pt"), 3)
+    assert r["steps"] == 40 and 0 <= r["rewarded_starts"] <= 3
+    assert len(r["stay_max_abs"]) == r["rewarded_starts"] and np.all(r["stay_max_abs"] <= 1.0)
+    assert fm.main([str(trained / "agent.pt"), "--episodes", "2"]) == 0
+    assert str(trained / "agent.pt") in capsys.readouterr().out
+    assert fm.main([str(trained / "missing.pt")]) == 2
