@@ -60,9 +60,11 @@ from berrydata.scene import Lighting, Render, Scene, SceneConfig
 
 from .errors import RLError
 
-__all__ = ["EnvConfig", "PAPER_EPISODE_STEPS", "evaluation_options", "ViewpointEnv", "Verdict", "Oracle", "TruthOracle", "DetectorOracle", "make_oracle",
+__all__ = ["EnvConfig", "PAPER_EPISODE_STEPS", "evaluation_options", "ViewpointEnv", "Verdict", "Oracle",
+           "TruthOracle", "DetectorOracle", "make_oracle",
            "EVAL_PLANT_BASE", "VALID_PLANT_BASE", "RIPE", "box_features", "Rollout", "rollout", "encode_joints", "wrap_angle"]
 
+PAPER_EPISODE_STEPS = 100  # the paper's episode; evaluation runs it whatever length an agent was trained on
 EVAL_PLANT_BASE = 1 << 30  # plant ids at or above this are evaluation plants ("previously unseen")
 VALID_PLANT_BASE = EVAL_PLANT_BASE + (1 << 29)  # validation plants (model selection during training)
 RIPE = 2  # berrydata's category id of ripe berries
@@ -84,7 +86,7 @@ class EnvConfig:
 
     image_size: int = 256  # observation side, pixels (the original resized its frames to 256)
     render_size: int | None = None  # rendered side, pixels; None: the oracle's (detector input size), else image_size
-    max_steps: int = 100  # the paper's episode length (PAPER_EPISODE_STEPS)
+    max_steps: int = PAPER_EPISODE_STEPS  # the paper's episode length
     action_bound: float = 0.05  # rad per step and joint, the paper's
     start: tuple[float, float] = (-math.pi / 4, 0.1)  # j0 (theta, phi) rad, the paper's
     r_invalid: float = -1.0
@@ -223,9 +225,6 @@ class Rollout:
     first_reward: int
     terminated: bool
     trajectory: list
-
-
-PAPER_EPISODE_STEPS = 100  # the paper's evaluation episode, whatever length an agent was trained on
 
 
 def evaluation_options(options: dict, max_steps: int = PAPER_EPISODE_STEPS) -> dict:

@@ -207,7 +207,7 @@ def test_serial_training_is_deterministic_and_resumes(tmp_path):
 
 
 class _Factory:
-    """A real environment factory that counts its calls and the lengths of the episodes it saw."""
+    """A real environment factory that counts its calls and keeps the environments it built."""
 
     def __init__(self, max_steps):
         self.max_steps, self.calls, self.envs = max_steps, 0, []
