@@ -94,6 +94,14 @@ def main():
 @click.option("--pre-tanh-l2", default=None, type=float,
               help="Weight of the actor's pre-tanh L2 penalty (keeps it out of saturation) [default: 0, off].")
 @click.option("--updates-per-step", default=None, type=float, help="Updates per environment step [default: 1].")
+@click.option("--demos", default=0, show_default=True, type=int,
+              help="Plan demonstrations on this many training plants first (the shortest way to a first reward; "
+                   "cached in OUT/demos.npz) and learn from them too (DDPGfD) [0: off].")
+@click.option("--demo-share", default=None, type=float,
+              help="Share of each batch drawn from the demonstrations [default with --demos: 0.25].")
+@click.option("--bc-weight", default=None, type=float,
+              help="Weight of the Q-filtered behaviour-cloning term on them, relative to mean |Q| "
+                   "[default with --demos: 0.4, TD3+BC's].")
 @click.option("--serial", is_flag=True, help="One process, deterministic (default: actor and learner in parallel).")
 @click.option("--max-minutes", default=None, type=float, help="Stop cleanly after this much wall time.")
 @click.option("--checkpoint-every", default=5000, show_default=True, type=int, help="Steps between checkpoints.")
@@ -105,10 +113,14 @@ def main():
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @_one_line_errors
 def train(detector, oracle, image_size, render_size, frame_stack, previous_pose, observe_confidence, observe_boxes,
-          max_steps, preset, steps, out, seed, warmup, buffer, batch, gamma, pre_tanh_l2, updates_per_step, serial, max_minutes,
+          max_steps, preset, steps, out, seed, warmup, buffer, batch, gamma, pre_tanh_l2, updates_per_step, demos,
+          demo_share, bc_weight, serial, max_minutes,
           checkpoint_every, validate_episodes, keep_checkpoints, device, resume, quiet):
     """Train a DDPG agent; OUT gets progress.csv, returns.png, agent.pt (latest), best.pt (best on the
-    validation plants), validation.csv and config.json."""
+    validation plants), validation.csv and config.json (and demos.npz with --demos)."""
+    import os
+    import time
+
     from berrydet.train import pick_device
 
     from . import ddpg
@@ -118,22 +130,43 @@ def train(detector, oracle, image_size, render_size, frame_stack, previous_pose,
         raise RLError(f"--steps must be >= 1, got {steps}")
     if validate_episodes < 0 or checkpoint_every < 1:
         raise RLError("--validate-episodes must be >= 0 and --checkpoint-every >= 1")
+    if demos < 0:
+        raise RLError(f"--demos must be >= 0, got {demos}")
+    if not demos and (demo_share or bc_weight):
+        raise RLError("--demo-share and --bc-weight need --demos N")
+    if demos:
+        demo_share = 0.25 if demo_share is None else demo_share
+        bc_weight = 0.4 if bc_weight is None else bc_weight
+        if demo_share <= 0:
+            raise RLError(f"--demo-share must be > 0 with --demos, got {demo_share}")
     src = _oracle(detector, oracle)
     dev = str(pick_device(device))
     opts = _env_options(image_size, render_size, frame_stack, previous_pose, observe_confidence, observe_boxes,
                         max_steps)
     cfg = ddpg.preset(preset, warmup=warmup, buffer=buffer, batch=batch, gamma=gamma, pre_tanh_l2=pre_tanh_l2,
-                      updates_per_step=updates_per_step)
+                      updates_per_step=updates_per_step, demo_share=demo_share, bc_weight=bc_weight)
     ViewpointEnv(src, device=dev, **opts).close()  # bad options fail here, in one line
     out_p = Path(out)
     if out_p.exists() and any(out_p.iterdir()) and not resume:
         raise RLError(f"{out} is not empty: use --resume to continue it or choose another --out")
     make_env = functools.partial(ViewpointEnv, src, device=dev, **opts)
     make_validation_env = functools.partial(ViewpointEnv, src, device=dev, **evaluation_options(opts))
+    demo_list = None
+    if demos:
+        from . import demos as demos_mod
+
+        t0 = time.monotonic()
+        out_p.mkdir(parents=True, exist_ok=True)
+        demo_list = demos_mod.plan_or_load(out_p / "demos.npz", make_env, demos, {"oracle": src, **opts}, seed,
+                                           workers=min(2, os.cpu_count() or 1), progress=not quiet)
+        if not demo_list:
+            raise RLError(f"no demonstration found on {demos} training plants (none rewarded within reach)")
+        if max_minutes is not None:  # planning counts against the training budget
+            max_minutes = max(max_minutes - (time.monotonic() - t0) / 60.0, 0.0)
     summary = ddpg.train(make_env, cfg, steps, out, seed=seed, parallel=not serial, device=dev, resume=resume,
                          checkpoint_every=checkpoint_every, env_options={"oracle": src, **opts},
                          progress=not quiet, max_minutes=max_minutes, validate_episodes=validate_episodes,
-                         keep_checkpoints=keep_checkpoints, make_validation_env=make_validation_env)
+                         keep_checkpoints=keep_checkpoints, make_validation_env=make_validation_env, demos=demo_list)
     click.echo(json.dumps(summary, indent=2))
 
 

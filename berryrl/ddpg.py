@@ -17,6 +17,12 @@
      [shared-encoder] the actor reads the critic's convolutional features, detached, instead of
      training its own (DrQ-v2; 2.7x cheaper updates on a CPU), no critic weight decay, 2k warm-up steps.
 
+   Either, optionally: [demonstrations] a share ``demo_share`` of every batch comes from a second,
+   fixed replay of planner demonstrations (``berryrl.demos``: the shortest way to a first reward on
+   training plants), which the critic learns from like any transition (DDPGfD, Vecerik et al. 2017);
+   [behaviour-cloning] with ``bc_weight`` > 0 the actor is also pulled towards the demonstrated
+   actions, where the critic rates them above its own (the Q-filter of Nair et al. 2018).
+
    Both: images are scaled to [0, 1] (the original fed raw 0-255 values); time-limit truncation is
    bootstrapped, termination (a move out of J) is not (the original treated both as terminal).
 
@@ -89,6 +95,8 @@ class DDPGConfig:
     augment: bool = False  # random shift
     shared_encoder: bool = False  # the actor reads the critic's (detached) conv features
     pre_tanh_l2: float = 0.0  # [pre-tanh-L2] weight of mean(pre-activation^2) in the actor's loss (0: off)
+    demo_share: float = 0.0  # [demonstrations] share of each batch drawn from planner demonstrations (0: off)
+    bc_weight: float = 0.0  # [behaviour-cloning] weight of the Q-filtered BC term on them, relative to mean |Q|
     max_lag: int = 32  # parallel: how many steps the actor may run ahead of the updates owed
 
     def __post_init__(self):
@@ -106,6 +114,10 @@ class DDPGConfig:
             raise RLError(f"ddpg.updates_per_step must be > 0, got {self.updates_per_step!r}")
         if not (isinstance(self.pre_tanh_l2, (int, float)) and self.pre_tanh_l2 >= 0):
             raise RLError(f"ddpg.pre_tanh_l2 must be >= 0, got {self.pre_tanh_l2!r}")
+        if not (isinstance(self.demo_share, (int, float)) and 0 <= self.demo_share < 1):
+            raise RLError(f"ddpg.demo_share must be in [0, 1), got {self.demo_share!r}")
+        if not (isinstance(self.bc_weight, (int, float)) and self.bc_weight >= 0):
+            raise RLError(f"ddpg.bc_weight must be >= 0, got {self.bc_weight!r}")
         if self.noise not in ("ou", "gaussian"):
             raise RLError(f"ddpg.noise must be 'ou' or 'gaussian', got {self.noise!r}")
 
@@ -145,11 +157,12 @@ class Replay:
     """
 
     def __init__(self, capacity: int, frame_shape: tuple[int, int, int], joints_dim: int, frame_stack: int = 1,
-                 seed: int = 0):
+                 seed: int = 0, frame_capacity: int | None = None):
         h, w, c = frame_shape
         self.k = frame_stack
         self.capacity = int(capacity)
-        self.fcap = self.capacity + self.capacity // 4 + 2 * frame_stack + 8  # frames: one more per episode
+        # frames: one more per episode than transitions (room for episodes of >= 4 steps on average)
+        self.fcap = frame_capacity or self.capacity + self.capacity // 4 + 2 * frame_stack + 8
         self.frames = np.zeros((self.fcap, h, w, 3), np.uint8)
         self.joints = np.zeros((self.fcap, joints_dim), np.float32)
         self.prev = np.zeros(self.fcap, np.int64)  # abs id of the frame before (itself at an episode start)
@@ -482,6 +495,17 @@ class Agent:
         feat = feat.detach()
         pre = self.actor.pre_activation(img, t["joints"], feat=feat if self.actor.shared else None)
         actor_loss = -self.critic(img, t["joints"], torch.tanh(pre), feat=feat)[:, 0].mean()
+        if self.cfg.bc_weight > 0 and "demo" in batch and batch["demo"].any():
+            # [behaviour-cloning] on the batch's demonstration rows (Nair et al. 2018), each kept only
+            # where the critic rates the demonstrated action above the actor's (their Q-filter), scaled
+            # by mean |Q| so that bc_weight is free of the return's scale (TD3+BC, Fujimoto & Gu 2021)
+            d = torch.from_numpy(np.asarray(batch["demo"], bool)).to(self.device)
+            with torch.no_grad():
+                keep = self.critic(img[d], t["joints"][d], t["action"][d], feat=feat[d])[:, 0] > \
+                    self.critic(img[d], t["joints"][d], torch.tanh(pre[d]), feat=feat[d])[:, 0]
+                scale = q[:, 0].detach().abs().mean()
+            bc = ((torch.tanh(pre[d]) - t["action"][d]) ** 2).sum(1) * keep.float()
+            actor_loss = actor_loss + self.cfg.bc_weight * scale * bc.sum() / max(int(d.sum()), 1)
         if self.cfg.pre_tanh_l2 > 0:
             # [pre-tanh-L2] (rlkit's policy_pre_activation_weight): a saturated tanh passes no gradient
             # from Q, so an actor pinned at a corner of the action box would stay there; the penalty
@@ -677,14 +701,15 @@ def train(make_env: Callable, cfg: DDPGConfig, steps: int, out, seed: int = 0, p
           device="cpu", resume: bool = False, checkpoint_every: int = 5000, env_options: dict | None = None,
           episodes_per_process: int = 300, progress: bool = True, max_minutes: float | None = None,
           validate_episodes: int = 5, keep_checkpoints: bool = False,
-          make_validation_env: Callable | None = None) -> dict:
+          make_validation_env: Callable | None = None, demos: list | None = None) -> dict:
     """Train for ``steps`` environment steps; the run folder ``out`` gets progress.csv, returns.png,
     agent.pt (latest, every ``checkpoint_every`` steps and at the end) and config.json; with
     ``validate_episodes`` > 0 each checkpoint is also run on that many validation plants
     (validation.csv) and the best by mean return is kept as best.pt. ``keep_checkpoints`` also keeps
     every checkpoint as checkpoints/agent-<step>.pt (for a later choice, e.g. bench/select_snapshot.py).
     Validation runs in ``make_validation_env()`` (default ``make_env``; the CLI gives it the paper's
-    100-step episodes when training episodes are shorter).
+    100-step episodes when training episodes are shorter). ``demos`` (``berryrl.demos.Demonstration``
+    list) fill the fixed demonstration replay that ``cfg.demo_share`` of every batch is drawn from.
 
     ``make_env`` is a picklable zero-argument callable returning the environment. ``resume`` continues
     from ``out/agent.pt`` (networks, optimisers, counters; the replay, which is not saved, is refilled
@@ -726,6 +751,17 @@ def train(make_env: Callable, cfg: DDPGConfig, steps: int, out, seed: int = 0, p
     (out / "config.json").write_text(json.dumps({"ddpg": asdict(cfg), "env": env_options or {}, "steps": steps,
                                                  "seed": seed, "parallel": parallel}, indent=2))
     replay = Replay(min(cfg.buffer, max(steps, 1)), (img_shape[0], img_shape[1], 3), joints_dim, k, seed)
+    n_demo = int(round(cfg.batch * cfg.demo_share))
+    if n_demo and not demos:
+        raise RLError(f"ddpg.demo_share is {cfg.demo_share} but no demonstrations were given")
+    demo_replay = None
+    if n_demo:
+        n_tr = sum(len(d.steps) for d in demos)
+        demo_replay = Replay(n_tr, (img_shape[0], img_shape[1], 3), joints_dim, k, seed + 1, frame_capacity=n_tr + len(demos))
+        for d in demos:
+            demo_replay.start_episode(d.start)
+            for tr in d.steps:
+                demo_replay.add(*tr)
     if steps <= step0:
         return {"steps": step0, "episodes": episode0}
     header = ["episode", "step", "return", "length", "first_reward", "terminated", "wall", "updates"]
@@ -750,7 +786,12 @@ def train(make_env: Callable, cfg: DDPGConfig, steps: int, out, seed: int = 0, p
         target = base_updates + max(0, int((step - warmup) * cfg.updates_per_step))
         stats = None
         while agent.updates < target:
-            stats = agent.update(replay.sample(cfg.batch, cfg.n_step, cfg.gamma))
+            b = replay.sample(cfg.batch - n_demo, cfg.n_step, cfg.gamma)
+            if n_demo:  # [demonstrations]
+                dm = demo_replay.sample(n_demo, cfg.n_step, cfg.gamma)
+                b = {key: np.concatenate([b[key], dm[key]]) for key in b}
+                b["demo"] = np.arange(cfg.batch) >= cfg.batch - n_demo
+            stats = agent.update(b)
         return stats
 
     best = {"ret": -math.inf}
@@ -879,5 +920,6 @@ def train(make_env: Callable, cfg: DDPGConfig, steps: int, out, seed: int = 0, p
     wall = time.perf_counter() - t0
     return {"steps": state["step"], "episodes": state["episode"], "updates": agent.updates, "wall_s": wall,
             "steps_per_s": (state["step"] - step0) / max(wall, 1e-9), "replay_bytes_per_transition": replay.bytes_per_transition,
+            "demonstration_transitions": demo_replay.size if demo_replay is not None else 0,
             "mean_return_last20": float(np.mean([r.ret for r in rows[-20:]])) if rows else float("nan"),
             "best_validation_return": best["ret"] if math.isfinite(best["ret"]) else None}

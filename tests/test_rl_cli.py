@@ -112,6 +112,8 @@ def test_eval_runs_the_papers_episode_whatever_the_training_length(trained, tmp_
     (["train", "--oracle", "truth", "--steps", 0, "--out", "X"], "--steps"),
     (["train", "--oracle", "truth", "--steps", 5, "--image-size", 4, "--out", "X"], "image_size"),
     (["train", "--oracle", "truth", "--steps", 5, "--gamma", 1.5, "--out", "X"], "ddpg.gamma"),
+    (["train", "--oracle", "truth", "--steps", 5, "--bc-weight", 1, "--out", "X"], "need --demos"),
+    (["train", "--oracle", "truth", "--steps", 5, "--demos", -1, "--out", "X"], "--demos"),
     (["eval", "--oracle", "truth", "--episodes", 1, "--out", "E", "--policies", "dance"], "unknown policy"),
     (["eval", "--oracle", "truth", "--agent", "missing.pt", "--episodes", 1, "--out", "E"], "does not exist"),
 ])
@@ -121,6 +123,25 @@ def test_bad_input_is_one_line_and_status_2(args, msg, tmp_path, monkeypatch):
     assert r.exit_code == 2, r.output
     line = r.output.strip()
     assert msg in line and "\n" not in line and "Traceback" not in line
+
+
+def test_train_with_demonstrations_plans_once_and_resumes(tmp_path):
+    out = tmp_path / "demo-run"
+    args = ["train", "--oracle", "truth", *TINY, "--preset", "modern", "--warmup", 8, "--batch", 8, "--serial", "--quiet",
+            "--demos", 3, "--validate-episodes", 0, "--out", out]
+    r = run(*args, "--steps", 16)
+    assert r.exit_code == 0, r.output
+    summary = json.loads(r.output[r.output.index("{"):])
+    assert summary["demonstration_transitions"] > 0 and summary["updates"] == 8
+    cfg = json.loads((out / "config.json").read_text())["ddpg"]
+    assert cfg["demo_share"] == 0.25 and cfg["bc_weight"] == 0.4
+    stamp = (out / "demos.npz").stat().st_mtime_ns
+    r = run(*args, "--steps", 24, "--resume")
+    assert r.exit_code == 0, r.output
+    assert (out / "demos.npz").stat().st_mtime_ns == stamp  # read back, not planned again
+    r = CliRunner().invoke(main, [str(a) for a in args[:-4] + ["--demos", 4, "--validate-episodes", 0, "--out", out,
+                                                                "--steps", 30, "--resume"]])
+    assert r.exit_code == 2 and "other settings" in r.output
 
 
 def test_train_refuses_a_non_empty_run_folder(trained):

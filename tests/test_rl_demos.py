@@ -1,0 +1,99 @@
+"""berryrl's planner demonstrations and learning from them (DDPGfD + a Q-filtered BC term)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from berryrl import demos as D
+from berryrl.ddpg import Agent, Replay, preset, train
+from berryrl.env import EVAL_PLANT_BASE, ViewpointEnv
+from berryrl.errors import RLError
+from berryrl.evaluate import shortest_first_reward
+
+
+def _env(**kw):
+    return ViewpointEnv("truth", image_size=24, render_size=48, observe_confidence=True, **{"max_steps": 15, **kw})
+
+
+@pytest.fixture(scope="module")
+def planned():
+    return D.collect_demonstrations(_env, 6, seed=3, max_steps=4)
+
+
+def test_demonstration_plants_are_training_plants_and_reproducible():
+    p = D.demonstration_plants(5, 50)
+    assert p == D.demonstration_plants(5, 50) and p != D.demonstration_plants(6, 50)
+    assert all(0 <= i < EVAL_PLANT_BASE for i in p)
+
+
+def test_a_demonstration_walks_the_planners_line_then_stays(planned):
+    assert planned, "no demonstration found on 6 plants"
+    env = _env()
+    for d in planned:
+        k, *_ = shortest_first_reward(env, d.plant_id, 4, D.PLAN_GRID, d.seed)
+        assert d.first_reward == k  # the reward where the planner found it, stepped for real
+        acts = np.array([s[0] for s in d.steps])
+        assert np.all(np.abs(acts) <= 1.0)
+        assert np.allclose(acts[:k], acts[0])  # one straight line
+        assert np.all(acts[k:] == 0) and len(d.steps) == k + D.STAY_STEPS
+        assert all(s[1] == env.config.r_detect for s in d.steps[k - 1:])  # the rewarded view, kept
+        assert d.start["image"].dtype == np.uint8
+    env.close()
+
+
+def test_save_load_round_trip_and_bad_files(planned, tmp_path):
+    D.save(tmp_path / "d.npz", planned, {"plants": 6})
+    back = D.load(tmp_path / "d.npz", {"plants": 6})
+    assert [b.plant_id for b in back] == [d.plant_id for d in planned]
+    for a, b in zip(planned, back):
+        assert np.array_equal(a.start["image"], b.start["image"])
+        for sa, sb in zip(a.steps, b.steps):
+            assert np.array_equal(sa[0], sb[0]) and sa[1] == sb[1] and sa[3:] == sb[3:]
+            assert np.array_equal(sa[2]["image"], sb[2]["image"]) and np.allclose(sa[2]["joints"], sb[2]["joints"])
+    with pytest.raises(RLError, match="other settings"):
+        D.load(tmp_path / "d.npz", {"plants": 7})
+    (tmp_path / "bad.npz").write_bytes(b"nope")
+    with pytest.raises(RLError, match="not a demonstrations file"):
+        D.load(tmp_path / "bad.npz")
+    assert not list(tmp_path.glob("*.part*"))
+
+
+def test_bc_term_pulls_the_actor_to_the_demonstrated_actions():
+    rng = np.random.default_rng(0)
+    n = 16
+    b = {"image": rng.integers(0, 256, (n, 16, 16, 3), dtype=np.uint8), "joints": rng.standard_normal((n, 3)).astype(np.float32),
+         "action": np.tile(np.float32([0.8, -0.6]), (n, 1)), "ret": np.ones(n, np.float32),
+         "discount": np.zeros(n, np.float32),
+         "next_image": rng.integers(0, 256, (n, 16, 16, 3), dtype=np.uint8),
+         "next_joints": rng.standard_normal((n, 3)).astype(np.float32), "demo": np.ones(n, bool)}
+    gap = {}
+    for w in (0.0, 1.0):
+        agent = Agent(preset("modern", bc_weight=w, demo_share=0.5, augment=False, lr_actor=1e-3), (16, 16, 3), 3, seed=0)
+        for _ in range(60):
+            agent.update(b)
+        img, _, t = agent._tensors(b)
+        with torch.no_grad():
+            gap[w] = float((agent.actor(img, t["joints"]) - t["action"]).abs().mean())
+    assert gap[1.0] < 0.5 * gap[0.0]
+
+
+def test_training_draws_its_share_of_each_batch_from_the_demonstrations(planned, tmp_path, monkeypatch):
+    seen = []
+    real = Replay.sample
+
+    def spy(self, batch, *a, **k):
+        seen.append((self.capacity, batch))
+        return real(self, batch, *a, **k)
+
+    monkeypatch.setattr(Replay, "sample", spy)
+    cfg = preset("modern", warmup=10, buffer=200, batch=8, demo_share=0.25, bc_weight=0.4)
+    s = train(_env, cfg, 20, tmp_path / "r", parallel=False, progress=False, validate_episodes=0, demos=planned)
+    n_demo = sum(len(d.steps) for d in planned)
+    assert s["demonstration_transitions"] == n_demo and s["updates"] == 10
+    assert set(seen) == {(20, 6), (n_demo, 2)}  # 6 own + 2 demonstration transitions per batch
+    with pytest.raises(RLError, match="no demonstrations"):
+        train(_env, cfg, 20, tmp_path / "r2", parallel=False, progress=False, validate_episodes=0)
+    with pytest.raises(RLError, match="demo_share"):
+        preset("modern", demo_share=1.0)
