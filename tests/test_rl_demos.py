@@ -97,3 +97,22 @@ def test_training_draws_its_share_of_each_batch_from_the_demonstrations(planned,
         train(_env, cfg, 20, tmp_path / "r2", parallel=False, progress=False, validate_episodes=0)
     with pytest.raises(RLError, match="demo_share"):
         preset("modern", demo_share=1.0)
+
+
+def test_bench_imitate_reads_a_run_folders_demonstrations(planned, tmp_path, capsys):
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location("imitate", Path(__file__).resolve().parent.parent / "bench" / "imitate.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    env_opts = {"env.image_size": 24, "env.render_size": 48, "env.observe_confidence": True, "env.max_steps": 15}
+    D.save(tmp_path / "demos.npz", planned, {"plants": 6, **env_opts})
+    mod.main([str(tmp_path / "demos.npz"), "--updates", "3", "--holdout", "2", "--episodes", "1"])
+    out = capsys.readouterr().out
+    assert f"{len(planned)} demonstrations" in out and "cos(cloned, planner)" in out
+    assert "cloned actor on 1 validation plants" in out
+    (tmp_path / "bad.npz").write_text("x")
+    with pytest.raises(SystemExit) as e:
+        mod.main([str(tmp_path / "bad.npz")])
+    assert e.value.code == 2
