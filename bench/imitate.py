@@ -15,7 +15,6 @@ does not tell the actor where the nearest reward lies, at this amount of data.
 from __future__ import annotations
 
 import argparse
-import ast
 import sys
 import time
 from pathlib import Path
@@ -45,8 +44,7 @@ def main(argv=None) -> None:
 
     try:
         demos = D.load(a.demos)
-        with np.load(a.demos) as z:
-            meta = dict(ast.literal_eval(str(z["meta"])))  # saved by demos.save as repr(sorted(items))
+        opts = {k: v for k, v in D.planned_env_options(a.demos).items() if k != "oracle"}
     except RLError as e:
         print(f"error: {e}", file=sys.stderr)
         sys.exit(2)
@@ -90,7 +88,6 @@ def main(argv=None) -> None:
     print(f"held-out first moves: cos(cloned, planner) {cos(cloned, A[probe]).mean():.3f}; "
           f"cos(constant mean move ({mean_move[0]:+.2f}, {mean_move[1]:+.2f}), planner) "
           f"{cos(np.tile(mean_move, (len(probe), 1)), A[probe]).mean():.3f}")
-    opts = {k[4:]: v for k, v in meta.items() if k.startswith("env.") and k != "env.oracle"}
     env = ViewpointEnv("truth", **{**opts, "max_steps": 100})
 
     def act(obs, info):

@@ -21,6 +21,7 @@ one ``.npz`` (uint8 frames), so a resumed run does not plan again.
 
 from __future__ import annotations
 
+import ast
 import multiprocessing as mp
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -33,7 +34,7 @@ from .errors import RLError
 from .evaluate import shortest_first_reward
 
 __all__ = ["Demonstration", "demonstration_plants", "plan_demonstration", "collect_demonstrations", "save", "load",
-           "plan_or_load", "DEMO_FORMAT", "PLAN_MAX_STEPS", "PLAN_GRID", "STAY_STEPS"]
+           "plan_or_load", "planned_env_options", "DEMO_FORMAT", "PLAN_MAX_STEPS", "PLAN_GRID", "STAY_STEPS"]
 
 DEMO_FORMAT = "berryrl-demos-1"
 PLAN_MAX_STEPS = 8  # 584 of 600 training plants have a first reward within 8 steps (measured); farther ones cost many probes
@@ -177,12 +178,25 @@ def load(path, meta: dict | None = None) -> list[Demonstration]:
     return demos
 
 
+def _meta(n_plants: int, seed: int, env_options: dict) -> dict:
+    """What a demonstrations file was planned with: plants, seed, planner, and "env.<name>" options."""
+    return {"plants": n_plants, "seed": seed, "max_steps": PLAN_MAX_STEPS, "grid": PLAN_GRID, "stay": STAY_STEPS,
+            **{f"env.{k}": v for k, v in env_options.items()}}
+
+
+def planned_env_options(path) -> dict:
+    """The environment options (oracle included) a ``plan_or_load`` file was planned in."""
+    load(path)  # the format check, one line on a bad file
+    with np.load(path, allow_pickle=False) as f:
+        meta = dict(ast.literal_eval(str(f["meta"])))  # save writes repr(sorted(items))
+    return {k[4:]: v for k, v in meta.items() if k.startswith("env.")}
+
+
 def plan_or_load(path, make_env: Callable, n_plants: int, env_options: dict, seed: int = 0, workers: int = 1,
                  progress: bool = False) -> list[Demonstration]:
     """The demonstrations cached at ``path`` when they were planned with the same plants, seed,
     planner and environment options; otherwise planned now (``collect_demonstrations``) and saved."""
-    meta = {"plants": n_plants, "seed": seed, "max_steps": PLAN_MAX_STEPS, "grid": PLAN_GRID, "stay": STAY_STEPS,
-            **{f"env.{k}": v for k, v in env_options.items()}}
+    meta = _meta(n_plants, seed, env_options)
     if Path(path).exists():
         return load(path, meta)
     demos = collect_demonstrations(make_env, n_plants, seed, workers=workers, progress=progress)
