@@ -31,15 +31,20 @@ import numpy as np
 
 from .env import EVAL_PLANT_BASE
 from .errors import RLError
-from .evaluate import shortest_first_reward
+from .evaluate import reward_map, shortest_first_reward
 
 __all__ = ["Demonstration", "demonstration_plants", "plan_demonstration", "collect_demonstrations", "save", "load",
-           "plan_or_load", "planned_env_options", "DEMO_FORMAT", "PLAN_MAX_STEPS", "PLAN_GRID", "STAY_STEPS"]
+           "plan_or_load", "planned_env_options", "saved_search_path", "search_path",
+           "path_demonstration", "collect_path_demonstrations", "PLANNERS", "DEMO_FORMAT", "PLAN_MAX_STEPS", "PLAN_GRID", "STAY_STEPS"]
 
 DEMO_FORMAT = "berryrl-demos-1"
 PLAN_MAX_STEPS = 8  # 584 of 600 training plants have a first reward within 8 steps (measured); farther ones cost many probes
 PLAN_GRID = 1  # probes at the action bound: 4x fewer than grid 2, the same k on all 10 plants compared
 STAY_STEPS = 2
+PATH_RADIUS = 10  # reward maps for the search path: j0 +- 10 action bounds in theta, up to +10 in phi (21 x 13 probes)
+PATH_STEPS = 16  # the search path's length
+PATH_BEAM = 64
+PATH_MISS_COST = 26.0  # a plant the path never rewards counts as found at this step (the path's length + 10)
 
 
 @dataclass
@@ -85,10 +90,101 @@ def plan_demonstration(env, plant_id: int, seed: int, max_steps: int = PLAN_MAX_
     return demo
 
 
+def search_path(maps: np.ndarray, j_min: int, steps: int = PATH_STEPS, width: int = PATH_BEAM,
+                miss_cost: float = PATH_MISS_COST) -> list[tuple[int, int]]:
+    """The one search path, the same for every plant, that reaches the plants' first rewards soonest on
+    average: grid offsets (i, j) from j0, in action bounds, starting (0, 0), each step one king move
+    (a full-bound action per component), never revisiting a pose.
+
+    ``maps``: (plants, 2 r + 1, r - j_min + 1) reward maps (``evaluate.reward_map``). A plant's time is
+    1 when its start view is rewarded (a standing first step), else the first k whose pose is
+    rewarded, else ``miss_cost``; the path minimises the sum by beam search (``width`` partial paths
+    kept per length, those reaching the same pose with the same plants found merged)."""
+    maps = np.asarray(maps, bool)
+    r = (maps.shape[1] - 1) // 2
+    found0 = maps[:, r, -j_min].copy()
+    beams = [(0.0, [(0, 0)], found0)]
+    moves = [(a, b) for a in (-1, 0, 1) for b in (-1, 0, 1) if (a, b) != (0, 0)]
+    for k in range(1, steps + 1):
+        cand: dict = {}
+        for cost, path, found in beams:
+            i0, j0 = path[-1]
+            for a, b in moves:
+                i, j = i0 + a, j0 + b
+                if abs(i) > r or not j_min <= j <= r or (i, j) in path:
+                    continue
+                hit = maps[:, i + r, j - j_min] & ~found
+                nf = found | hit
+                c = cost + k * int(hit.sum())
+                key = ((i, j), nf.tobytes())
+                score = c + miss_cost * int((~nf).sum())
+                if key not in cand or cand[key][0] > score:
+                    cand[key] = (score, c, path + [(i, j)], nf)
+        if not cand:
+            break
+        beams = [(c, p, f) for _, c, p, f in sorted(cand.values(), key=lambda x: (x[0], x[2]))[:width]]
+    return min(beams, key=lambda b: (b[0] + miss_cost * int((~b[2]).sum()), b[1]))[1]
+
+
+def path_demonstration(env, plant_id: int, seed: int, path: list, stay: int = STAY_STEPS) -> Demonstration:
+    """``path`` (``search_path``) walked on ``plant_id`` (reset with ``seed``) as an observable policy:
+    stand while the current view is rewarded (the confidence in the observation), else the next move
+    of the path; ``stay`` standing steps after the first reward end it, and so does the path's end.
+    What it does depends only on the pose and the confidence, both in the observation."""
+    base = env.unwrapped
+    obs, info = env.reset(seed=seed, options={"plant_id": plant_id})
+    demo = Demonstration(plant_id, seed, {"image": obs["image"].copy(), "joints": obs["joints"].copy()})
+    k, first = 0, None  # path moves made; the step of the first reward
+    p_thresh = base.config.p_thresh
+    while (first is None or len(demo.steps) - first < stay) and (k < len(path) - 1 or info["confidence"] >= p_thresh):
+        if info["confidence"] >= p_thresh:
+            act = np.zeros(2, np.float32)
+        else:
+            act = np.array(path[k + 1], np.float32) - np.array(path[k], np.float32)
+            k += 1
+        obs, r, term, trunc, info = env.step(act)
+        demo.steps.append((act, float(r), {"image": obs["image"].copy(), "joints": obs["joints"].copy()},
+                           bool(term), bool(trunc)))
+        if r > 0 and first is None:
+            first = len(demo.steps)
+        if term or trunc:
+            break
+    return demo
+
+
 def _worker(args):
-    make_env, plant_id, seed, max_steps, grid, stay = args
+    make_env, fn, call = args
     env = _worker.env = getattr(_worker, "env", None) or make_env()
-    return plan_demonstration(env, plant_id, seed, max_steps, grid, stay)
+    return fn(env, *call)
+
+
+def _run(make_env: Callable, fn: Callable, calls: list, workers: int, desc: str | None) -> list:
+    """``fn(env, *call)`` for every call, in order, in one environment per worker; a tqdm bar named
+    ``desc`` when given."""
+    bar = None
+    if desc:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(calls), unit="plant", desc=desc, dynamic_ncols=True)
+    out = []
+    if workers <= 1:
+        env = make_env()
+        try:
+            for c in calls:
+                out.append(fn(env, *c))
+                if bar is not None:
+                    bar.update(1)
+        finally:
+            env.close()
+    else:
+        with mp.get_context("spawn").Pool(workers) as pool:
+            for d in pool.imap(_worker, [(make_env, fn, c) for c in calls]):
+                out.append(d)
+                if bar is not None:
+                    bar.update(1)
+    if bar is not None:
+        bar.close()
+    return out
 
 
 def collect_demonstrations(make_env: Callable, n_plants: int, seed: int = 0, max_steps: int = PLAN_MAX_STEPS,
@@ -96,36 +192,30 @@ def collect_demonstrations(make_env: Callable, n_plants: int, seed: int = 0, max
     """Plan on ``n_plants`` training plants (``demonstration_plants(seed, n_plants)``, reset with seed
     ``seed + i``); returns the demonstrations found, in plant order, whatever ``workers``."""
     plants = demonstration_plants(seed, n_plants)
-    tasks = [(make_env, p, seed + i, max_steps, grid, stay) for i, p in enumerate(plants)]
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(tasks), unit="plant", desc="planning demonstrations", dynamic_ncols=True)
-    out = []
-    if workers <= 1:
-        env = make_env()
-        try:
-            for t in tasks:
-                out.append(plan_demonstration(env, *t[1:]))
-                if bar is not None:
-                    bar.update(1)
-        finally:
-            env.close()
-    else:
-        with mp.get_context("spawn").Pool(workers) as pool:
-            for d in pool.imap(_worker, tasks):
-                out.append(d)
-                if bar is not None:
-                    bar.update(1)
-    if bar is not None:
-        bar.close()
+    calls = [(p, seed + i, max_steps, grid, stay) for i, p in enumerate(plants)]
+    out = _run(make_env, plan_demonstration, calls, workers, "planning demonstrations" if progress else None)
     return [d for d in out if d is not None]
 
 
-def save(path, demos: list[Demonstration], meta: dict | None = None) -> None:
+def collect_path_demonstrations(make_env: Callable, n_plants: int, seed: int = 0, workers: int = 1,
+                                progress: bool = False) -> tuple[list[Demonstration], list[tuple[int, int]]]:
+    """The "path" planner: reward maps (``evaluate.reward_map``, radius PATH_RADIUS) of ``n_plants``
+    training plants (``demonstration_plants(seed, n_plants)``, reset with seed ``seed + i``), the one
+    search path that is best on them on average (``search_path``), and that path walked on each of
+    those plants (``path_demonstration``). Returns (demonstrations, path)."""
+    plants = demonstration_plants(seed, n_plants)
+    maps = _run(make_env, reward_map, [(p, PATH_RADIUS, seed + i) for i, p in enumerate(plants)], workers,
+                "reward maps" if progress else None)
+    path = search_path(np.stack([m for m, _ in maps]), maps[0][1])
+    demos = _run(make_env, path_demonstration, [(p, seed + i, path) for i, p in enumerate(plants)], workers,
+                 "path demonstrations" if progress else None)
+    return demos, path
+
+
+def save(path, demos: list[Demonstration], meta: dict | None = None, search: list | None = None) -> None:
     """One ``.npz``: frames (N, H, W, C) uint8 and joints of every observation, per step its action,
-    reward, flags; written to a temporary name first, so a partial file is never taken for a whole one."""
+    reward, flags (and the "path" planner's ``search`` path); written to a temporary name first, so a
+    partial file is never taken for a whole one."""
     path = Path(path)
     images, joints, starts, acts, rews, terms, truncs, plant, seeds = [], [], [], [], [], [], [], [], []
     for d in demos:
@@ -148,7 +238,8 @@ def save(path, demos: list[Demonstration], meta: dict | None = None) -> None:
                         starts=np.asarray(starts, np.int64), lengths=np.asarray(lengths, np.int64),
                         actions=np.asarray(acts, np.float32).reshape(-1, 2), rewards=np.asarray(rews, np.float64),
                         terminated=np.asarray(terms, bool), truncated=np.asarray(truncs, bool),
-                        plant_id=np.asarray(plant, np.int64), seed=np.asarray(seeds, np.int64))
+                        plant_id=np.asarray(plant, np.int64), seed=np.asarray(seeds, np.int64),
+                        search_path=np.asarray(search or [], np.int64).reshape(-1, 2))
     tmp.replace(path)
 
 
@@ -178,9 +269,14 @@ def load(path, meta: dict | None = None) -> list[Demonstration]:
     return demos
 
 
-def _meta(n_plants: int, seed: int, env_options: dict) -> dict:
+def _meta(n_plants: int, seed: int, env_options: dict, planner: str = "nearest") -> dict:
     """What a demonstrations file was planned with: plants, seed, planner, and "env.<name>" options."""
-    return {"plants": n_plants, "seed": seed, "max_steps": PLAN_MAX_STEPS, "grid": PLAN_GRID, "stay": STAY_STEPS,
+    if planner == "path":
+        plan = {"planner": "path", "radius": PATH_RADIUS, "path_steps": PATH_STEPS, "beam": PATH_BEAM,
+                "miss_cost": PATH_MISS_COST}
+    else:  # the first planner's files carry no "planner" key
+        plan = {"max_steps": PLAN_MAX_STEPS, "grid": PLAN_GRID}
+    return {"plants": n_plants, "seed": seed, **plan, "stay": STAY_STEPS,
             **{f"env.{k}": v for k, v in env_options.items()}}
 
 
@@ -192,13 +288,32 @@ def planned_env_options(path) -> dict:
     return {k[4:]: v for k, v in meta.items() if k.startswith("env.")}
 
 
+def saved_search_path(path) -> list[tuple[int, int]]:
+    """The "path" planner's search path kept in a demonstrations file ([] for the "nearest" planner)."""
+    load(path)
+    with np.load(path, allow_pickle=False) as f:
+        sp = f["search_path"] if "search_path" in f.files else np.zeros((0, 2), np.int64)
+    return [(int(i), int(j)) for i, j in sp]
+
+
+PLANNERS = ("nearest", "path")
+
+
 def plan_or_load(path, make_env: Callable, n_plants: int, env_options: dict, seed: int = 0, workers: int = 1,
-                 progress: bool = False) -> list[Demonstration]:
+                 progress: bool = False, planner: str = "nearest") -> list[Demonstration]:
     """The demonstrations cached at ``path`` when they were planned with the same plants, seed,
-    planner and environment options; otherwise planned now (``collect_demonstrations``) and saved."""
-    meta = _meta(n_plants, seed, env_options)
+    planner and environment options; otherwise planned now and saved. ``planner``: "nearest"
+    (``collect_demonstrations``: each plant's own shortest way, omniscient) or "path"
+    (``collect_path_demonstrations``: one search path for all plants, learned from their reward maps)."""
+    if planner not in PLANNERS:
+        raise RLError(f"unknown demonstration planner {planner!r} (choose from {', '.join(PLANNERS)})")
+    meta = _meta(n_plants, seed, env_options, planner)
     if Path(path).exists():
         return load(path, meta)
-    demos = collect_demonstrations(make_env, n_plants, seed, workers=workers, progress=progress)
-    save(path, demos, meta)
+    search = None
+    if planner == "path":
+        demos, search = collect_path_demonstrations(make_env, n_plants, seed, workers=workers, progress=progress)
+    else:
+        demos = collect_demonstrations(make_env, n_plants, seed, workers=workers, progress=progress)
+    save(path, demos, meta, search)
     return demos

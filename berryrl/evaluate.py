@@ -29,7 +29,7 @@ import numpy as np
 
 from .env import EVAL_PLANT_BASE, rollout
 
-__all__ = ["EpisodeResult", "run_episode", "shortest_first_reward", "evaluate", "summarize", "fixation", "write_results", "plot_bars",
+__all__ = ["EpisodeResult", "run_episode", "shortest_first_reward", "reward_map", "evaluate", "summarize", "fixation", "write_results", "plot_bars",
            "plot_trajectories", "headline", "summary_table", "PAPER", "FIX_MIN_LENGTH", "FIX_WINDOW", "FIX_RADIUS", "mean_ci95"]
 
 FIX_MIN_LENGTH = 50
@@ -103,6 +103,29 @@ def shortest_first_reward(env, plant_id: int, max_steps: int = 20, grid: int = 2
             if base.probe(th, ph).confidence >= cfg.p_thresh:
                 return k, th, ph, probes
     return -1, float("nan"), float("nan"), probes
+
+
+def reward_map(env, plant_id: int, radius: int, seed: int = 0) -> tuple[np.ndarray, int]:
+    """The reward map around j0 on plant ``plant_id`` (reset with ``seed``): whether the pose
+    j0 + (i, j) * action_bound is rewarded, for i = -radius .. radius (theta) and j = j_min .. radius
+    (phi, j_min the lowest offset inside J). Returns (mask of shape (2 radius + 1, radius - j_min + 1),
+    j_min); ``mask[i + radius, j - j_min]``, poses outside J False. One probe per pose (the truth
+    oracle answers as a step there would), so (2 r + 1)(r - j_min + 1) renders: an analysis tool."""
+    base = env.unwrapped
+    base.reset(seed=seed, options={"plant_id": plant_id})
+    cfg, ws = base.config, base.workspace
+    th0, ph0, d = base.theta, base.phi, cfg.action_bound
+    j_min = -int(math.floor((ph0 - ws.phi_min) / d + 1e-9))
+    rel0 = (th0 - ws.theta_min) % (2 * math.pi)
+    mask = np.zeros((2 * radius + 1, radius - j_min + 1), bool)
+    for i in range(-radius, radius + 1):
+        if not (ws.full_circle or 0 <= rel0 + i * d <= ws.theta_max - ws.theta_min):
+            continue
+        for j in range(j_min, radius + 1):
+            th, ph = th0 + i * d, ph0 + j * d
+            if ws.contains(th, ph):
+                mask[i + radius, j - j_min] = base.probe(th, ph).confidence >= cfg.p_thresh
+    return mask, j_min
 
 
 def fixation(ep: EpisodeResult, r_detect: float = 1.0) -> str | None:

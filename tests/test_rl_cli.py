@@ -114,6 +114,7 @@ def test_eval_runs_the_papers_episode_whatever_the_training_length(trained, tmp_
     (["train", "--oracle", "truth", "--steps", 5, "--gamma", 1.5, "--out", "X"], "ddpg.gamma"),
     (["train", "--oracle", "truth", "--steps", 5, "--bc-weight", 1, "--out", "X"], "need --demos"),
     (["train", "--oracle", "truth", "--steps", 5, "--demos", -1, "--out", "X"], "--demos"),
+    (["train", "--oracle", "truth", "--steps", 5, "--demo-planner", "path", "--out", "X"], "need --demos"),
     (["eval", "--oracle", "truth", "--episodes", 1, "--out", "E", "--policies", "dance"], "unknown policy"),
     (["eval", "--oracle", "truth", "--agent", "missing.pt", "--episodes", 1, "--out", "E"], "does not exist"),
 ])
@@ -142,6 +143,22 @@ def test_train_with_demonstrations_plans_once_and_resumes(tmp_path):
     r = CliRunner().invoke(main, [str(a) for a in args[:-4] + ["--demos", 4, "--validate-episodes", 0, "--out", out,
                                                                 "--steps", 30, "--resume"]])
     assert r.exit_code == 2 and "other settings" in r.output
+
+
+def test_train_with_path_demonstrations_keeps_the_search_path(tmp_path):
+    from berryrl import demos as D
+
+    out = tmp_path / "path-run"
+    args = ["train", "--oracle", "truth", *TINY, "--preset", "modern", "--warmup", 8, "--batch", 8, "--serial", "--quiet",
+            "--demos", 2, "--demo-planner", "path", "--validate-episodes", 0, "--out", out]
+    r = run(*args, "--steps", 12)
+    assert r.exit_code == 0, r.output
+    path = D.saved_search_path(out / "demos.npz")
+    assert path[0] == (0, 0) and len(path) == D.PATH_STEPS + 1
+    assert json.loads(r.output[r.output.index("{"):])["demonstration_transitions"] > 0
+    r = CliRunner().invoke(main, [str(a) for a in args[:-8] + ["--demos", 2, "--validate-episodes", 0, "--out", out,
+                                                                "--steps", 20, "--resume"]])
+    assert r.exit_code == 2 and "other settings" in r.output  # the nearest planner's file is another file
 
 
 def test_train_refuses_a_non_empty_run_folder(trained):

@@ -10,7 +10,7 @@ from berryrl import demos as D
 from berryrl.ddpg import Agent, Replay, preset, train
 from berryrl.env import EVAL_PLANT_BASE, ViewpointEnv
 from berryrl.errors import RLError
-from berryrl.evaluate import shortest_first_reward
+from berryrl.evaluate import reward_map, shortest_first_reward
 
 
 def _env(**kw):
@@ -116,3 +116,75 @@ def test_bench_imitate_reads_a_run_folders_demonstrations(planned, tmp_path, cap
     with pytest.raises(SystemExit) as e:
         mod.main([str(tmp_path / "bad.npz")])
     assert e.value.code == 2
+
+
+# -- the "path" planner: one search path for every plant, from the plants' reward maps -------------
+
+def test_reward_map_is_what_one_step_there_earns():
+    env = _env()
+    for plant in (3, 8):
+        mask, j_min = reward_map(env, plant, 2, seed=1)
+        assert j_min == -2 and mask.shape == (5, 5)  # phi0 = 0.1 = 2 action bounds above phi_min
+        for i in (-1, 0, 1):
+            for j in (-1, 0, 1):  # one step of (i, j) lands exactly there
+                env.reset(seed=1, options={"plant_id": plant})
+                _, r, *_ = env.step(np.array([i, j], np.float32))
+                assert (r == env.config.r_detect) == mask[i + 2, j - j_min], (plant, i, j)
+    env.close()
+
+
+def _path_cost(maps, j_min, path, miss):
+    r = (maps.shape[1] - 1) // 2
+    t = np.where(maps[:, r, -j_min], 1.0, np.inf)
+    for k, (i, j) in enumerate(path[1:], 1):
+        t[np.isinf(t) & maps[:, i + r, j - j_min]] = k
+    return float(np.where(np.isinf(t), miss, t).sum())
+
+
+def test_search_path_is_the_best_path_on_small_maps():
+    rng = np.random.default_rng(0)
+    maps = rng.random((40, 5, 4)) < 0.08  # radius 2, j_min -1
+    maps[:12, 4, 3] = True  # many plants rewarded at the far corner (2, 2)
+    p = D.search_path(maps, -1, steps=3, width=64, miss_cost=10.0)
+    assert p[0] == (0, 0) and len(p) == 4 and len(set(p)) == 4
+    assert all(max(abs(a[0] - b[0]), abs(a[1] - b[1])) == 1 for a, b in zip(p, p[1:]))  # king moves
+    assert all(abs(i) <= 2 and -1 <= j <= 2 for i, j in p)
+    best = min(_path_cost(maps, -1, q, 10.0) for q in _all_paths(3, 2, -1))  # brute force, 8^3 paths
+    assert _path_cost(maps, -1, p, 10.0) == best
+    assert (1, 1) in p and (2, 2) in p  # it goes for the many
+
+
+def _all_paths(steps, r, j_min):
+    paths = [[(0, 0)]]
+    for _ in range(steps):
+        paths = [q + [(q[-1][0] + a, q[-1][1] + b)] for q in paths for a in (-1, 0, 1) for b in (-1, 0, 1)
+                 if (a, b) != (0, 0) and abs(q[-1][0] + a) <= r and j_min <= q[-1][1] + b <= r
+                 and (q[-1][0] + a, q[-1][1] + b) not in q]
+    return paths
+
+
+def test_a_path_demonstration_follows_the_path_and_stands_on_rewards():
+    env = _env()
+    path = [(0, 0), (1, 1), (2, 2), (2, 3), (1, 4)]
+    seen = 0
+    for plant in range(6):
+        mask, j_min = reward_map(env, plant, 4, seed=2)
+        d = D.path_demonstration(env, plant, 2, path)
+        acts = [tuple(s[0]) for s in d.steps]
+        pose, k, rewarded = (0, 0), 0, False
+        for a, s in zip(acts, d.steps):  # replay it on the map: stand on a rewarded view, else the next move
+            if mask[pose[0] + 4, pose[1] - j_min]:
+                assert a == (0, 0)
+            else:
+                assert a == (path[k + 1][0] - path[k][0], path[k + 1][1] - path[k][1])
+                k += 1
+                pose = path[k]
+            assert (s[1] > 0) == mask[pose[0] + 4, pose[1] - j_min]
+            rewarded |= s[1] > 0
+        if rewarded:
+            seen += 1
+            assert len(d.steps) == d.first_reward + D.STAY_STEPS
+        else:
+            assert k == len(path) - 1  # the whole path walked
+    assert seen
+    env.close()
