@@ -188,3 +188,30 @@ def test_a_path_demonstration_follows_the_path_and_stands_on_rewards():
             assert k == len(path) - 1  # the whole path walked
     assert seen
     env.close()
+
+
+def test_bench_path_teacher_follows_the_kept_path(planned, tmp_path, capsys):
+    import importlib.util
+    from pathlib import Path
+
+    from berrydata.camera import Workspace
+
+    spec = importlib.util.spec_from_file_location("path_teacher", Path(__file__).resolve().parent.parent / "bench" / "path_teacher.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    path = [(0, 0), (1, 1), (1, 2)]
+    pol = mod.PathPolicy(path, (-0.785398, 0.1), 0.05, 0.6, Workspace())
+    at = lambda i, j, c: {"theta": -0.785398 + 0.05 * i, "phi": 0.1 + 0.05 * j, "confidence": c}  # noqa: E731
+    assert np.array_equal(pol.act({}, at(0, 0, 0.0)), [1, 1]) and np.array_equal(pol.act({}, at(1, 1, 0.2)), [0, 1])
+    assert np.array_equal(pol.act({}, at(1, 1, 0.6)), [0, 0])  # a rewarded view: stand
+    assert np.all(np.abs(pol.act({}, at(1, 2, 0.0))) <= 1)  # past the end: random in bounds
+    env_opts = {"env.image_size": 24, "env.render_size": 48, "env.observe_confidence": True, "env.max_steps": 15,
+                "env.oracle": "truth"}
+    D.save(tmp_path / "demos.npz", planned, {"plants": 6, **env_opts}, search=path)
+    mod.main([str(tmp_path / "demos.npz"), "--episodes", "2", "--workers", "1"])
+    out = capsys.readouterr().out
+    assert "search path of 2 moves" in out and "path teacher on 2 evaluation plants" in out
+    D.save(tmp_path / "nearest.npz", planned, {"plants": 6, **env_opts})
+    with pytest.raises(SystemExit) as e:
+        mod.main([str(tmp_path / "nearest.npz")])
+    assert e.value.code == 2
