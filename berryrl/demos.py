@@ -1,4 +1,4 @@
-"""Planner demonstrations: the shortest way to a first reward on training plants, as transitions a
+"""Planner demonstrations: ways to a first reward on training plants, as transitions a
 DDPG learner can imitate (DDPGfD: Vecerik et al. 2017; Nair et al. 2018, "Overcoming exploration in
 reinforcement learning with demonstrations").
 
@@ -10,6 +10,16 @@ ring) and then stands still ``stay`` steps: it shows both halves of the paper's 
 search and staying on a rewarded view. Its rewards, terminations and observations are the
 environment's, stepped for real (nothing is relabelled). Plants with no rewarded pose within
 ``max_steps`` give no demonstration.
+
+Two planners (``plan_or_load(planner=...)``, ``berryrl train --demo-planner``):
+
+- ``"nearest"`` (above): each plant's own shortest way. Omniscient: where it goes depends on where
+  that plant's reward lies, which the observation need not show, so an actor cloning it averages
+  directions it cannot tell apart.
+- ``"path"``: reward maps of the demonstration plants (``evaluate.reward_map``), then the one search
+  path that reaches their first rewards soonest on average (``search_path``), walked on every plant
+  as an observable policy (``path_demonstration``: stand on a rewarded view, else the path's next
+  move). What it does depends only on the pose and the confidence, so an actor can reproduce it.
 
 Demonstration plants are training plants (ids in ``[0, EVAL_PLANT_BASE)``) drawn from
 ``SeedSequence([seed, 11])``: never evaluation or validation plants.
