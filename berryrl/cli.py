@@ -95,8 +95,8 @@ def main():
               help="Weight of the actor's pre-tanh L2 penalty (keeps it out of saturation) [default: 0, off].")
 @click.option("--updates-per-step", default=None, type=float, help="Updates per environment step [default: 1].")
 @click.option("--demos", default=0, show_default=True, type=int,
-              help="Plan demonstrations on this many training plants first (the shortest way to a first reward; "
-                   "cached in OUT/demos.npz) and learn from them too (DDPGfD) [0: off].")
+              help="Plan demonstrations on this many training plants first (ways to a first reward, see "
+                   "--demo-planner; cached in OUT/demos.npz) and learn from them too (DDPGfD) [0: off].")
 @click.option("--demo-planner", default="nearest", show_default=True, type=click.Choice(["nearest", "path"]),
               help="nearest: each plant's own shortest way to a reward (omniscient); path: one search path for "
                    "every plant, the best on those plants' reward maps (what a policy can follow from the pose "

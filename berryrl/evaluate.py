@@ -70,6 +70,12 @@ def run_episode(env, policy, k: int, seed: int, plant_base: int = EVAL_PLANT_BAS
                          r.trajectory)
 
 
+def _on_start_side(ws, rel0: float, dtheta: float) -> bool:
+    """Whether the start's theta (``rel0`` above theta_min) plus ``dtheta`` stays in a partial theta
+    range without crossing its gap (always on the full circle)."""
+    return ws.full_circle or 0 <= rel0 + dtheta <= ws.theta_max - ws.theta_min
+
+
 def shortest_first_reward(env, plant_id: int, max_steps: int = 20, grid: int = 2,
                           seed: int = 0) -> tuple[int, float, float, int]:
     """The fewest steps to a first +R_detect on plant ``plant_id`` for a policy that knows the reward
@@ -97,7 +103,7 @@ def shortest_first_reward(env, plant_id: int, max_steps: int = 20, grid: int = 2
         ring.sort(key=lambda ij: (abs(ij[0]) + abs(ij[1]), ij))  # nearer offsets first: fewer probes on average
         for i, j in ring:
             th, ph = th0 + i * d, ph0 + j * d
-            if not ws.contains(th, ph) or not (ws.full_circle or 0 <= rel0 + i * d <= ws.theta_max - ws.theta_min):
+            if not ws.contains(th, ph) or not _on_start_side(ws, rel0, i * d):
                 continue
             probes += 1
             if base.probe(th, ph).confidence >= cfg.p_thresh:
@@ -119,7 +125,7 @@ def reward_map(env, plant_id: int, radius: int, seed: int = 0) -> tuple[np.ndarr
     rel0 = (th0 - ws.theta_min) % (2 * math.pi)
     mask = np.zeros((2 * radius + 1, radius - j_min + 1), bool)
     for i in range(-radius, radius + 1):
-        if not (ws.full_circle or 0 <= rel0 + i * d <= ws.theta_max - ws.theta_min):
+        if not _on_start_side(ws, rel0, i * d):
             continue
         for j in range(j_min, radius + 1):
             th, ph = th0 + i * d, ph0 + j * d
