@@ -253,17 +253,24 @@ def save(path, demos: list[Demonstration], meta: dict | None = None, search: lis
     tmp.replace(path)
 
 
-def load(path, meta: dict | None = None) -> list[Demonstration]:
-    """Demonstrations saved by ``save``; with ``meta``, RLError unless they were saved with the same."""
+def _read(path, keys=None) -> dict:
+    """The arrays ``keys`` (all when None) of a demonstrations file, after its format check: RLError,
+    in one line, on a file that is not one. Only the arrays asked for are decompressed."""
     path = Path(path)
     try:
         with np.load(path, allow_pickle=False) as f:
-            z = {k: f[k] for k in f.files}  # each access of an NpzFile would decompress again
+            z = {k: f[k] for k in (f.files if keys is None else [k for k in ("format", *keys) if k in f.files])}
         fmt = str(z["format"])
     except (OSError, ValueError, KeyError) as e:
         raise RLError(f"{path} is not a demonstrations file ({e})") from None
     if fmt != DEMO_FORMAT:
         raise RLError(f"{path} is a {fmt!r} file, expected {DEMO_FORMAT!r}")
+    return z
+
+
+def load(path, meta: dict | None = None) -> list[Demonstration]:
+    """Demonstrations saved by ``save``; with ``meta``, RLError unless they were saved with the same."""
+    z = _read(path)  # every array once: each access of an NpzFile would decompress again
     if meta is not None and str(z["meta"]) != repr(sorted(meta.items())):
         raise RLError(f"{path} was planned with other settings ({z['meta']}); delete it to plan again")
     images, joints = z["images"], z["joints"]
@@ -292,17 +299,13 @@ def _meta(n_plants: int, seed: int, env_options: dict, planner: str = "nearest")
 
 def planned_env_options(path) -> dict:
     """The environment options (oracle included) a ``plan_or_load`` file was planned in."""
-    load(path)  # the format check, one line on a bad file
-    with np.load(path, allow_pickle=False) as f:
-        meta = dict(ast.literal_eval(str(f["meta"])))  # save writes repr(sorted(items))
+    meta = dict(ast.literal_eval(str(_read(path, ["meta"])["meta"])))  # save writes repr(sorted(items))
     return {k[4:]: v for k, v in meta.items() if k.startswith("env.")}
 
 
 def saved_search_path(path) -> list[tuple[int, int]]:
     """The "path" planner's search path kept in a demonstrations file ([] for the "nearest" planner)."""
-    load(path)
-    with np.load(path, allow_pickle=False) as f:
-        sp = f["search_path"] if "search_path" in f.files else np.zeros((0, 2), np.int64)
+    sp = _read(path, ["search_path"]).get("search_path", np.zeros((0, 2), np.int64))
     return [(int(i), int(j)) for i, j in sp]
 
 
