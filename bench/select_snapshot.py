@@ -1,6 +1,6 @@
 """Pick the best of a run's saved agent snapshots on the validation plants (not a test).
 
-    python bench/select_snapshot.py SNAPSHOT.pt ... [--episodes 20] [--rule return|targets] [--out best.pt]
+    python bench/select_snapshot.py SNAPSHOT.pt ... [--episodes 20] [--rule return|targets|steps] [--out best.pt]
                                     [--cache results.json]
 
 Validation plants are VALID_PLANT_BASE + k, disjoint from the training and the evaluation plants, with
@@ -12,6 +12,11 @@ the seeds ``ddpg.validate`` uses (so ``--rule return`` reproduces ``berryrl trai
   each snapshot runs as the agent and as the hybrid; a snapshot's margin is the smaller of
   (best baseline's mean steps to first reward - the agent's) / best baseline's, and
   (hybrid's mean return - best baseline's) / |best baseline's|; the largest margin wins.
+- ``--rule steps``: the steps target alone, cheap enough for many validation plants: every episode
+  stops at its first reward (the steps metric does not need the rest, so the returns printed are only
+  the prefixes'), the baselines run once for reference, and the agent with the fewest mean steps to
+  first reward wins (episodes without a reward excluded, as ``berryrl eval`` does; their share is
+  printed, and a tie goes to the smaller share). It does not look at the hybrid's return.
 
 ``--cache FILE`` keeps every (policy, snapshot) result as it finishes, so a later call with more
 snapshots (e.g. while training still writes them) runs only what is new. A baseline's result is keyed
@@ -24,6 +29,7 @@ Prints one line per snapshot.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import functools
 import json
 import multiprocessing as mp
@@ -38,29 +44,33 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 
-def _job(job, episodes):
-    """(snapshot, policy name) -> (snapshot, name, steps, mean return, mean steps to first reward, share without)."""
+def _one_thread():
+    """A pool worker's initializer: one torch thread a worker, the workers side by side on the cores."""
     import torch
 
+    torch.set_num_threads(1)
+
+
+def _job(job, episodes, until_first_reward=False):
+    """(snapshot, policy name) -> (snapshot, name, steps, mean return, mean steps to first reward, share without)."""
     from berryrl.cli import make_policies
     from berryrl.ddpg import load_agent
     from berryrl.env import VALID_PLANT_BASE, ViewpointEnv, evaluation_options
     from berryrl.evaluate import run_episode
 
-    torch.set_num_threads(1)
     path, name = job
     _, c = load_agent(path)
     env = ViewpointEnv(c["env"].get("oracle", "truth"),
                        **evaluation_options({k: v for k, v in c["env"].items() if k != "oracle"}))
     pol = next(p for p in make_policies(env, path) if p.name == name)
-    eps = [run_episode(env, pol, k, 0, VALID_PLANT_BASE) for k in range(episodes)]
+    eps = [run_episode(env, pol, k, 0, VALID_PLANT_BASE, until_first_reward) for k in range(episodes)]
     env.close()
     got = [e.first_reward for e in eps if e.first_reward > 0]
     return (path, name, c["extra"].get("steps"), float(np.mean([e.ret for e in eps])),
             float(np.mean(got)) if got else float("nan"), 1.0 - len(got) / episodes)
 
 
-def _key(job, episodes, baselines):
+def _key(job, episodes, baselines, until_first_reward=False):
     """The cache key of a job: baselines by environment options, snapshots by file identity."""
     import torch
 
@@ -69,43 +79,55 @@ def _key(job, episodes, baselines):
 
     env = evaluation_options(torch.load(path, map_location="cpu", weights_only=False)["env"])
     env = {k: (str(v) if k == "oracle" else v) for k, v in env.items()}
-    if name in baselines:
-        return json.dumps({"policy": name, "episodes": episodes, "env": env}, sort_keys=True)
-    st = os.stat(path)
-    return json.dumps({"policy": name, "episodes": episodes, "env": env, "snapshot": str(Path(path).resolve()),
-                       "size": st.st_size, "mtime": st.st_mtime}, sort_keys=True)
+    key = {"policy": name, "episodes": episodes, "env": env}
+    if until_first_reward:  # absent otherwise, so caches written before this option still match
+        key["until_first_reward"] = True
+    if name not in baselines:
+        st = os.stat(path)
+        key.update(snapshot=str(Path(path).resolve()), size=st.st_size, mtime=st.st_mtime)
+    return json.dumps(key, sort_keys=True)
 
 
-def main():
+def main(argv=None):
     from berryrl.evaluate import BASELINES
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("snapshots", nargs="+")
     ap.add_argument("--episodes", type=int, default=20)
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--rule", choices=["return", "targets"], default="return")
+    ap.add_argument("--rule", choices=["return", "targets", "steps"], default="return")
     ap.add_argument("--out", default=None, help="copy the chosen snapshot here")
     ap.add_argument("--cache", default=None, help="JSON file of finished results, read and extended")
-    a = ap.parse_args()
+    a = ap.parse_args(argv)
+    if a.episodes < 1 or a.workers < 1:
+        ap.error("--episodes and --workers must be at least 1")
+    short = a.rule == "steps"
     jobs = [(p, "agent") for p in a.snapshots]
+    if a.rule != "return":
+        jobs = [(a.snapshots[0], b) for b in BASELINES] + jobs
     if a.rule == "targets":
-        jobs = [(a.snapshots[0], b) for b in BASELINES] + jobs + [(p, "hybrid") for p in a.snapshots]
-    keys = {job: _key(job, a.episodes, BASELINES) for job in jobs}
+        jobs += [(p, "hybrid") for p in a.snapshots]
+    keys = {job: _key(job, a.episodes, BASELINES, short) for job in jobs}
     cache = json.loads(Path(a.cache).read_text()) if a.cache and Path(a.cache).exists() else {}
     by = {job: (job[0], job[1], *cache[keys[job]]) for job in jobs if keys[job] in cache}
     todo = [job for job in jobs if job not in by]
-    if todo:
-        with mp.get_context("spawn").Pool(a.workers, maxtasksperchild=2) as pool:
-            for r in pool.imap_unordered(functools.partial(_job, episodes=a.episodes), todo, chunksize=1):
-                by[(r[0], r[1])] = r
-                if a.cache:
-                    cache[keys[(r[0], r[1])]] = list(r[2:])
-                    tmp = Path(a.cache + ".tmp")
-                    tmp.write_text(json.dumps(cache, indent=1))
-                    tmp.replace(a.cache)
+    run = functools.partial(_job, episodes=a.episodes, until_first_reward=short)
+    with contextlib.ExitStack() as stack:
+        if a.workers > 1 and len(todo) > 1:
+            pool = stack.enter_context(mp.get_context("spawn").Pool(a.workers, _one_thread, maxtasksperchild=2))
+            results = pool.imap_unordered(run, todo, chunksize=1)
+        else:  # in this process (no pickling of this script's functions)
+            results = map(run, todo)
+        for r in results:
+            by[(r[0], r[1])] = r
+            if a.cache:
+                cache[keys[(r[0], r[1])]] = list(r[2:])
+                tmp = Path(a.cache + ".tmp")
+                tmp.write_text(json.dumps(cache, indent=1))
+                tmp.replace(a.cache)
     fmt = "{:>22} {:>8} return {:7.2f}  steps to first reward {:5.2f}  without {:.2f}"
     score = {}
-    if a.rule == "targets":
+    if a.rule != "return":
         base = [by[(a.snapshots[0], b)] for b in BASELINES]
         for r in base:
             print(fmt.format(r[1], "", *r[3:]))
@@ -120,10 +142,14 @@ def main():
             print(fmt.format("hybrid " + Path(p).name, hy[2], *hy[3:]))
             score[p] = min((b_steps - ag[4]) / b_steps, (hy[3] - b_ret) / abs(b_ret))
             print(f"{'':>22} margin {score[p]:+.3f}")
+        elif a.rule == "steps":  # fewest steps (a reward on no episode ranks last), then the smaller share without
+            score[p] = (-ag[4] if ag[4] == ag[4] else -np.inf, -ag[5])
+            print(f"{'':>22} margin {(b_steps - ag[4]) / b_steps:+.3f} against the fastest baseline")
         else:
             score[p] = ag[3]
     best = max(score, key=score.get)
-    print(f"chosen ({a.rule}): step {by[(best, 'agent')][2]}, score {score[best]:.3f}: {best}")
+    shown = f"mean steps {-score[best][0]:.3f}" if a.rule == "steps" else f"score {score[best]:.3f}"
+    print(f"chosen ({a.rule}): step {by[(best, 'agent')][2]}, {shown}: {best}")
     if a.out:
         shutil.copy(best, a.out)
 

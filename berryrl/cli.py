@@ -101,6 +101,10 @@ def main():
               help="nearest: each plant's own shortest way to a reward (omniscient); path: one search path for "
                    "every plant, the best on those plants' reward maps (what a policy can follow from the pose "
                    "and the confidence alone).")
+@click.option("--demo-miss-cost", default=None, type=float,
+              help="The path planner's cost of a plant its path never rewards, in steps: lower favours the "
+                   "plants rewarded near the start over reaching more of them [default: 26, the path's 16 "
+                   "steps + 10].")
 @click.option("--demo-share", default=None, type=float,
               help="Share of each batch drawn from the demonstrations [default with --demos: 0.25].")
 @click.option("--bc-weight", default=None, type=float,
@@ -118,7 +122,7 @@ def main():
 @_one_line_errors
 def train(detector, oracle, image_size, render_size, frame_stack, previous_pose, observe_confidence, observe_boxes,
           max_steps, preset, steps, out, seed, warmup, buffer, batch, gamma, pre_tanh_l2, updates_per_step, demos,
-          demo_planner, demo_share, bc_weight, serial, max_minutes,
+          demo_planner, demo_miss_cost, demo_share, bc_weight, serial, max_minutes,
           checkpoint_every, validate_episodes, keep_checkpoints, device, resume, quiet):
     """Train a DDPG agent; OUT gets progress.csv, returns.png, agent.pt (latest), best.pt (best on the
     validation plants), validation.csv and config.json (and demos.npz with --demos)."""
@@ -138,6 +142,10 @@ def train(detector, oracle, image_size, render_size, frame_stack, previous_pose,
         raise RLError(f"--demos must be >= 0, got {demos}")
     if not demos and (demo_share or bc_weight or demo_planner != "nearest"):
         raise RLError("--demo-planner, --demo-share and --bc-weight need --demos N")
+    if demo_miss_cost is not None and demo_planner != "path":
+        raise RLError("--demo-miss-cost needs --demo-planner path")
+    if demo_miss_cost is not None and not (0 < demo_miss_cost < float("inf")):
+        raise RLError(f"--demo-miss-cost must be a positive number, got {demo_miss_cost}")
     if demos:
         demo_share = 0.25 if demo_share is None else demo_share
         bc_weight = 0.4 if bc_weight is None else bc_weight
@@ -163,7 +171,7 @@ def train(detector, oracle, image_size, render_size, frame_stack, previous_pose,
         out_p.mkdir(parents=True, exist_ok=True)
         demo_list = demos_mod.plan_or_load(out_p / "demos.npz", make_env, demos, {"oracle": src, **opts}, seed,
                                            workers=min(2, os.cpu_count() or 1), progress=not quiet,
-                                           planner=demo_planner)
+                                           planner=demo_planner, miss_cost=demo_miss_cost)
         if not demo_list:
             raise RLError(f"no demonstration found on {demos} training plants (none rewarded within reach)")
         if max_minutes is not None:  # planning counts against the training budget

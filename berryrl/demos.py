@@ -32,6 +32,7 @@ one ``.npz`` (uint8 frames), so a resumed run does not plan again.
 from __future__ import annotations
 
 import ast
+import math
 import multiprocessing as mp
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -208,15 +209,17 @@ def collect_demonstrations(make_env: Callable, n_plants: int, seed: int = 0, max
 
 
 def collect_path_demonstrations(make_env: Callable, n_plants: int, seed: int = 0, workers: int = 1,
-                                progress: bool = False) -> tuple[list[Demonstration], list[tuple[int, int]]]:
+                                progress: bool = False, miss_cost: float = PATH_MISS_COST
+                                ) -> tuple[list[Demonstration], list[tuple[int, int]]]:
     """The "path" planner: reward maps (``evaluate.reward_map``, radius PATH_RADIUS) of ``n_plants``
     training plants (``demonstration_plants(seed, n_plants)``, reset with seed ``seed + i``), the one
-    search path that is best on them on average (``search_path``), and that path walked on each of
+    search path that is best on them on average (``search_path`` with ``miss_cost``: lower favours
+    the plants rewarded near the start over reaching more plants), and that path walked on each of
     those plants (``path_demonstration``). Returns (demonstrations, path)."""
     plants = demonstration_plants(seed, n_plants)
     maps = _run(make_env, reward_map, [(p, PATH_RADIUS, seed + i) for i, p in enumerate(plants)], workers,
                 "reward maps" if progress else None)
-    path = search_path(np.stack([m for m, _ in maps]), maps[0][1])
+    path = search_path(np.stack([m for m, _ in maps]), maps[0][1], miss_cost=miss_cost)
     demos = _run(make_env, path_demonstration, [(p, seed + i, path) for i, p in enumerate(plants)], workers,
                  "path demonstrations" if progress else None)
     return demos, path
@@ -286,11 +289,12 @@ def load(path, meta: dict | None = None) -> list[Demonstration]:
     return demos
 
 
-def _meta(n_plants: int, seed: int, env_options: dict, planner: str = "nearest") -> dict:
+def _meta(n_plants: int, seed: int, env_options: dict, planner: str = "nearest",
+          miss_cost: float = PATH_MISS_COST) -> dict:
     """What a demonstrations file was planned with: plants, seed, planner, and "env.<name>" options."""
     if planner == "path":
         plan = {"planner": "path", "radius": PATH_RADIUS, "path_steps": PATH_STEPS, "beam": PATH_BEAM,
-                "miss_cost": PATH_MISS_COST}
+                "miss_cost": float(miss_cost)}
     else:  # the first planner's files carry no "planner" key
         plan = {"max_steps": PLAN_MAX_STEPS, "grid": PLAN_GRID}
     return {"plants": n_plants, "seed": seed, **plan, "stay": STAY_STEPS,
@@ -313,19 +317,27 @@ PLANNERS = ("nearest", "path")
 
 
 def plan_or_load(path, make_env: Callable, n_plants: int, env_options: dict, seed: int = 0, workers: int = 1,
-                 progress: bool = False, planner: str = "nearest") -> list[Demonstration]:
+                 progress: bool = False, planner: str = "nearest", miss_cost: float | None = None
+                 ) -> list[Demonstration]:
     """The demonstrations cached at ``path`` when they were planned with the same plants, seed,
-    planner and environment options; otherwise planned now and saved. ``planner``: "nearest"
-    (``collect_demonstrations``: each plant's own shortest way, omniscient) or "path"
-    (``collect_path_demonstrations``: one search path for all plants, learned from their reward maps)."""
+    planner (and ``miss_cost``) and environment options; otherwise planned now and saved. ``planner``:
+    "nearest" (``collect_demonstrations``: each plant's own shortest way, omniscient) or "path"
+    (``collect_path_demonstrations``: one search path for all plants, learned from their reward maps,
+    ``miss_cost`` default PATH_MISS_COST)."""
     if planner not in PLANNERS:
         raise RLError(f"unknown demonstration planner {planner!r} (choose from {', '.join(PLANNERS)})")
-    meta = _meta(n_plants, seed, env_options, planner)
+    if miss_cost is not None and planner != "path":
+        raise RLError("a miss cost is the path planner's (planner='path')")
+    miss_cost = PATH_MISS_COST if miss_cost is None else float(miss_cost)
+    if not (miss_cost > 0 and math.isfinite(miss_cost)):
+        raise RLError(f"the path planner's miss cost must be a positive number, got {miss_cost}")
+    meta = _meta(n_plants, seed, env_options, planner, miss_cost)
     if Path(path).exists():
         return load(path, meta)
     search = None
     if planner == "path":
-        demos, search = collect_path_demonstrations(make_env, n_plants, seed, workers=workers, progress=progress)
+        demos, search = collect_path_demonstrations(make_env, n_plants, seed, workers=workers, progress=progress,
+                                                    miss_cost=miss_cost)
     else:
         demos = collect_demonstrations(make_env, n_plants, seed, workers=workers, progress=progress)
     save(path, demos, meta, search)

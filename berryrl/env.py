@@ -233,8 +233,11 @@ def evaluation_options(options: dict, max_steps: int = PAPER_EPISODE_STEPS) -> d
     return {**options, "max_steps": max_steps}
 
 
-def rollout(env, act, seed: int | None, plant_id: int) -> Rollout:
-    """Run ``act(obs, info) -> action`` for one episode on plant ``plant_id``, reset with ``seed``."""
+def rollout(env, act, seed: int | None, plant_id: int, until_first_reward: bool = False) -> Rollout:
+    """Run ``act(obs, info) -> action`` for one episode on plant ``plant_id``, reset with ``seed``.
+
+    ``until_first_reward`` stops the episode at its first +R_detect (neither terminated nor truncated):
+    ``first_reward`` is the same as the full episode's, ``ret`` and ``length`` are only the prefix's."""
     r_detect = env.unwrapped.config.r_detect
     obs, info = env.reset(seed=seed, options={"plant_id": plant_id})
     traj = [(info["theta"], info["phi"], 0.0)]
@@ -246,7 +249,7 @@ def rollout(env, act, seed: int | None, plant_id: int) -> Rollout:
         traj.append((info["theta"], info["phi"], float(r)))
         if first < 0 and r == r_detect and not info["invalid"]:
             first = t
-        if term or trunc:
+        if term or trunc or (until_first_reward and first > 0):
             return Rollout(float(ret), t, first, bool(term), traj)
 
 

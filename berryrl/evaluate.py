@@ -61,11 +61,12 @@ class EpisodeResult:
     trajectory: list = field(default_factory=list)  # [(theta, phi, reward)], the start pose first with reward 0
 
 
-def run_episode(env, policy, k: int, seed: int, plant_base: int = EVAL_PLANT_BASE) -> EpisodeResult:
+def run_episode(env, policy, k: int, seed: int, plant_base: int = EVAL_PLANT_BASE,
+                until_first_reward: bool = False) -> EpisodeResult:
     """Policy ``policy`` on evaluation episode ``k`` (plant ``plant_base + k``: an evaluation plant, or
-    with ``plant_base=VALID_PLANT_BASE`` a validation plant)."""
+    with ``plant_base=VALID_PLANT_BASE`` a validation plant); ``until_first_reward`` as in ``rollout``."""
     policy.reset(np.random.default_rng(np.random.SeedSequence([seed, 5, k])))
-    r = rollout(env, policy.act, seed + k, plant_base + k)
+    r = rollout(env, policy.act, seed + k, plant_base + k, until_first_reward)
     return EpisodeResult(policy.name, k, plant_base + k, r.ret, r.length, r.first_reward, r.terminated,
                          r.trajectory)
 

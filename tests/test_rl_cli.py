@@ -115,6 +115,10 @@ def test_eval_runs_the_papers_episode_whatever_the_training_length(trained, tmp_
     (["train", "--oracle", "truth", "--steps", 5, "--bc-weight", 1, "--out", "X"], "need --demos"),
     (["train", "--oracle", "truth", "--steps", 5, "--demos", -1, "--out", "X"], "--demos"),
     (["train", "--oracle", "truth", "--steps", 5, "--demo-planner", "path", "--out", "X"], "need --demos"),
+    (["train", "--oracle", "truth", "--steps", 5, "--demos", 2, "--demo-miss-cost", 5, "--out", "X"],
+     "--demo-planner path"),
+    (["train", "--oracle", "truth", "--steps", 5, "--demos", 2, "--demo-planner", "path", "--demo-miss-cost", 0,
+      "--out", "X"], "--demo-miss-cost"),
     (["eval", "--oracle", "truth", "--episodes", 1, "--out", "E", "--policies", "dance"], "unknown policy"),
     (["eval", "--oracle", "truth", "--agent", "missing.pt", "--episodes", 1, "--out", "E"], "does not exist"),
 ])
@@ -159,6 +163,9 @@ def test_train_with_path_demonstrations_keeps_the_search_path(tmp_path):
     r = CliRunner().invoke(main, [str(a) for a in args[:-8] + ["--demos", 2, "--validate-episodes", 0, "--out", out,
                                                                 "--steps", 20, "--resume"]])
     assert r.exit_code == 2 and "other settings" in r.output  # the nearest planner's file is another file
+    r = CliRunner().invoke(main, [str(a) for a in args + ["--demo-miss-cost", 5, "--steps", 20, "--resume"]])
+    assert r.exit_code == 2 and "other settings" in r.output  # so is a path planned with another miss cost
+    assert D._meta(2, 0, {}, "path", 5.0)["miss_cost"] == 5.0
 
 
 def test_train_refuses_a_non_empty_run_folder(trained):
@@ -206,3 +213,35 @@ def test_bench_first_moves_reports_each_checkpoint(trained, capsys):
     assert fm.main([str(trained / "agent.pt"), "--episodes", "2"]) == 0
     assert str(trained / "agent.pt") in capsys.readouterr().out
     assert fm.main([str(trained / "missing.pt")]) == 2
+
+
+def test_bench_select_snapshot_steps_rule_stops_episodes_at_the_first_reward(trained, tmp_path, capsys):
+    import importlib.util
+    from pathlib import Path
+
+    from berryrl.cli import make_policies
+    from berryrl.env import VALID_PLANT_BASE, ViewpointEnv, evaluation_options
+    from berryrl.evaluate import run_episode
+
+    spec = importlib.util.spec_from_file_location("select_snapshot", Path(__file__).resolve().parent.parent / "bench"
+                                                  / "select_snapshot.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    snaps = sorted(str(p) for p in (trained / "checkpoints").iterdir())
+    cache = tmp_path / "cache.json"
+    mod.main([*snaps, "--rule", "steps", "--episodes", "2", "--workers", "1", "--cache", str(cache)])
+    out = capsys.readouterr().out
+    assert "chosen (steps)" in out and "frozen_detector" in out
+    got = {(json.loads(k)["policy"], json.loads(k).get("snapshot")): v for k, v in json.loads(cache.read_text()).items()}
+    assert all(json.loads(k)["until_first_reward"] for k in json.loads(cache.read_text()))
+    assert len(got) == 5 + len(snaps)
+    for snap in snaps[-1:]:  # the same mean steps to first reward as full evaluation episodes give
+        env = ViewpointEnv("truth", **evaluation_options({k: v for k, v in torch.load(
+            snap, map_location="cpu", weights_only=False)["env"].items() if k != "oracle"}))
+        agent = next(p for p in make_policies(env, snap) if p.name == "agent")
+        first = [run_episode(env, agent, k, 0, VALID_PLANT_BASE).first_reward for k in range(2)]
+        env.close()
+        hit = [f for f in first if f > 0]
+        steps, share = got[("agent", str(Path(snap).resolve()))][2:]
+        assert share == pytest.approx(1 - len(hit) / 2)
+        assert (np.isnan(steps) and not hit) or steps == pytest.approx(np.mean(hit))

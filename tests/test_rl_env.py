@@ -11,7 +11,7 @@ import pytest
 import berryrl  # noqa: F401  (registers berryrl/Viewpoint-v0)
 from berrydata.annotate import AnnotateConfig, annotate_view
 from berrydata.camera import Workspace
-from berryrl.env import EVAL_PLANT_BASE, TruthOracle, Verdict, ViewpointEnv
+from berryrl.env import EVAL_PLANT_BASE, TruthOracle, Verdict, ViewpointEnv, rollout
 from berryrl.errors import RLError
 
 SMALL = dict(image_size=32, render_size=64, max_steps=12)
@@ -129,6 +129,19 @@ def test_reward_is_the_oracles_verdict():
     rewards = [env.step([0.1, 0.5])[1] for _ in range(5)]
     assert rewards == [2.0, -0.25, 2.0, 2.0, -0.25]  # confidences 0.7, 0.59, 0.6, 1.0, 0.1 against 0.6
     env.close()
+
+
+def test_rollout_until_first_reward_stops_there_with_the_same_first_reward():
+    confidences = [0.0, 0.1, 0.2, 0.9, 0.1, 0.8]  # the reset's frame, then steps 1, 2, 3 (the first reward), ...
+    runs = []
+    for short in (False, True):
+        env = ViewpointEnv(ScriptedOracle(confidences), **SMALL)
+        runs.append(rollout(env, lambda obs, info: np.array([0.1, 0.5], np.float32), 0, 5, short))
+        env.close()
+    full, short = runs
+    assert full.first_reward == short.first_reward == 3
+    assert full.length == SMALL["max_steps"] and short.length == 3 and not short.terminated
+    assert short.ret == pytest.approx(-0.1 - 0.1 + 1.0) and short.trajectory == full.trajectory[:4]
 
 
 def test_truth_oracle_agrees_with_berrydata_annotation():
