@@ -269,7 +269,7 @@ def eval_(agent_path, detector, oracle, episodes, out, policies, render_size, ma
         bar.close()
     rows = ev.summarize(results, names)
     meta = {"agent": agent_path, "oracle": src, "episodes": episodes, "seed": seed, "env": opts,
-            "headline": ev.headline(rows)}
+            "headline": ev.headline(rows, results)}
     ev.write_results(out, results, rows, meta)
     ev.plot_bars(rows, out)
 
@@ -282,6 +282,48 @@ def eval_(agent_path, detector, oracle, episodes, out, policies, render_size, ma
     click.echo(ev.summary_table(rows))
     if meta["headline"]:
         click.echo(json.dumps(meta["headline"], indent=2))
+
+
+@main.command()
+@click.argument("folders", nargs=-1, required=True, type=click.Path(file_okay=False))
+@click.option("--policy", default="agent", show_default=True, help="The policy compared with the others.")
+@click.option("--against", default=None, help="Comma-separated policies to compare it with [default: all others].")
+@click.option("--out", default=None, type=click.Path(dir_okay=False), help="Also write the comparisons as JSON.")
+@_one_line_errors
+def compare(folders, policy, against, out):
+    """Compare a policy with others plant by plant, on the plants both reward.
+
+    FOLDERS are "berryrl eval" output folders that ran the same episodes (seed, oracle, render size
+    and episode length; the observation options may differ), e.g. an agent's evaluation and the
+    baselines' run separately. The paper's steps metric leaves out each policy's own episodes without
+    a reward; this measures two policies on the same plants.
+    """
+    from . import evaluate as ev
+
+    results = ev.merge_evals(folders)
+    names = list(dict.fromkeys(r.policy for r in results))
+    if policy not in names:
+        raise RLError(f"no policy {policy!r} in {', '.join(folders)} (found: {', '.join(names)})")
+    others = [n for n in names if n != policy]
+    if against:
+        want = [p.strip() for p in against.split(",") if p.strip()]
+        bad = [p for p in want if p not in names or p == policy]
+        if bad:
+            raise RLError(f"cannot compare with {bad[0]!r} (found: {', '.join(others)})")
+        others = want
+    rows = [ev.paired_first_reward(results, policy, o) for o in others]
+    click.echo(f"| {policy} vs | plants both reward | {policy} steps | other's steps | difference (95 %) | "
+               f"{policy} faster / other faster / tie | only {policy} / only other rewards |")
+    click.echo("|---|---|---|---|---|---|---|")
+    for r in rows:
+        click.echo(f"| {r['b']} | {r['plants_both_reward']} of {r['plants']} | {r['a_mean_steps']:.2f} | "
+                   f"{r['b_mean_steps']:.2f} | {r['mean_difference']:+.2f} ± {r['difference_ci95']:.2f} | "
+                   f"{r['a_faster']} / {r['b_faster']} / {r['ties']} | {r['only_a_rewards']} / {r['only_b_rewards']} |")
+    if out:
+        Path(out).parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(str(out) + ".tmp")
+        tmp.write_text(json.dumps({"folders": list(folders), "policy": policy, "comparisons": rows}, indent=2))
+        tmp.replace(out)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -28,9 +28,11 @@ from typing import Callable
 import numpy as np
 
 from .env import EVAL_PLANT_BASE, rollout
+from .errors import RLError
 
 __all__ = ["EpisodeResult", "run_episode", "shortest_first_reward", "reward_map", "evaluate", "summarize", "fixation", "write_results", "plot_bars",
-           "plot_trajectories", "headline", "summary_table", "PAPER", "FIX_MIN_LENGTH", "FIX_WINDOW", "FIX_RADIUS", "mean_ci95"]
+           "plot_trajectories", "headline", "summary_table", "PAPER", "FIX_MIN_LENGTH", "FIX_WINDOW", "FIX_RADIUS", "mean_ci95",
+           "paired_first_reward", "read_eval", "merge_evals", "OBSERVATION_OPTIONS"]
 
 FIX_MIN_LENGTH = 50
 FIX_WINDOW = 25
@@ -187,6 +189,29 @@ def summarize(results: list[EpisodeResult], order: list[str] | None = None) -> l
     return rows
 
 
+def paired_first_reward(results: list[EpisodeResult], a: str, b: str) -> dict:
+    """Policies ``a`` and ``b`` on the plants both reward (paired by plant): the mean steps to the first
+    reward of each there, the mean of the per-plant differences a - b with its 95 % interval, on how
+    many plants each is the faster, and how many plants only one of them rewards.
+
+    The paper's metric (``summarize``'s mean_steps_to_reward) leaves out each policy's own episodes
+    without a reward, so a policy that gives up on the hard plants is measured on easier ones; on the
+    plants both reward, the two are measured on the same plants."""
+    fa = {r.plant_id: r.first_reward for r in results if r.policy == a}
+    fb = {r.plant_id: r.first_reward for r in results if r.policy == b}
+    shared = sorted(set(fa) & set(fb))
+    both = [p for p in shared if fa[p] > 0 and fb[p] > 0]
+    d = [fa[p] - fb[p] for p in both]
+    md, cid = mean_ci95(d)
+    return {"a": a, "b": b, "plants": len(shared), "plants_both_reward": len(both),
+            "a_mean_steps": float(np.mean([fa[p] for p in both])) if both else float("nan"),
+            "b_mean_steps": float(np.mean([fb[p] for p in both])) if both else float("nan"),
+            "mean_difference": md, "difference_ci95": cid,
+            "a_faster": sum(x < 0 for x in d), "b_faster": sum(x > 0 for x in d), "ties": sum(x == 0 for x in d),
+            "only_a_rewards": sum(fa[p] > 0 >= fb[p] for p in shared),
+            "only_b_rewards": sum(fb[p] > 0 >= fa[p] for p in shared)}
+
+
 # -- running many episodes ------------------------------------------------------------------------
 _W: dict = {}
 
@@ -251,6 +276,61 @@ def write_results(out, results: list[EpisodeResult], rows: list[dict], meta: dic
     (out / "trajectories.json").write_text(json.dumps(
         [{"policy": r.policy, "episode": r.episode, "plant_id": r.plant_id,
           "trajectory": [[round(a, 5), round(b, 5), c] for a, b, c in r.trajectory]} for r in results]))
+
+
+# Environment options that change only what a policy observes, not the plants, the camera or the reward:
+# evaluations that differ only in these ran the same episodes for every policy that does not look at them.
+OBSERVATION_OPTIONS = ("image_size", "frame_stack", "previous_pose", "observe_confidence", "observe_boxes")
+
+
+def read_eval(out) -> tuple[list[EpisodeResult], dict]:
+    """An evaluation folder written by ``write_results``: its episodes (without trajectories, so not for
+    ``fixation``: episodes.csv has each one's) and its meta. Raises RLError naming the folder when it
+    is not one."""
+    out = Path(out)
+    try:
+        meta = json.loads((out / "results.json").read_text())["meta"]
+        with open(out / "episodes.csv", newline="") as f:
+            eps = [EpisodeResult(r["policy"], int(r["episode"]), int(r["plant_id"]), float(r["return"]),
+                                 int(r["length"]), int(r["first_reward"]), r["terminated"] == "True")
+                   for r in csv.DictReader(f)]
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise RLError(f"{out} is not a berryrl eval folder (results.json and episodes.csv): {e}") from None
+    return eps, meta
+
+
+def _world(meta: dict) -> dict:
+    """What decides an evaluation's episodes apart from the policies: seed, oracle, and the environment
+    options other than the observation's (the render size defaulting to the image size)."""
+    env = dict(meta.get("env") or {})
+    if env.get("render_size") is None and meta.get("oracle") == "truth":
+        env["render_size"] = env.get("image_size", 64)
+    env = {k: v for k, v in env.items() if k not in OBSERVATION_OPTIONS}
+    return {"seed": meta.get("seed"), "oracle": meta.get("oracle"), **env}
+
+
+def merge_evals(folders) -> list[EpisodeResult]:
+    """The episodes of several ``berryrl eval`` folders that ran the same episodes (``_world``), so
+    their policies can be compared plant by plant. A policy found in two folders must have the same
+    first rewards on the plants both ran. Raises RLError naming what differs."""
+    merged: dict[str, dict[int, EpisodeResult]] = {}
+    first = None
+    for folder in folders:
+        eps, meta = read_eval(folder)
+        w = _world(meta)
+        if first is None:
+            first = (folder, w)
+        elif w != first[1]:
+            diff = sorted(k for k in set(w) | set(first[1]) if w.get(k) != first[1].get(k))
+            raise RLError(f"{folder} and {first[0]} did not run the same episodes (they differ in "
+                          f"{', '.join(diff)})")
+        for e in eps:
+            have = merged.setdefault(e.policy, {}).get(e.plant_id)
+            if have is not None and have.first_reward != e.first_reward:
+                raise RLError(f"policy {e.policy!r} differs between the folders on plant {e.plant_id} "
+                              f"(rename one, e.g. evaluate different agents in separate comparisons)")
+            merged[e.policy][e.plant_id] = e
+    return [e for pol in merged.values() for e in sorted(pol.values(), key=lambda r: r.plant_id)]
 
 
 def _plt():
@@ -336,10 +416,12 @@ def plot_trajectories(results: list[EpisodeResult], policy: str, path, plant_for
 
 
 
-def headline(rows: list[dict]) -> dict:
+def headline(rows: list[dict], results: list[EpisodeResult] | None = None) -> dict:
     """The paper's comparisons: the agent's return over random's, how much faster the agent reaches its
     first reward than the best baseline (relative), and the issue's two targets: the agent beats every
-    baseline on mean timesteps until the first reward, the hybrid beats every baseline on mean return."""
+    baseline on mean timesteps until the first reward, the hybrid beats every baseline on mean return.
+    With ``results``, also the agent against that fastest baseline on the plants both reward
+    (``paired_first_reward``)."""
     by = {r["policy"]: r for r in rows}
     base = [by[n] for n in BASELINES if n in by]
     out: dict = {}
@@ -351,6 +433,9 @@ def headline(rows: list[dict]) -> dict:
         out["agent_faster_than_best_baseline"] = 1.0 - by["agent"]["mean_steps_to_reward"] / best["mean_steps_to_reward"]
         out["agent_beats_every_baseline_on_steps"] = all(
             by["agent"]["mean_steps_to_reward"] < r["mean_steps_to_reward"] for r in base)
+        if results is not None:
+            out["agent_vs_fastest_baseline_on_plants_both_reward"] = paired_first_reward(
+                results, "agent", best["policy"])
     if "hybrid" in by and base:
         best = max(base, key=lambda r: r["mean_return"])
         out["best_baseline_return"] = {"policy": best["policy"], "return": best["mean_return"]}

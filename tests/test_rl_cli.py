@@ -12,7 +12,7 @@ import torch
 from click.testing import CliRunner
 
 from berryrl.cli import main
-from berryrl.evaluate import EpisodeResult, fixation, mean_ci95, summarize
+from berryrl.evaluate import EpisodeResult, fixation, mean_ci95, paired_first_reward, summarize
 
 TINY = ["--image-size", "24", "--render-size", "48", "--max-steps", "8"]
 
@@ -177,6 +177,40 @@ def test_train_refuses_a_non_empty_run_folder(trained):
 def _ep(traj, policy="p", k=0):
     ret = sum(r for _, _, r in traj)
     return EpisodeResult(policy, k, k, ret, len(traj) - 1, -1, False, traj)
+
+
+def test_paired_first_reward_measures_both_on_the_plants_both_reward():
+    firsts = {"a": [1, 3, -1, 5, 2, -1], "b": [1, 4, 2, -1, 5, -1]}
+    res = [EpisodeResult(p, k, 100 + k, 0.0, 10, f, False) for p, fs in firsts.items() for k, f in enumerate(fs)]
+    r = paired_first_reward(res, "a", "b")
+    assert r["plants"] == 6 and r["plants_both_reward"] == 3  # plants 100, 101, 104
+    assert r["a_mean_steps"] == pytest.approx(2.0) and r["b_mean_steps"] == pytest.approx(10 / 3)
+    assert r["mean_difference"] == pytest.approx(-4 / 3) and r["difference_ci95"] > 0
+    assert (r["a_faster"], r["b_faster"], r["ties"]) == (2, 0, 1)
+    assert (r["only_a_rewards"], r["only_b_rewards"]) == (1, 1)
+    rows = {row["policy"]: row for row in summarize(res)}  # the unpaired metric: each on its own plants
+    assert rows["a"]["mean_steps_to_reward"] == pytest.approx(11 / 4) and rows["b"]["mean_steps_to_reward"] == 3.0
+
+
+def test_compare_merges_eval_folders_that_ran_the_same_episodes(trained, tmp_path):
+    args = ["--oracle", "truth", "--episodes", 2, "--workers", 1, "--quiet", "--trajectories", 0, "--max-steps", 12]
+    r = run("eval", "--agent", trained / "agent.pt", *args, "--policies", "agent", "--out", tmp_path / "a")
+    assert r.exit_code == 0, r.output
+    r = run("eval", *args, "--render-size", 48, "--policies", "frozen_detector,downward", "--out", tmp_path / "b")
+    assert r.exit_code == 0, r.output
+    r = run("compare", tmp_path / "a", tmp_path / "b", "--out", tmp_path / "cmp.json")
+    assert r.exit_code == 0, r.output
+    assert "| frozen_detector |" in r.output and "| downward |" in r.output
+    got = json.loads((tmp_path / "cmp.json").read_text())
+    assert [c["b"] for c in got["comparisons"]] == ["downward", "frozen_detector"]  # in the evaluation's order
+    assert all(c["plants"] == 2 for c in got["comparisons"])
+    r = run("eval", *args, "--render-size", 64, "--policies", "downward", "--out", tmp_path / "c")
+    assert r.exit_code == 0, r.output
+    for bad, msg in [([tmp_path / "a", tmp_path / "c"], "render_size"), ([tmp_path / "a", "--policy", "hybrid"], "hybrid"),
+                     ([tmp_path / "a", tmp_path / "b", "--against", "agent"], "agent"),
+                     ([tmp_path / "nothing"], "not a berryrl eval folder")]:
+        r = CliRunner().invoke(main, ["compare", *map(str, bad)])
+        assert r.exit_code == 2 and msg in r.output and "Traceback" not in r.output, r.output
 
 
 def test_fixation_rule():
