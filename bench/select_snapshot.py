@@ -125,6 +125,7 @@ def main(argv=None):
                 tmp = Path(a.cache + ".tmp")
                 tmp.write_text(json.dumps(cache, indent=1))
                 tmp.replace(a.cache)
+    # with --rule steps the returns are only the prefixes' up to the first reward (see above)
     fmt = "{:>22} {:>8} return {:7.2f}  steps to first reward {:5.2f}  without {:.2f}"
     score = {}
     if a.rule != "return":
@@ -133,7 +134,7 @@ def main(argv=None):
             print(fmt.format(r[1], "", *r[3:]))
         b_steps = min(r[4] for r in base if r[4] == r[4])
         b_ret = max(r[3] for r in base)
-        print(f"best baseline: steps {b_steps:.2f}, return {b_ret:.2f}")
+        print(f"best baseline: steps {b_steps:.2f}" + ("" if short else f", return {b_ret:.2f}"))
     for p in sorted(a.snapshots, key=lambda p: by[(p, "agent")][2]):
         ag = by[(p, "agent")]
         print(fmt.format("agent " + Path(p).name, ag[2], *ag[3:]))
