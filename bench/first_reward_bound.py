@@ -62,6 +62,8 @@ def _plant(k, opts, max_steps, grid, seed):
 
 
 def main():
+    from berryrl.evaluate import read_episodes
+
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--agent", default=None, help="take the environment options from this agent checkpoint")
     ap.add_argument("--image-size", type=int, default=64)
@@ -106,8 +108,8 @@ def main():
           f"{a.max_steps}; a reward within one step on {sum(s == 1 for s in found)}")
     for path in a.compare:
         by: dict[str, dict[int, int]] = {}
-        for r in csv.DictReader(open(path)):
-            by.setdefault(r["policy"], {})[int(r["plant_id"])] = int(r["first_reward"])
+        for e in read_episodes(path):
+            by.setdefault(e.policy, {})[e.plant_id] = e.first_reward
         for pol, fr in by.items():
             got = [p for p, s in fr.items() if s > 0 and p in best]
             if not got:

@@ -312,13 +312,7 @@ def compare(folders, policy, against, out):
             raise RLError(f"cannot compare with {bad[0]!r} (found: {', '.join(others)})")
         others = want
     rows = [ev.paired_first_reward(results, policy, o) for o in others]
-    click.echo(f"| {policy} vs | plants both reward | {policy} steps | other's steps | difference (95 %) | "
-               f"{policy} faster / other faster / tie | only {policy} / only other rewards |")
-    click.echo("|---|---|---|---|---|---|---|")
-    for r in rows:
-        click.echo(f"| {r['b']} | {r['plants_both_reward']} of {r['plants']} | {r['a_mean_steps']:.2f} | "
-                   f"{r['b_mean_steps']:.2f} | {r['mean_difference']:+.2f} ± {r['difference_ci95']:.2f} | "
-                   f"{r['a_faster']} / {r['b_faster']} / {r['ties']} | {r['only_a_rewards']} / {r['only_b_rewards']} |")
+    click.echo(ev.paired_table(rows))
     if out:
         Path(out).parent.mkdir(parents=True, exist_ok=True)
         tmp = Path(str(out) + ".tmp")

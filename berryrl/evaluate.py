@@ -32,7 +32,7 @@ from .errors import RLError
 
 __all__ = ["EpisodeResult", "run_episode", "shortest_first_reward", "reward_map", "evaluate", "summarize", "fixation", "write_results", "plot_bars",
            "plot_trajectories", "headline", "summary_table", "PAPER", "FIX_MIN_LENGTH", "FIX_WINDOW", "FIX_RADIUS", "mean_ci95",
-           "paired_first_reward", "read_eval", "merge_evals", "OBSERVATION_OPTIONS"]
+           "paired_first_reward", "paired_table", "read_episodes", "read_eval", "merge_evals", "OBSERVATION_OPTIONS"]
 
 FIX_MIN_LENGTH = 50
 FIX_WINDOW = 25
@@ -283,17 +283,22 @@ def write_results(out, results: list[EpisodeResult], rows: list[dict], meta: dic
 OBSERVATION_OPTIONS = ("image_size", "frame_stack", "previous_pose", "observe_confidence", "observe_boxes")
 
 
+def read_episodes(path) -> list[EpisodeResult]:
+    """The episodes of an ``episodes.csv`` written by ``write_results`` (without trajectories, so not
+    for ``fixation``: the file has each one's)."""
+    with open(path, newline="") as f:
+        return [EpisodeResult(r["policy"], int(r["episode"]), int(r["plant_id"]), float(r["return"]),
+                              int(r["length"]), int(r["first_reward"]), r["terminated"] == "True")
+                for r in csv.DictReader(f)]
+
+
 def read_eval(out) -> tuple[list[EpisodeResult], dict]:
-    """An evaluation folder written by ``write_results``: its episodes (without trajectories, so not for
-    ``fixation``: episodes.csv has each one's) and its meta. Raises RLError naming the folder when it
-    is not one."""
+    """An evaluation folder written by ``write_results``: its episodes (``read_episodes``) and its
+    meta. Raises RLError naming the folder when it is not one."""
     out = Path(out)
     try:
         meta = json.loads((out / "results.json").read_text())["meta"]
-        with open(out / "episodes.csv", newline="") as f:
-            eps = [EpisodeResult(r["policy"], int(r["episode"]), int(r["plant_id"]), float(r["return"]),
-                                 int(r["length"]), int(r["first_reward"]), r["terminated"] == "True")
-                   for r in csv.DictReader(f)]
+        eps = read_episodes(out / "episodes.csv")
     except (OSError, ValueError, KeyError, TypeError) as e:
         raise RLError(f"{out} is not a berryrl eval folder (results.json and episodes.csv): {e}") from None
     return eps, meta
@@ -451,6 +456,18 @@ def summary_table(rows: list[dict]) -> str:
         lines.append(f"| {r['policy']} | {r['mean_return']:.2f} ± {r['return_ci95']:.2f} | "
                      f"{r['mean_steps_to_reward']:.1f} ± {r['steps_ci95']:.1f} | {100 * r['share_without_reward']:.0f} % | "
                      f"{r['fixation_high']} / {r['fixation_low']} / {r['fixation_none']} of {r['long_episodes']} |")
+    return "\n".join(lines)
+
+
+def paired_table(rows: list[dict]) -> str:
+    """A Markdown table of ``paired_first_reward`` results, one policy against each of the others."""
+    a = rows[0]["a"] if rows else "policy"
+    lines = [f"| {a} vs | plants both reward | {a} steps | other's steps | difference (95 %) | "
+             f"{a} faster / other faster / tie | only {a} / only other rewards |", "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['b']} | {r['plants_both_reward']} of {r['plants']} | {r['a_mean_steps']:.2f} | "
+                     f"{r['b_mean_steps']:.2f} | {r['mean_difference']:+.2f} ± {r['difference_ci95']:.2f} | "
+                     f"{r['a_faster']} / {r['b_faster']} / {r['ties']} | {r['only_a_rewards']} / {r['only_b_rewards']} |")
     return "\n".join(lines)
 
 
