@@ -432,12 +432,16 @@ def headline(rows: list[dict], results: list[EpisodeResult] | None = None) -> di
     out: dict = {}
     if "agent" in by and "random" in by and by["random"]["mean_return"] != 0:
         out["agent_return_over_random"] = by["agent"]["mean_return"] / by["random"]["mean_return"]
-    if "agent" in by and base:
-        best = min(base, key=lambda r: r["mean_steps_to_reward"])
+    # a baseline never rewarded has no mean steps (NaN): it cannot be the fastest, and an agent that is
+    # rewarded at all beats it; an agent never rewarded beats none
+    timed = [r for r in base if math.isfinite(r["mean_steps_to_reward"])]
+    if "agent" in by and timed:
+        agent_steps = by["agent"]["mean_steps_to_reward"]
+        best = min(timed, key=lambda r: r["mean_steps_to_reward"])
         out["best_baseline_steps"] = {"policy": best["policy"], "steps": best["mean_steps_to_reward"]}
-        out["agent_faster_than_best_baseline"] = 1.0 - by["agent"]["mean_steps_to_reward"] / best["mean_steps_to_reward"]
-        out["agent_beats_every_baseline_on_steps"] = all(
-            by["agent"]["mean_steps_to_reward"] < r["mean_steps_to_reward"] for r in base)
+        out["agent_faster_than_best_baseline"] = 1.0 - agent_steps / best["mean_steps_to_reward"]
+        out["agent_beats_every_baseline_on_steps"] = math.isfinite(agent_steps) and all(
+            agent_steps < r["mean_steps_to_reward"] for r in timed)
         if results is not None:
             out["agent_vs_fastest_baseline_on_plants_both_reward"] = paired_first_reward(
                 results, "agent", best["policy"])

@@ -279,3 +279,22 @@ def test_bench_select_snapshot_steps_rule_stops_episodes_at_the_first_reward(tra
         steps, share = got[("agent", str(Path(snap).resolve()))][2:]
         assert share == pytest.approx(1 - len(hit) / 2)
         assert (np.isnan(steps) and not hit) or steps == pytest.approx(np.mean(hit))
+
+
+def test_headline_skips_a_baseline_never_rewarded():
+    from berryrl.evaluate import headline
+
+    firsts = {"random": [-1, -1, -1], "downward": [4, 6, -1], "frozen_detector": [2, -1, -1], "agent": [3, 3, 3],
+              "hybrid": [2, 2, 2]}
+    res = [EpisodeResult(p, k, 100 + k, float(10 - max(f, 0)), 10, f, False) for p, fs in firsts.items()
+           for k, f in enumerate(fs)]
+    h = headline(summarize(res), res)
+    assert h["best_baseline_steps"] == {"policy": "frozen_detector", "steps": 2.0}  # random, never rewarded, skipped
+    assert h["agent_beats_every_baseline_on_steps"] is False
+    assert h["agent_vs_fastest_baseline_on_plants_both_reward"]["plants_both_reward"] == 1
+    res = [r for r in res if r.policy != "frozen_detector"]
+    h = headline(summarize(res), res)
+    assert h["best_baseline_steps"]["policy"] == "downward" and h["agent_beats_every_baseline_on_steps"] is True
+    res = [r for r in res if r.policy != "agent"] + [EpisodeResult("agent", k, 100 + k, -1.0, 10, -1, False)
+                                                     for k in range(3)]
+    assert headline(summarize(res))["agent_beats_every_baseline_on_steps"] is False  # never rewarded: beats none
