@@ -61,7 +61,7 @@ def _plant(k, opts, max_steps, grid, seed):
     return k, EVAL_PLANT_BASE + k, steps, th, ph, probes
 
 
-def main():
+def main(argv=None):
     from berryrl.evaluate import read_episodes
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -75,7 +75,7 @@ def main():
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--compare", nargs="*", default=[])
     ap.add_argument("--out", default=None)
-    a = ap.parse_args()
+    a = ap.parse_args(argv)
     opts = _env_options(a)
     if a.episodes < 1 or a.max_steps < 1 or a.grid < 1:
         _fail("--episodes, --max-steps and --grid must be >= 1")

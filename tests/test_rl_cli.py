@@ -298,3 +298,41 @@ def test_headline_skips_a_baseline_never_rewarded():
     res = [r for r in res if r.policy != "agent"] + [EpisodeResult("agent", k, 100 + k, -1.0, 10, -1, False)
                                                      for k in range(3)]
     assert headline(summarize(res))["agent_beats_every_baseline_on_steps"] is False  # never rewarded: beats none
+
+
+
+@pytest.mark.slow
+def test_bench_first_reward_bound_is_the_planners_and_resumes(tmp_path):
+    import csv as csv_mod
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from berryrl.env import EVAL_PLANT_BASE, ViewpointEnv
+    from berryrl.evaluate import shortest_first_reward
+
+    script = Path(__file__).resolve().parent.parent / "bench" / "first_reward_bound.py"
+
+    def bench(*args):  # as a user runs it: its pool pickles the script's own functions
+        return subprocess.run([sys.executable, str(script), *map(str, args)], capture_output=True, text=True)
+
+    out = tmp_path / "bound.csv"
+    args = ["--image-size", 32, "--render-size", 48, "--episodes", 2, "--max-steps", 3, "--workers", 1, "--out", out]
+    r = bench(*args)
+    assert r.returncode == 0, r.stderr
+    rows = list(csv_mod.DictReader(open(out)))
+    assert [int(row["episode"]) for row in rows] == [0, 1]
+    env = ViewpointEnv("truth", image_size=32, render_size=48)
+    for k, row in enumerate(rows):  # the planner's own answer, plant by plant
+        assert int(row["steps"]) == shortest_first_reward(env, EVAL_PLANT_BASE + k, 3, 2, k)[0]
+    env.close()
+    eps = tmp_path / "episodes.csv"  # an eval's episodes.csv: policy "p" rewarded on plant 0 at step 5 only
+    eps.write_text("policy,episode,plant_id,return,length,first_reward,terminated,fixation\n"
+                   f"p,0,{EVAL_PLANT_BASE},1.0,100,5,False,\np,1,{EVAL_PLANT_BASE + 1},-10.0,100,-1,False,\n")
+    r = bench(*args, "--compare", eps)
+    assert r.returncode == 0, r.stderr
+    assert "plant   0:" not in r.stdout  # read back from --out, not planned again
+    s0 = int(rows[0]["steps"])
+    assert f"5.00 steps on the 1 plants it rewards; the planner {(s0 if s0 > 0 else 4):5.2f}" in r.stdout, r.stdout
+    r = bench("--episodes", 0)
+    assert r.returncode == 2 and r.stderr.strip().startswith("error:") and "Traceback" not in r.stderr
