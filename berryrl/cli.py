@@ -132,7 +132,7 @@ def train(detector, oracle, image_size, render_size, frame_stack, previous_pose,
     from berrydet.train import pick_device
 
     from . import ddpg
-    from .env import ViewpointEnv, evaluation_options
+    from .env import EVAL_PLANT_BASE, VALID_PLANT_BASE, ViewpointEnv, evaluation_options
 
     if steps < 1:
         raise RLError(f"--steps must be >= 1, got {steps}")
@@ -202,6 +202,9 @@ def make_policies(env, agent_path=None, device="cpu"):
 @click.option("--detector", type=click.Path(dir_okay=False), help="berrydet checkpoint: the reward oracle.")
 @click.option("--oracle", type=click.Choice(["truth"]), help="Ground-truth oracle from exact visibility.")
 @click.option("--episodes", default=100, show_default=True, type=int, help="Unseen plants, the same for every policy.")
+@click.option("--plants", default="evaluation", show_default=True, type=click.Choice(["evaluation", "validation"]),
+              help="evaluation: the unseen plants of the paper's evaluation; validation: the plants berryrl train "
+                   "validates on (choose between agents there, then evaluate the one chosen).")
 @click.option("--out", required=True, type=click.Path(file_okay=False), help="Output folder.")
 @click.option("--policies", default=None, help="Comma-separated subset [default: all].")
 @click.option("--render-size", default=None, type=int, help="Rendered side, px [default: the oracle's, else the agent's].")
@@ -213,7 +216,8 @@ def make_policies(env, agent_path=None, device="cpu"):
 @click.option("--device", default="cpu", show_default=True, help="torch device of the agent and detector.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @_one_line_errors
-def eval_(agent_path, detector, oracle, episodes, out, policies, render_size, max_steps, seed, workers, trajectories, device, quiet):
+def eval_(agent_path, detector, oracle, episodes, plants, out, policies, render_size, max_steps, seed, workers,
+          trajectories, device, quiet):
     """Evaluate the baselines (and an agent and the hybrid) on the same unseen plants.
 
     OUT gets results.csv, results.json, episodes.csv, trajectories.json, avg_return.png,
@@ -225,7 +229,7 @@ def eval_(agent_path, detector, oracle, episodes, out, policies, render_size, ma
     from berrydata.plant import generate_plant
 
     from . import evaluate as ev
-    from .env import ViewpointEnv, evaluation_options
+    from .env import EVAL_PLANT_BASE, VALID_PLANT_BASE, ViewpointEnv, evaluation_options
 
     src = _oracle(detector, oracle)
     if episodes < 1:
@@ -264,11 +268,12 @@ def eval_(agent_path, detector, oracle, episodes, out, policies, render_size, ma
 
         bar = tqdm(total=len(names) * episodes, unit="episode", dynamic_ncols=True)
     results = ev.evaluate(make_env, make_pols, names, episodes, seed, workers,
-                          progress=(lambda r: bar.update(1)) if bar else None)
+                          progress=(lambda r: bar.update(1)) if bar else None,
+                          plant_base=VALID_PLANT_BASE if plants == "validation" else EVAL_PLANT_BASE)
     if bar:
         bar.close()
     rows = ev.summarize(results, names)
-    meta = {"agent": agent_path, "oracle": src, "episodes": episodes, "seed": seed, "env": opts,
+    meta = {"agent": agent_path, "oracle": src, "episodes": episodes, "plants": plants, "seed": seed, "env": opts,
             "headline": ev.headline(rows, results)}
     ev.write_results(out, results, rows, meta)
     ev.plot_bars(rows, out)

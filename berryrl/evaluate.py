@@ -225,15 +225,17 @@ def _worker_init(make_env, make_policies):
 
 
 def _worker_run(task):
-    name, k, seed = task
-    return run_episode(_W["env"], _W["policies"][name], k, seed)
+    name, k, seed, plant_base = task
+    return run_episode(_W["env"], _W["policies"][name], k, seed, plant_base)
 
 
 def evaluate(make_env: Callable, make_policies: Callable, names: list[str], episodes: int, seed: int = 0,
-             workers: int = 1, progress: Callable | None = None) -> list[EpisodeResult]:
-    """Every policy in ``names`` on episodes 0 .. episodes-1. ``make_env()`` builds an environment and
+             workers: int = 1, progress: Callable | None = None, plant_base: int = EVAL_PLANT_BASE
+             ) -> list[EpisodeResult]:
+    """Every policy in ``names`` on episodes 0 .. episodes-1 (plants ``plant_base + k``: the evaluation
+    plants, or with ``VALID_PLANT_BASE`` the validation plants). ``make_env()`` builds an environment and
     ``make_policies(env)`` the policies (both picklable for workers > 1). Results in (names, episode) order."""
-    tasks = [(n, k, seed) for n in names for k in range(episodes)]
+    tasks = [(n, k, seed, plant_base) for n in names for k in range(episodes)]
     out = []
     if workers <= 1:
         _worker_init(make_env, make_policies)
@@ -305,13 +307,13 @@ def read_eval(out) -> tuple[list[EpisodeResult], dict]:
 
 
 def _world(meta: dict) -> dict:
-    """What decides an evaluation's episodes apart from the policies: seed, oracle, and the environment
-    options other than the observation's (the render size defaulting to the image size)."""
+    """What decides an evaluation's episodes apart from the policies: seed, oracle, the plants
+    (evaluation or validation), and the environment options other than the observation's (the render size defaulting to the image size)."""
     env = dict(meta.get("env") or {})
     if env.get("render_size") is None and meta.get("oracle") == "truth":
         env["render_size"] = env.get("image_size", 64)
     env = {k: v for k, v in env.items() if k not in OBSERVATION_OPTIONS}
-    return {"seed": meta.get("seed"), "oracle": meta.get("oracle"), **env}
+    return {"seed": meta.get("seed"), "oracle": meta.get("oracle"), "plants": meta.get("plants", "evaluation"), **env}
 
 
 def merge_evals(folders) -> list[EpisodeResult]:

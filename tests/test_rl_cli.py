@@ -106,6 +106,34 @@ def test_eval_runs_the_papers_episode_whatever_the_training_length(trained, tmp_
     assert r.exit_code == 2 and "--max-steps" in r.output
 
 
+
+def test_eval_on_the_validation_plants_is_train_s_validation(trained, tmp_path):
+    from berryrl.ddpg import load_agent, validate
+    from berryrl.env import VALID_PLANT_BASE, ViewpointEnv
+
+    args = ["--oracle", "truth", "--episodes", 2, "--workers", 1, "--quiet", "--trajectories", 0, "--max-steps", 8]
+    out = tmp_path / "val"
+    r = run("eval", "--agent", trained / "agent.pt", *args, "--plants", "validation", "--policies", "agent",
+            "--out", out)
+    assert r.exit_code == 0, r.output
+    eps = list(csv.DictReader(open(out / "episodes.csv")))
+    assert [int(e["plant_id"]) for e in eps] == [VALID_PLANT_BASE, VALID_PLANT_BASE + 1]
+    agent, c = load_agent(trained / "agent.pt")
+    env = ViewpointEnv("truth", **{**{k: v for k, v in c["env"].items() if k != "oracle"}, "max_steps": 8})
+    v = validate(env, agent, 2)  # the episodes berryrl train validates on, with the same seeds
+    env.close()
+    assert np.mean([float(e["return"]) for e in eps]) == pytest.approx(v["mean_return"], abs=1e-3)
+    assert json.loads((out / "results.json").read_text())["meta"]["plants"] == "validation"
+    r = run("eval", *args, "--render-size", 48, "--policies", "downward", "--out", tmp_path / "ev")
+    assert r.exit_code == 0, r.output
+    r = CliRunner().invoke(main, ["compare", str(out), str(tmp_path / "ev")])  # other plants: refused
+    assert r.exit_code == 2 and "differ in plants)" in r.output and "Traceback" not in r.output, r.output
+    r = run("eval", *args, "--render-size", 48, "--plants", "validation", "--policies", "downward", "--out",
+            tmp_path / "vd")
+    assert r.exit_code == 0, r.output
+    r = run("compare", out, tmp_path / "vd")
+    assert r.exit_code == 0 and "| downward |" in r.output, r.output
+
 @pytest.mark.parametrize("args, msg", [
     (["train", "--steps", 10, "--out", "X"], "oracle"),
     (["train", "--detector", "nope.pt", "--steps", 10, "--out", "X"], "does not exist"),
