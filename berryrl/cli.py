@@ -132,7 +132,7 @@ def train(detector, oracle, image_size, render_size, frame_stack, previous_pose,
     from berrydet.train import pick_device
 
     from . import ddpg
-    from .env import EVAL_PLANT_BASE, VALID_PLANT_BASE, ViewpointEnv, evaluation_options
+    from .env import ViewpointEnv, evaluation_options
 
     if steps < 1:
         raise RLError(f"--steps must be >= 1, got {steps}")

@@ -1,8 +1,9 @@
 """The paper's evaluation: every policy on the same unseen plants, its two bar charts, trajectory
 pictures and a fixation analysis.
 
-Episode k of every policy runs on evaluation plant ``EVAL_PLANT_BASE + k`` with the environment reset
-by seed ``seed + k`` (so the same lighting and pixel noise stream) and the policy's own generator from
+Episode k of every policy runs on evaluation plant ``EVAL_PLANT_BASE + k`` (with ``plant_base=
+VALID_PLANT_BASE``, ``berryrl eval --plants validation``: validation plant ``VALID_PLANT_BASE + k``, as
+``ddpg.validate``) with the environment reset by seed ``seed + k`` (so the same lighting and pixel noise stream) and the policy's own generator from
 ``SeedSequence([seed, 5, k])``: policies differ only in what they do.
 
 Per episode: return, length, the step of the first +R_detect (``first_reward``, -1 if none), whether it
@@ -308,7 +309,8 @@ def read_eval(out) -> tuple[list[EpisodeResult], dict]:
 
 def _world(meta: dict) -> dict:
     """What decides an evaluation's episodes apart from the policies: seed, oracle, the plants
-    (evaluation or validation), and the environment options other than the observation's (the render size defaulting to the image size)."""
+    (evaluation or validation), and the environment options other than the observation's (the render
+    size defaulting to the image size)."""
     env = dict(meta.get("env") or {})
     if env.get("render_size") is None and meta.get("oracle") == "truth":
         env["render_size"] = env.get("image_size", 64)
