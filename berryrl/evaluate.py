@@ -3,8 +3,9 @@ pictures and a fixation analysis.
 
 Episode k of every policy runs on evaluation plant ``EVAL_PLANT_BASE + k`` (with ``plant_base=
 VALID_PLANT_BASE``, ``berryrl eval --plants validation``: validation plant ``VALID_PLANT_BASE + k``, as
-``ddpg.validate``) with the environment reset by seed ``seed + k`` (so the same lighting and pixel noise stream) and the policy's own generator from
-``SeedSequence([seed, 5, k])``: policies differ only in what they do.
+``ddpg.validate``) with the environment reset by seed ``seed + k`` (so the same lighting and pixel
+noise stream) and the policy's own generator from ``SeedSequence([seed, 5, k])``: policies differ
+only in what they do.
 
 Per episode: return, length, the step of the first +R_detect (``first_reward``, -1 if none), whether it
 terminated (left J), and the trajectory (theta, phi, reward per step).

@@ -106,7 +106,6 @@ def test_eval_runs_the_papers_episode_whatever_the_training_length(trained, tmp_
     assert r.exit_code == 2 and "--max-steps" in r.output
 
 
-
 def test_eval_on_the_validation_plants_is_train_s_validation(trained, tmp_path):
     from berryrl.ddpg import load_agent, validate
     from berryrl.env import VALID_PLANT_BASE, ViewpointEnv
@@ -133,6 +132,7 @@ def test_eval_on_the_validation_plants_is_train_s_validation(trained, tmp_path):
     assert r.exit_code == 0, r.output
     r = run("compare", out, tmp_path / "vd")
     assert r.exit_code == 0 and "| downward |" in r.output, r.output
+
 
 @pytest.mark.parametrize("args, msg", [
     (["train", "--steps", 10, "--out", "X"], "oracle"),
@@ -328,10 +328,8 @@ def test_headline_skips_a_baseline_never_rewarded():
     assert headline(summarize(res))["agent_beats_every_baseline_on_steps"] is False  # never rewarded: beats none
 
 
-
 @pytest.mark.slow
 def test_bench_first_reward_bound_is_the_planners_and_resumes(tmp_path):
-    import csv as csv_mod
     import subprocess
     import sys
     from pathlib import Path
@@ -348,7 +346,7 @@ def test_bench_first_reward_bound_is_the_planners_and_resumes(tmp_path):
     args = ["--image-size", 32, "--render-size", 48, "--episodes", 2, "--max-steps", 3, "--workers", 1, "--out", out]
     r = bench(*args)
     assert r.returncode == 0, r.stderr
-    rows = list(csv_mod.DictReader(open(out)))
+    rows = list(csv.DictReader(open(out)))
     assert [int(row["episode"]) for row in rows] == [0, 1]
     env = ViewpointEnv("truth", image_size=32, render_size=48)
     for k, row in enumerate(rows):  # the planner's own answer, plant by plant
