@@ -1,14 +1,18 @@
-"""Benchmark of `berrydata collect` (not a test): throughput, worker scaling, render floor, paper recipe.
+"""Benchmark of `berrydata collect` (not a test), both renderers side by side in one run.
 
-    python bench/collect.py                 # ~2 minutes on 2 cores
-    python bench/collect.py --paper-full    # also collects the whole paper recipe (7000 images)
+    python bench/collect.py                   # ~4 minutes on 2 cores
+    python bench/collect.py --paper-full      # also collects the whole paper recipe (7000 images) per renderer
+    python bench/collect.py --renderers gl    # one backend only
 
-Prints one table of figures measured in this run:
-* views/s with 1 and 2 workers and their ratio (target >= 1.8 on 2 cores);
-* the pipeline's time per view over bare getCameraImage time for the same scenes, same size
-  (the render floor; target <= 1.15), measured in one process by timing pybullet's call inside it;
-* the paper recipe's wall time at 2 workers (target <= 5 min): extrapolated from the measured
-  throughput of the paper recipe's settings, or measured whole with --paper-full.
+For each renderer (``gl``: OpenGL on headless EGL, llvmpipe on a CPU; ``tiny``: pybullet's
+TinyRenderer), on the paper recipe's settings (416 px, shadows), prints figures measured in this run:
+* views/s of whole collections with 1 and 2 workers and their ratio;
+* the bare render time per frame (the backend's draw: shadow pass, main pass, read-back) on the
+  same scenes, and the gl / tiny ratio;
+* the pipeline's time per view over the bare render time, and where the rest goes (plant build and
+  upload, pixel noise, annotation, JPEG encoding and writing), measured in one process;
+* the paper recipe's wall time at 2 workers: extrapolated from the measured throughput, or measured
+  whole with --paper-full.
 """
 
 from __future__ import annotations
@@ -19,11 +23,14 @@ import statistics
 import sys
 import tempfile
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from berrydata import collect as collect_mod  # noqa: E402
+from berrydata import scene as scene_mod  # noqa: E402
 from berrydata.collect import PlantRenderer, assign_splits, collect  # noqa: E402
 from berrydata.recipe import load_recipe  # noqa: E402
 
@@ -42,39 +49,50 @@ def throughput(recipe, workers: int, repeats: int) -> float:
     return statistics.median(rates)
 
 
-def render_floor(recipe) -> tuple[float, float]:
-    """(pipeline ms per view, getCameraImage ms per view) for the same scenes, in one process."""
-    from berrydata import scene as scene_mod
-
-    calls = []
-    real = scene_mod.pb.getCameraImage
+@contextmanager
+def _timed(owner, name: str, bucket: list):
+    """Replace ``owner.name`` by a wrapper adding each call's seconds to ``bucket``."""
+    real = getattr(owner, name)
 
     def timed(*a, **k):
         t = time.perf_counter()
         try:
             return real(*a, **k)
         finally:
-            calls.append(time.perf_counter() - t)
+            bucket.append(time.perf_counter() - t)
 
+    setattr(owner, name, timed)
+    try:
+        yield
+    finally:
+        setattr(owner, name, real)
+
+
+def breakdown(recipe) -> dict:
+    """Milliseconds per view of the pipeline and of its parts, in one process, after one warm-up plant."""
     out = Path(tempfile.mkdtemp(prefix="berry-floor-"))
+    parts = {k: [] for k in ("render", "set_plant", "noise", "annotate", "encode", "write")}
     try:
         for s in ("train", "val", "test"):
             (out / "images" / s).mkdir(parents=True)
         (out / "parts").mkdir()
         pr = PlantRenderer(recipe, out, assign_splits(recipe))
-        pr(0)  # warm-up: textures, caches
-        scene_mod.pb.getCameraImage = timed
-        calls.clear()
-        t = time.perf_counter()
-        for p in range(1, recipe.dataset.num_plants):
-            pr(p)
-        total = time.perf_counter() - t
+        pr(0)  # warm-up: context, programs, textures
+        with (_timed(pr.scene.backend, "draw", parts["render"]), _timed(pr.scene, "set_plant", parts["set_plant"]),
+              _timed(scene_mod, "pixel_noise", parts["noise"]), _timed(collect_mod, "annotate_view", parts["annotate"]),
+              _timed(collect_mod.cv2, "imencode", parts["encode"]), _timed(collect_mod, "store_plant", parts["write"])):
+            t = time.perf_counter()
+            for p in range(1, recipe.dataset.num_plants):
+                pr(p)
+            total = time.perf_counter() - t
         pr.close()
     finally:
-        scene_mod.pb.getCameraImage = real
         shutil.rmtree(out, ignore_errors=True)
-    n = len(calls)
-    return 1000 * total / n, 1000 * sum(calls) / n
+    n = len(parts["render"])
+    ms = {k: 1000 * sum(v) / n for k, v in parts.items()}
+    ms["pipeline"] = 1000 * total / n
+    ms["other"] = ms["pipeline"] - sum(ms[k] for k in parts)
+    return ms
 
 
 def main():
@@ -82,35 +100,50 @@ def main():
     ap.add_argument("--plants", type=int, default=6, help="plants per throughput run")
     ap.add_argument("--views", type=int, default=20, help="views per plant (the paper recipe's 20)")
     ap.add_argument("--repeats", type=int, default=1, help="runs per worker count (median)")
-    ap.add_argument("--paper-full", action="store_true", help="also collect the whole paper recipe")
+    ap.add_argument("--paper-full", action="store_true", help="also collect the whole paper recipe per renderer")
     ap.add_argument("--image-size", type=int, default=None, help="override the paper recipe's 416 px")
     ap.add_argument("--no-shadows", action="store_true", help="render without shadows")
+    ap.add_argument("--renderers", default="gl,tiny", help="comma-separated backends to measure")
     args = ap.parse_args()
-    paper = load_recipe(ROOT / "datasets" / "paper.toml").override(**{
-        "camera.image_size": args.image_size, "scene.shadows": False if args.no_shadows else None})
-    small = paper.override(**{"dataset.num_plants": args.plants, "dataset.num_views": args.views})
-    v1 = throughput(small, 1, args.repeats)
-    v2 = throughput(small, 2, args.repeats)
-    pipe, floor = render_floor(small)
-    if args.paper_full:
-        out = Path(tempfile.mkdtemp(prefix="berry-paper-"))
-        t = time.perf_counter()
-        collect(paper, out / "ds", workers=2)
-        paper_s, how = time.perf_counter() - t, "measured"
-        shutil.rmtree(out, ignore_errors=True)
-    else:
-        paper_s, how = paper.dataset.num_images / v2, f"extrapolated from {small.dataset.num_images} views"
-    rows = [
-        ("views/s, 1 worker", f"{v1:.2f}", ""),
-        ("views/s, 2 workers", f"{v2:.2f}", ""),
-        ("scaling 2 / 1 workers", f"{v2 / v1:.2f}x", ">= 1.8x"),
-        ("pipeline ms / view (1 process)", f"{pipe:.1f}", ""),
-        ("getCameraImage ms / view, same scenes", f"{floor:.1f}", ""),
-        ("pipeline / render floor", f"{pipe / floor:.3f}", "<= 1.15"),
-        (f"paper recipe, {paper.dataset.num_images} images, 2 workers", f"{paper_s / 60:.1f} min ({how})", "<= 5 min"),
-    ]
+    renderers = [r.strip() for r in args.renderers.split(",") if r.strip()]
+    figures = {}
+    for r in renderers:
+        paper = load_recipe(ROOT / "datasets" / "paper.toml").override(**{
+            "camera.image_size": args.image_size, "scene.shadows": False if args.no_shadows else None,
+            "scene.renderer": r})
+        small = paper.override(**{"dataset.num_plants": args.plants, "dataset.num_views": args.views})
+        f = {"v1": throughput(small, 1, args.repeats), "v2": throughput(small, 2, args.repeats),
+             "ms": breakdown(small)}
+        if args.paper_full:
+            out = Path(tempfile.mkdtemp(prefix="berry-paper-"))
+            t = time.perf_counter()
+            collect(paper, out / "ds", workers=2)
+            f["paper_s"], f["how"] = time.perf_counter() - t, "measured"
+            shutil.rmtree(out, ignore_errors=True)
+        else:
+            f["paper_s"], f["how"] = paper.dataset.num_images / f["v2"], f"extrapolated from {small.dataset.num_images} views"
+        figures[r] = (paper, f)
+    paper = next(iter(figures.values()))[0]
     print(f"berrydata collect benchmark: {paper.camera.image_size} px, shadows {paper.scene.shadows}, "
-          f"{args.plants} plants x {args.views} views per run")
+          f"{args.plants} plants x {args.views} views per run, renderers {', '.join(renderers)}")
+    rows = []
+    for r, (p, f) in figures.items():
+        ms = f["ms"]
+        rows += [
+            (f"{r}: views/s, 1 worker", f"{f['v1']:.2f}", ""),
+            (f"{r}: views/s, 2 workers", f"{f['v2']:.2f}", ""),
+            (f"{r}: scaling 2 / 1 workers", f"{f['v2'] / f['v1']:.2f}x", ""),
+            (f"{r}: render ms / frame (bare draw, 1 process)", f"{ms['render']:.1f}", ""),
+            (f"{r}: pipeline ms / view (1 process)", f"{ms['pipeline']:.1f}", ""),
+            (f"{r}: pipeline / render", f"{ms['pipeline'] / ms['render']:.2f}", ""),
+            (f"{r}: of which ms / view: plant build + upload, noise, annotate, JPEG, write, other",
+             ", ".join(f"{ms[k]:.1f}" for k in ("set_plant", "noise", "annotate", "encode", "write", "other")), ""),
+            (f"{r}: paper recipe, {p.dataset.num_images} images, 2 workers", f"{f['paper_s'] / 60:.1f} min ({f['how']})",
+             "<= 4 min" if r == "gl" else ""),
+        ]
+    if "gl" in figures and "tiny" in figures:
+        g, t = figures["gl"][1]["ms"]["render"], figures["tiny"][1]["ms"]["render"]
+        rows.append(("gl / tiny render time per frame, same scenes", f"{g / t:.3f}", "<= 0.35"))
     w = max(len(r[0]) for r in rows)
     print(f"| {'figure'.ljust(w)} | value | target |")
     print(f"|{'-' * (w + 2)}|-------|--------|")

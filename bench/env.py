@@ -1,9 +1,10 @@
-"""Benchmark of berryrl (not a test): environment steps/s per oracle, DDPG updates/s, replay bytes.
+"""Benchmark of berryrl (not a test): environment steps/s per renderer and oracle, DDPG updates/s, replay bytes.
 
-    python bench/env.py [--steps 200] [--detector runs/paper-tiny05/best.pt]
+    python bench/env.py [--steps 200] [--detector runs/paper-tiny05/best.pt] [--renderers gl,tiny]
 
 On this machine (one process, torch threads as set by --threads), prints medians measured in this run:
-* environment steps/s (render + oracle + resize, a fixed in-J action pattern, resets included at the
+* environment steps/s for each renderer (gl: OpenGL on headless EGL; tiny: pybullet's TinyRenderer),
+  side by side (render + oracle + resize, a fixed in-J action pattern, resets included at the
   episode rate of 100-step episodes) with the truth oracle at several render/observation sizes, and
   with the detector oracle (the frame rendered at the detector's input size). Without --detector a
   yolov2-tiny x0.5 at 416 px with random weights stands in: the same cost as a trained one;
@@ -79,6 +80,8 @@ def main():
     ap.add_argument("--updates", type=int, default=20, help="timed updates per configuration")
     ap.add_argument("--detector", default=None, help="berrydet checkpoint (default: random-weight tiny x0.5 @ 416)")
     ap.add_argument("--threads", type=int, default=1, help="torch threads (the learner's share of 2 cores: 1)")
+    ap.add_argument("--renderers", default="gl,tiny", help="comma-separated renderers to measure")
+    ap.add_argument("--no-ddpg", action="store_true", help="environment rows only")
     a = ap.parse_args()
     torch.set_num_threads(a.threads)
     det = a.detector
@@ -90,15 +93,20 @@ def main():
         torch.manual_seed(0)
         save_checkpoint(det, YOLO("yolov2-tiny", 2, width=0.5).eval(), 416, ["unripe", "ripe"], [1, 2])
     print(f"torch threads: {a.threads}; {a.steps} environment steps, {a.updates} updates per row (medians)\n")
-    print("| oracle | render px | observation px | env steps/s | ms/step |")
-    print("|---|---|---|---|---|")
+    renderers = [r.strip() for r in a.renderers.split(",") if r.strip()]
+    print("| oracle | render px | observation px | " + " | ".join(f"{r} steps/s" for r in renderers)
+          + (" | gl / tiny |" if renderers == ["gl", "tiny"] else " |"))
+    print("|---|---|---|" + "---|" * (len(renderers) + (renderers == ["gl", "tiny"])))
     rows = [("truth", 64, 32), ("truth", 128, 64), ("truth", 256, 256), ("truth", 416, 256)]
+    rows += [(det, None, o) for o in (64, 256)]
     for oracle, r, o in rows:
-        sps = env_steps_per_s(oracle, a.steps, image_size=o, render_size=r)
-        print(f"| truth | {r} | {o} | {sps:.1f} | {1000 / sps:.1f} |")
-    for o in (64, 256):
-        sps = env_steps_per_s(det, a.steps, image_size=o)
-        print(f"| detector ({Path(det).name}) | 416 | {o} | {sps:.1f} | {1000 / sps:.1f} |")
+        extra = {"render_size": r} if r else {}
+        sps = [env_steps_per_s(oracle, a.steps, image_size=o, renderer=ren, **extra) for ren in renderers]
+        name = "truth" if oracle == "truth" else f"detector ({Path(det).name})"
+        line = f"| {name} | {r or 416} | {o} | " + " | ".join(f"{x:.1f}" for x in sps)
+        print(line + (f" | {sps[0] / sps[1]:.2f}x |" if renderers == ["gl", "tiny"] else " |"))
+    if a.no_ddpg:
+        return
     print("\n| preset | observation px | batch | updates/s | ms/update |")
     print("|---|---|---|---|---|")
     for name in ("paper", "modern"):

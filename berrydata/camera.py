@@ -209,7 +209,7 @@ class Camera:
 
         ``pixel_offset`` (dx, dy) pixels moves the principal point given to the renderer so that its
         sampling rule lands on pixel centres: TinyRenderer samples pixel (col, row) at the point
-        (col, row + 1) of our convention, so it needs (-0.5, +0.5) (``scene.TINY_PIXEL_OFFSET``;
+        (col, row + 1) of our convention, so it needs (-0.5, +0.5) (``render_tiny.TINY_PIXEL_OFFSET``;
         measured: with it the rendered mask of a mesh equals its rasterised silhouette exactly).
         """
         w, h = self.size

@@ -36,6 +36,13 @@ def _one_line_errors(fn):
     return wrapper
 
 
+def _describe(info: dict) -> str:
+    """One line naming a renderer record: 'gl (Mesa/X.org, llvmpipe ..., 4.5 ...)' or 'tiny (pybullet TinyRenderer)'."""
+    if info.get("backend") == "gl":
+        return f"gl ({info.get('vendor')}, {info.get('renderer')}, OpenGL {info.get('version')})"
+    return "tiny (pybullet TinyRenderer)"
+
+
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="berrydata")
 def main():
@@ -65,11 +72,18 @@ def main():
               help="Ray cluster to use (default: $RAY_ADDRESS, else a local instance of --workers CPUs).")
 @click.option("--shard", default=None, metavar="I/N",
               help="Render only the plants p with p mod N = I (merge the shards with `berrydata merge`).")
+@click.option("--renderer", type=click.Choice(["auto", "gl", "tiny"]), default=None,
+              help="Override scene.renderer: gl (OpenGL, headless EGL), tiny (pybullet TinyRenderer) or auto "
+                   "(gl where a context can be made) [recipe default: auto].")
+@click.option("--gl-device", type=click.IntRange(min=-1), default=None,
+              help="Override scene.gl_device: the CUDA device gl renders on (-1: EGL's first device).")
+@click.option("--gpus-per-worker", type=click.FloatRange(min=0), default=0.0, show_default=True,
+              help="With --backend ray: GPUs Ray gives each task (1 = a GPU per gl worker).")
 @click.option("--overwrite", is_flag=True, help="Replace a dataset (complete or not) already in --out.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @_one_line_errors
 def collect(recipe_path, out, plants, views, seed, image_size, filter_, image_format, workers, backend, ray_address,
-            shard, overwrite, quiet):
+            shard, renderer, gl_device, gpus_per_worker, overwrite, quiet):
     """Collect a dataset (Algorithm 1): render plants from random viewpoints and write COCO.
 
     Flags override the recipe; the resolved recipe is saved in DIR/dataset.json. An interrupted
@@ -85,6 +99,7 @@ def collect(recipe_path, out, plants, views, seed, image_size, filter_, image_fo
     recipe = recipe.override(**{
         "dataset.num_plants": plants, "dataset.num_views": views, "dataset.seed": seed,
         "camera.image_size": image_size, "annotate.filter": filter_, "dataset.image_format": image_format,
+        "scene.renderer": renderer, "scene.gl_device": gl_device,
     })
     ds = recipe.dataset
     shard_ = parse_shard(shard) if shard else None
@@ -101,7 +116,8 @@ def collect(recipe_path, out, plants, views, seed, image_size, filter_, image_fo
 
     try:
         manifest = run(recipe, out, workers=workers, overwrite=overwrite, shard=shard_, progress=progress,
-                       backend=backend, ray_address=ray_address)
+                       backend=backend, ray_address=ray_address, gpus_per_worker=gpus_per_worker,
+                       on_renderer=lambda info: click.echo(f"renderer: {_describe(info)}", err=True))
     except KeyboardInterrupt:
         bar.close()
         click.echo(f"interrupted: run the same command again to continue {out}", err=True)
@@ -201,9 +217,11 @@ def export(dataset, fmt, out, overwrite):
               help="TOML recipe (default: the embedded demo recipe).")
 @click.option("--plants", type=int, default=40, show_default=True, help="Plants to render.")
 @click.option("--views", type=int, default=None, help="Views per plant (default: the recipe's).")
+@click.option("--renderer", type=click.Choice(["auto", "gl", "tiny"]), default=None,
+              help="Override scene.renderer [recipe default: auto].")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON.")
 @_one_line_errors
-def calibrate_hue_cmd(recipe_path, plants, views, as_json):
+def calibrate_hue_cmd(recipe_path, plants, views, renderer, as_json):
     """Measure the hue heuristic's HSV ranges per stage and its best threshold against exact visibility.
 
     Nothing is written; paste the ranges into berrydata/annotate.py's HUE_RANGES to adopt them.
@@ -219,7 +237,7 @@ def calibrate_hue_cmd(recipe_path, plants, views, as_json):
     if plants < 1:
         raise RecipeError(f"--plants must be >= 1, got {plants}")
     recipe = load_recipe(recipe_path) if recipe_path else Recipe()
-    recipe = recipe.override(**{"dataset.num_views": views})
+    recipe = recipe.override(**{"dataset.num_views": views, "scene.renderer": renderer})
     with tqdm(total=plants, unit="plant", desc="calibrate", disable=as_json) as bar:
         res = calibrate_hue(recipe, plants, progress=lambda _: bar.update(1))
     if as_json:

@@ -9,9 +9,13 @@ pose, lighting and pixel noise) from ``SeedSequence([seed, 1, i, k])``, so any p
 recomputed alone, in any process, in any order. Plants are split into train/val/test by a
 permutation drawn from ``SeedSequence([seed, 2])``.
 
-Rendering runs in worker processes (``workers``), each with its own pybullet client; a process is
-replaced after ``PLANTS_PER_PROCESS`` plants because pybullet does not give back the memory of
-removed visual shapes (measured: ~9 MB per plant).
+Rendering runs in worker processes (``workers``), each with its own renderer (``scene.Scene``: a
+pybullet client or a GL context); a process is replaced after ``PLANTS_PER_PROCESS`` plants because
+pybullet does not give back the memory of removed visual shapes (measured: ~9 MB per plant).
+The recipe's ``scene.renderer`` is resolved once, before anything is written ("auto": gl where a
+headless context can be made, else tiny); every worker renders with that backend, the manifest
+records it (``renderer``: backend and, for gl, the driver's vendor, renderer and version strings),
+and a collection is only resumed or merged with the same renderer.
 
 Each finished plant leaves a part file (``DIR/parts/plant_XXXXXX.json``, written atomically after its
 images); the COCO files are written from the part files, in plant order, once every plant is done.
@@ -22,6 +26,7 @@ merge into the dataset a single run writes.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import multiprocessing as mp
 import os
@@ -255,7 +260,7 @@ def _ray_render(recipe_json: str, splits: list[str], plant_id: int):
 
 
 def _collect_ray(recipe: Recipe, out: Path, todo: list[int], splits: list[str], workers: int,
-                 address: str | None, progress) -> None:
+                 address: str | None, progress, gpus_per_worker: float = 0.0) -> None:
     try:
         import ray
     except ImportError:
@@ -269,7 +274,7 @@ def _collect_ray(recipe: Recipe, out: Path, todo: list[int], splits: list[str], 
         started = True
     try:
         # one task per plant; a worker process is replaced after PLANTS_PER_PROCESS plants (pybullet leaks)
-        task = ray.remote(num_cpus=1, max_calls=PLANTS_PER_PROCESS)(_ray_render)
+        task = ray.remote(num_cpus=1, num_gpus=gpus_per_worker, max_calls=PLANTS_PER_PROCESS)(_ray_render)
         recipe_json = json.dumps(recipe.to_dict(), sort_keys=True)
         pending = [task.remote(recipe_json, splits, p) for p in todo]
         while pending:
@@ -285,7 +290,7 @@ def _collect_ray(recipe: Recipe, out: Path, todo: list[int], splits: list[str], 
 
 
 def prepare_output(out: str | os.PathLike, recipe: Recipe, shard: tuple[int, int] | None = None,
-                   overwrite: bool = False) -> set[int]:
+                   overwrite: bool = False, renderer: dict | None = None) -> set[int]:
     """Check ``out`` before anything is written; returns the plants already finished there.
 
     * missing or empty: a fresh start;
@@ -310,6 +315,9 @@ def prepare_output(out: str | os.PathLike, recipe: Recipe, shard: tuple[int, int
     if not same:
         raise DatasetError(f"--out {out} holds an unfinished collection of another recipe or shard; "
                            f"pass --overwrite to discard it")
+    if renderer is not None and manifest.get("renderer") != renderer:
+        raise DatasetError(f"--out {out} holds an unfinished collection rendered by {_renderer_name(manifest.get('renderer'))}, "
+                           f"not {_renderer_name(renderer)}; resume it with the same renderer or pass --overwrite")
     # resume: stray temporary files of killed writers go; finished plants stay
     for tmp in out.rglob(".*.tmp"):
         tmp.unlink(missing_ok=True)
@@ -324,10 +332,37 @@ def prepare_output(out: str | os.PathLike, recipe: Recipe, shard: tuple[int, int
     return done
 
 
-def _manifest(recipe: Recipe, shard: tuple[int, int] | None) -> dict:
+def _manifest(recipe: Recipe, shard: tuple[int, int] | None, renderer: dict | None) -> dict:
     """The manifest of an unfinished dataset (finalize adds counts and stats, and completes it)."""
     return {"format": FORMAT, "complete": False, "name": recipe.dataset.name, "version": __version__,
-            "seed": recipe.dataset.seed, "shard": _shard_json(shard), "recipe": recipe.to_dict()}
+            "seed": recipe.dataset.seed, "shard": _shard_json(shard), "recipe": recipe.to_dict(), "renderer": renderer}
+
+
+def _renderer_name(info) -> str:
+    """'gl (llvmpipe ...)' / 'tiny' / 'an unrecorded renderer' for messages."""
+    if not isinstance(info, dict):
+        return "an unrecorded renderer"
+    return info.get("backend", "?") + (f" ({info['renderer']})" if info.get("renderer") else "")
+
+
+def resolve_renderer(recipe: Recipe) -> tuple[Recipe, dict]:
+    """The recipe with ``scene.renderer`` resolved ("auto" -> "gl" or "tiny") and the renderer's record.
+
+    Probed in a child process (``scene.renderer_info``); raises ``RendererError`` for "gl" where no
+    headless context can be made.
+    """
+    from .scene import renderer_info
+
+    info = renderer_info(recipe.scene)
+    return dataclasses.replace(recipe, scene=dataclasses.replace(recipe.scene, renderer=info["backend"])), info
+
+
+def _pool_context():
+    """fork, unless this process holds a GL context (a forked child must not inherit one): then spawn."""
+    import sys
+
+    gl = sys.modules.get("berrydata.render_gl")
+    return mp.get_context("spawn" if gl is not None and gl.holds_context() else "fork")
 
 
 def _shard_json(shard: tuple[int, int] | None):
@@ -355,24 +390,31 @@ def parse_shard(text: str) -> tuple[int, int]:
 
 def collect(recipe: Recipe, out: str | os.PathLike, workers: int = 1, overwrite: bool = False,
             shard: tuple[int, int] | None = None, progress: Callable[[PlantResult], None] | None = None,
-            backend: str = "process", ray_address: str | None = None) -> dict:
+            backend: str = "process", ray_address: str | None = None, gpus_per_worker: float = 0.0,
+            on_renderer: Callable[[dict], None] | None = None) -> dict:
     """Collect the dataset of ``recipe`` (or one shard of it) into ``out``; returns the manifest written.
 
     ``backend``: "process" (``workers`` local processes) or "ray" (one task per plant on the Ray
     cluster at ``ray_address`` or $RAY_ADDRESS, else on a local instance of ``workers`` CPUs; tasks
     send their images back, so no shared filesystem is needed). An interrupted collection started
     again with the same arguments continues where it stopped and ends with the same dataset.
-    ``progress`` is called once per plant rendered now.
+    ``progress`` is called once per plant rendered now. ``gpus_per_worker`` (Ray only) asks Ray for
+    that many GPUs per task, so that each gl worker renders on a GPU of its own (Ray sets the task's
+    CUDA_VISIBLE_DEVICES; with ``scene.gl_device = 0`` its EGL device is that GPU's). ``on_renderer``
+    is called with the renderer's record once it is resolved.
     """
     if workers < 1:
         raise DatasetError(f"--workers must be >= 1, got {workers}")
     if backend not in ("process", "ray"):
         raise DatasetError(f"--backend must be 'process' or 'ray', got {backend!r}")
-    done = prepare_output(out, recipe, shard, overwrite)
+    render_recipe, renderer = resolve_renderer(recipe)
+    done = prepare_output(out, recipe, shard, overwrite, renderer)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    if on_renderer is not None:
+        on_renderer(renderer)
     ds = recipe.dataset
-    atomic_write_json(out / MANIFEST, _manifest(recipe, shard), indent=2)
+    atomic_write_json(out / MANIFEST, _manifest(recipe, shard, renderer), indent=2)
     splits = assign_splits(recipe)
     plants = shard_plants(ds.num_plants, shard)
     todo = [p for p in plants if p not in done]
@@ -380,10 +422,10 @@ def collect(recipe: Recipe, out: str | os.PathLike, workers: int = 1, overwrite:
         image_dir(out, s).mkdir(parents=True, exist_ok=True)
     (out / PARTS).mkdir(exist_ok=True)
     if todo and backend == "ray":
-        _collect_ray(recipe, out, todo, splits, workers, ray_address, progress)
+        _collect_ray(render_recipe, out, todo, splits, workers, ray_address, progress, gpus_per_worker)
     elif todo:
-        ctx = mp.get_context("fork")
-        pool = ctx.Pool(min(workers, len(todo)), initializer=_worker_init, initargs=(recipe, str(out), splits),
+        ctx = _pool_context()
+        pool = ctx.Pool(min(workers, len(todo)), initializer=_worker_init, initargs=(render_recipe, str(out), splits),
                         maxtasksperchild=PLANTS_PER_PROCESS)
         try:
             for res in pool.imap_unordered(_worker_run, todo, chunksize=1):
@@ -396,12 +438,13 @@ def collect(recipe: Recipe, out: str | os.PathLike, workers: int = 1, overwrite:
         finally:
             pool.join()
     results = [PlantResult.from_json(json.loads(part_path(out, p).read_text(encoding="utf-8"))) for p in plants]
-    manifest = finalize(out, recipe, results, shard)
+    manifest = finalize(out, recipe, results, shard, renderer)
     shutil.rmtree(out / PARTS, ignore_errors=True)
     return manifest
 
 
-def finalize(out: Path, recipe: Recipe, results: list[PlantResult], shard: tuple[int, int] | None = None) -> dict:
+def finalize(out: Path, recipe: Recipe, results: list[PlantResult], shard: tuple[int, int] | None = None,
+             renderer: dict | None = None) -> dict:
     """Write the COCO files and the complete manifest from per-plant results (any order).
 
     Images and annotations follow plant, view and berry order; annotation ids count from 1 in each
@@ -433,7 +476,7 @@ def finalize(out: Path, recipe: Recipe, results: list[PlantResult], shard: tuple
         }
     all_anns = [a for _, anns in per_split.values() for a in anns]
     manifest = {
-        **_manifest(recipe, shard),
+        **_manifest(recipe, shard, renderer),
         "complete": True,
         "plants": [[r.plant_id, r.berries, r.dropped_berries] for r in results],  # plant id, berries, dropped
         "counts": counts,
@@ -478,6 +521,9 @@ def merge(out: str | os.PathLike, shard_dirs: list[str | os.PathLike], overwrite
             raise DatasetError(f"shard {d} was collected from another recipe or seed than {shard_dirs[0]}")
         if m["shard"]["count"] != count:
             raise DatasetError(f"shard {d} is one of {m['shard']['count']}, not of {count}")
+        if m.get("renderer") != first.get("renderer"):
+            raise DatasetError(f"shard {d} was rendered by {_renderer_name(m.get('renderer'))}, {shard_dirs[0]} by "
+                               f"{_renderer_name(first.get('renderer'))}: shards of one dataset need one renderer")
     indices = [m["shard"]["index"] for m in manifests]
     dup = sorted({i for i in indices if indices.count(i) > 1})
     if dup:
@@ -491,7 +537,7 @@ def merge(out: str | os.PathLike, shard_dirs: list[str | os.PathLike], overwrite
     if out.is_dir() and any(out.iterdir()):
         raise DatasetError(f"--out {out} holds an unfinished collection; pass --overwrite to replace it")
     out.mkdir(parents=True, exist_ok=True)
-    atomic_write_json(out / MANIFEST, _manifest(recipe, None), indent=2)
+    atomic_write_json(out / MANIFEST, _manifest(recipe, None, first.get("renderer")), indent=2)
     results: dict[int, PlantResult] = {}
     for d, m in zip(shard_dirs, manifests):
         d = Path(d)
@@ -519,7 +565,7 @@ def merge(out: str | os.PathLike, shard_dirs: list[str | os.PathLike], overwrite
         order = sorted(range(len(r.images)), key=lambda k: r.images[k]["view_id"])
         r.images = [r.images[k] for k in order]
         r.annotations = [r.annotations[k] for k in order]
-    return finalize(out, recipe, list(results.values()))
+    return finalize(out, recipe, list(results.values()), renderer=first.get("renderer"))
 
 
 def filter_agreement(annotations: list[dict], recipe: Recipe) -> dict:

@@ -11,3 +11,7 @@ class RecipeError(BerryError, ValueError):
 
 class DatasetError(BerryError):
     """A dataset folder is missing, foreign, incomplete or malformed."""
+
+
+class RendererError(BerryError):
+    """A rendering backend cannot be used here (no OpenGL library, context or device)."""

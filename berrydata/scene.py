@@ -1,9 +1,18 @@
-"""The pybullet world: ground, bed and one plant, rendered from a camera.
+"""The world: ground, bed and one plant, rendered from a camera by one of two backends.
 
-One ``Scene`` owns one pybullet client (DIRECT mode). The world is built for the renderer:
-TinyRenderer's cost grows with the number of bodies, so everything static of the plant (crown,
-petioles, leaflets, berry stems) is merged into one body, and each berry is a body of its own so
-that the segmentation mask tells berries apart (``Render.berry_mask``).
+A ``Scene`` describes the world once, independently of the renderer: everything static of the plant
+(crown, petioles, leaflets, berry stems) merged into one body, each berry a body of its own (so that
+the per-pixel ids tell berries apart, ``Render.berry_mask``), then the planting hole, the bed and the
+ground. A backend turns that description into pixels:
+
+* ``tiny`` -- pybullet's TinyRenderer (CPU; ``berrydata.render_tiny``);
+* ``gl`` -- OpenGL through moderngl on a headless EGL context: Mesa llvmpipe on a CPU, the GPU
+  where there is one (``berrydata.render_gl``).
+
+Both implement the same lighting model (ambient + shadowed diffuse and specular, TinyRenderer's
+formula), the same textures (``scene_textures``) and sample pixel centres in ``camera``'s pixel
+convention, so the exact visibility of ``annotate`` holds for either. ``renderer = "auto"`` (the
+default) takes ``gl`` where a headless context can be made and ``tiny`` otherwise.
 
 Lighting (direction, colour, ambient/diffuse/specular) is sampled per view from the recipe's
 ranges, and the original's Gaussian pixel noise (sigma 0.007 on a [0, 1] scale) is added to RGB.
@@ -13,50 +22,20 @@ from __future__ import annotations
 
 import functools
 import math
-import os
-import tempfile
 from dataclasses import dataclass, field
 
-import cv2
 import numpy as np
-
-
-def _import_pybullet():
-    """Import pybullet without its build-time banner (printed by C code on stderr)."""
-    import sys
-
-    if "pybullet" in sys.modules:
-        return sys.modules["pybullet"]
-    try:
-        sys.stderr.flush()
-        saved, devnull = os.dup(2), os.open(os.devnull, os.O_WRONLY)
-    except (OSError, ValueError, AttributeError):  # no usable fd 2
-        import pybullet
-
-        return pybullet
-    try:
-        os.dup2(devnull, 2)
-        import pybullet
-    finally:
-        os.dup2(saved, 2)
-        os.close(saved)
-        os.close(devnull)
-    return pybullet
-
-
-pb = _import_pybullet()
 
 from . import mesh as meshes
 from .camera import Camera
 from .errors import RecipeError
 from .plant import STAGES, Plant
 
-__all__ = ["SceneConfig", "Render", "Lighting", "Scene"]
+__all__ = ["SceneConfig", "Render", "Lighting", "Scene", "Body", "RENDERERS", "scene_bodies", "scene_textures",
+           "pixel_noise", "renderer_info"]
 
-N_BERRY_TEXTURE_VARIANTS = 3
-#: TinyRenderer samples pixel (col, row) at (col, row + 1) in camera.py's pixel convention; this
-#: principal-point offset makes it sample pixel centres (see Camera.gl_projection_matrix).
-TINY_PIXEL_OFFSET = (-0.5, 0.5)  # must match plant.Berry.texture_variant's range
+RENDERERS = ("auto", "gl", "tiny")
+N_BERRY_TEXTURE_VARIANTS = 3  # must match plant.Berry.texture_variant's range
 _TEXTURE_SEED = 20240917  # textures are fixed: the same in every process and run
 
 
@@ -73,10 +52,10 @@ def _pair(cfgname, name, v, lo=-math.inf, hi=math.inf):
 class SceneConfig:
     """The world and its rendering. Ranges are uniform per view. Defaults are ours unless noted."""
 
-    # TinyRenderer (CPU, deterministic on every machine). pybullet 3.2.7's EGL plugin is not offered:
-    # it crashes on meshes given as vertex arrays and, with OBJ files, loses or swaps textures once
-    # bodies are removed (measured here with Mesa llvmpipe).
-    renderer: str = "tiny"
+    # "auto": gl where a headless OpenGL context can be made, else tiny; "gl": moderngl (EGL);
+    # "tiny": pybullet's TinyRenderer. pybullet's own EGL plugin is not offered: it crashes on meshes
+    # given as vertex arrays and loses or swaps textures once bodies are removed (measured with llvmpipe).
+    renderer: str = "auto"
     shadows: bool = True
     noise_sigma: float = 0.007  # Gaussian pixel noise on a [0, 1] scale: the original implementation
     light_elevation_deg: tuple[float, float] = (35.0, 85.0)  # the sun above the horizon
@@ -87,10 +66,18 @@ class SceneConfig:
     specular: tuple[float, float] = (0.0, 0.1)
     bed_width: float = 0.8  # metres, raised bed across y (a typical Californian bed is 0.8-1.3 m)
     bed_height: float = 0.15  # metres above the furrow dirt
+    # gl only: the sun's shadow map (texels a side) covers the square of half-width shadow_extent
+    # metres about the plant (1 m: a 0.35 m plant's shadow at the lowest sun, 35 deg, lands within
+    # 0.85 m); 1024 texels give 2 mm texels, finer than TinyRenderer's (~12 mm at 416 px).
+    shadow_map_size: int = 1024
+    shadow_extent: float = 1.0
+    # gl only: the CUDA device to render on (matched through EGL_CUDA_DEVICE_NV); -1 = the first
+    # EGL device (the only one on a CPU machine). Not part of the image: rendering is the same on any.
+    gl_device: int = -1
 
     def __post_init__(self):
-        if self.renderer != "tiny":
-            raise RecipeError(f"scene.renderer must be 'tiny' (the only renderer supported), got {self.renderer!r}")
+        if self.renderer not in RENDERERS:
+            raise RecipeError(f"scene.renderer must be one of {', '.join(RENDERERS)}, got {self.renderer!r}")
         if not isinstance(self.shadows, bool):
             raise RecipeError(f"scene.shadows must be true or false, got {self.shadows!r}")
         if not (isinstance(self.noise_sigma, (int, float)) and 0 <= self.noise_sigma <= 0.5):
@@ -106,6 +93,13 @@ class SceneConfig:
             raise RecipeError(f"scene.bed_width must be in [0.2, 5] metres, got {self.bed_width}")
         if not (0 <= self.bed_height <= 1):
             raise RecipeError(f"scene.bed_height must be in [0, 1] metres, got {self.bed_height}")
+        if isinstance(self.shadow_map_size, bool) or not (isinstance(self.shadow_map_size, int) and 64 <= self.shadow_map_size <= 8192):
+            raise RecipeError(f"scene.shadow_map_size must be an integer in [64, 8192] texels, got {self.shadow_map_size!r}")
+        if not (isinstance(self.shadow_extent, (int, float)) and 0.1 <= self.shadow_extent <= 10):
+            raise RecipeError(f"scene.shadow_extent must be in [0.1, 10] metres, got {self.shadow_extent!r}")
+        if isinstance(self.gl_device, bool) or not (isinstance(self.gl_device, int) and self.gl_device >= -1):
+            raise RecipeError(f"scene.gl_device must be an integer >= -1 (a CUDA device, -1 = the first EGL device), "
+                              f"got {self.gl_device!r}")
 
 
 @functools.lru_cache(maxsize=8)
@@ -150,8 +144,8 @@ class Lighting:
 class Render:
     """One rendered view.
 
-    rgb: (H, W, 3) uint8 with pixel noise; seg: (H, W) int32 pybullet body ids (-1 = sky);
-    berry_of_body: body id -> berry id; berry_mask: (H, W) int32 berry id per pixel, -1 elsewhere.
+    rgb: (H, W, 3) uint8 with pixel noise; seg: (H, W) int32 body ids (-1 = sky), the backend's own
+    numbering; berry_of_body: body id -> berry id; berry_mask: (H, W) int32 berry id per pixel, -1 elsewhere.
     """
 
     rgb: np.ndarray
@@ -172,133 +166,142 @@ class Render:
         self.berry_mask = mask
 
 
+@dataclass(frozen=True)
+class Body:
+    """One body of the world: a textured trimesh in world metres, static.
+
+    ``texture`` names one of ``scene_textures`` ("plant", "dirt", "mulch", "berry_<stage>_<k>");
+    ``berry_id`` is the berry it is, or None.
+    """
+
+    mesh: object
+    texture: str
+    berry_id: int | None = None
+    caster: bool = True  # casts a shadow (the gl backend's shadow map is fitted to the casters)
+
+
+@functools.lru_cache(maxsize=1)
+def scene_textures() -> dict[str, np.ndarray]:
+    """The world's texture atlases: name -> (H, W, 3) uint8 RGB, row k at v = k / H (v up).
+
+    Fixed (seeded), the same in every process; the backends upload exactly these texels.
+    """
+    rng = np.random.default_rng(_TEXTURE_SEED)
+    tex = {"plant": meshes.plant_texture(rng), "dirt": meshes.dirt_texture(rng), "mulch": meshes.mulch_texture(rng)}
+    for si in range(len(STAGES)):
+        for k in range(N_BERRY_TEXTURE_VARIANTS):
+            tex[f"berry_{si}_{k}"] = meshes.berry_texture(si, rng)
+    for a in tex.values():
+        a.setflags(write=False)
+    return tex
+
+
+def scene_bodies(plant: Plant, leaflet_size: float, config: SceneConfig) -> list[Body]:
+    """The world around ``plant`` as bodies, in drawing order.
+
+    The plant first (its highest triangles first: every camera looks down at the plant, so this is
+    roughly near-to-far and TinyRenderer's early depth test skips shading more hidden leaf pixels),
+    then each berry, then the planting hole, the bed and the ground (after the plant: near-to-far
+    order saves ~20 % of a TinyRenderer frame).
+    """
+    static = meshes.plant_static_mesh(plant, leaflet_size)
+    order = np.argsort(-static.vertices[static.faces].mean(1)[:, 2], kind="stable")
+    bodies = [Body(meshes.reordered(static, order), "plant")]
+    for berry in plant.berries:
+        bodies.append(Body(meshes.berry_world_mesh(berry), f"berry_{berry.stage}_{berry.texture_variant}", berry.berry_id))
+    bodies.append(Body(meshes.disc_mesh(0.06, 0.0008, uv_scale=0.1), "dirt", caster=False))  # planting hole, over the plastic
+    bodies.append(Body(meshes.box_mesh(8.0, config.bed_width, 0.0, -config.bed_height, 0.1), "mulch"))
+    bodies.append(Body(meshes.quad_mesh(8.0, 8.0, -config.bed_height, uv_repeat=10.0), "dirt", caster=False))
+    return bodies
+
+
+def _backend(config: SceneConfig):
+    """The backend object for ``config.renderer`` ("auto" resolved here, in this process)."""
+    name = config.renderer
+    if name in ("gl", "auto"):
+        from .errors import RendererError
+        from .render_gl import GLBackend
+
+        try:
+            return GLBackend(config)
+        except RendererError:
+            if name == "gl":
+                raise
+    from .render_tiny import TinyBackend
+
+    return TinyBackend(config)
+
+
+def renderer_info(config: SceneConfig) -> dict:
+    """Which backend ``config`` renders with here, without rendering: {"backend", and for gl "vendor",
+    "renderer", "version"}. "auto" is resolved (gl where a context can be made, else tiny).
+
+    The gl probe runs in a child process, so that this process holds no GL context (a process that
+    forks rendering workers must not). Raises ``RendererError`` for "gl" where no context can be made.
+    """
+    if config.renderer == "tiny":
+        return {"backend": "tiny"}
+    from .errors import RendererError
+    from .render_gl import probe
+
+    try:
+        return probe(config.gl_device)
+    except RendererError:
+        if config.renderer == "gl":
+            raise
+        return {"backend": "tiny"}
+
+
 class Scene:
-    """A pybullet DIRECT client holding the world and (after ``set_plant``) one plant."""
+    """The world holding (after ``set_plant``) one plant, rendered by one backend.
+
+    ``renderer`` names the backend in use ("tiny" or "gl"); ``info`` describes it (for gl the
+    driver's vendor, renderer and version strings).
+    """
 
     def __init__(self, config: SceneConfig | None = None, leaflet_size: float = 0.11):
         self.config = config or SceneConfig()
         self.leaflet_size = leaflet_size
-        self.client = pb.connect(pb.DIRECT)
-        self._tmp = tempfile.TemporaryDirectory(prefix="berry-tex-")
-        self._texture_files = self._write_textures()
-        self._textures = None
+        self.backend = _backend(self.config)
+        self.renderer: str = self.backend.name
         self.plant: Plant | None = None
         self.berry_of_body: dict[int, int] = {}
         self.berry_meshes: dict[int, object] = {}
 
-    # -- setup ---------------------------------------------------------------------------------
-    def _write_textures(self) -> dict[str, str]:
-        rng = np.random.default_rng(_TEXTURE_SEED)
-        files = {}
+    @property
+    def info(self) -> dict:
+        return self.backend.info()
 
-        def save(name, tex):
-            path = os.path.join(self._tmp.name, name + ".png")
-            cv2.imwrite(path, np.ascontiguousarray(np.flipud(tex)[..., ::-1]))  # v-up RGB -> PNG rows, BGR
-            files[name] = path
-
-        save("plant", meshes.plant_texture(rng))
-        save("dirt", meshes.dirt_texture(rng))
-        save("mulch", meshes.mulch_texture(rng))
-        for si in range(len(STAGES)):
-            for k in range(N_BERRY_TEXTURE_VARIANTS):
-                save(f"berry_{si}_{k}", meshes.berry_texture(si, rng))
-        return files
-
-    def add_mesh(self, mesh, texture: str | None = None, position=(0.0, 0.0, 0.0), rgba=(1, 1, 1, 1)) -> int:
-        """Add a static body for a textured trimesh (world metres); returns its pybullet body id.
-
-        ``texture`` names one of the scene's atlases ("plant", "dirt", "mulch", "berry_<stage>_<k>").
-        """
-        c = self.client
-        normals = mesh.vertex_normals
-        vs = pb.createVisualShape(
-            pb.GEOM_MESH,
-            vertices=mesh.vertices.tolist(),
-            indices=mesh.faces.ravel().tolist(),
-            uvs=mesh.visual.uv.tolist(),
-            normals=normals.tolist(),
-            physicsClientId=c,
-        )
-        body = pb.createMultiBody(baseMass=0, baseVisualShapeIndex=vs, basePosition=list(position), physicsClientId=c)
-        if texture is not None:
-            pb.changeVisualShape(body, -1, textureUniqueId=self._textures[texture], rgbaColor=list(rgba),
-                                 specularColor=[0.2, 0.2, 0.2], physicsClientId=c)
-        return body
-
-    def _build_world(self):
-        """Ground, bed and planting hole. Built after the plant: TinyRenderer draws bodies in
-        creation order and tests depth before shading, so near-to-far order saves ~20 % a frame."""
-        cfg = self.config
-        self.add_mesh(meshes.disc_mesh(0.06, 0.0008, uv_scale=0.1), "dirt")  # planting hole, over the plastic
-        self.add_mesh(meshes.box_mesh(8.0, cfg.bed_width, 0.0, -cfg.bed_height, 0.1), "mulch")
-        self.add_mesh(meshes.quad_mesh(8.0, 8.0, -cfg.bed_height, uv_repeat=10.0), "dirt")
-
-    def clear(self):
-        """Remove every body (textures stay loaded)."""
-        c = self.client
-        if self._textures is None:
-            # textures live as long as the client: loaded once, never with resetSimulation
-            self._textures = {n: pb.loadTexture(path, physicsClientId=c) for n, path in self._texture_files.items()}
-        for i in reversed(range(pb.getNumBodies(physicsClientId=c))):
-            pb.removeBody(pb.getBodyUniqueId(i, physicsClientId=c), physicsClientId=c)
+    def set_bodies(self, bodies: list[Body]) -> list[int]:
+        """Replace the world by these bodies alone (no plant); returns their body ids (``Render.seg``)."""
+        ids = self.backend.set_bodies(bodies)
+        self.plant = None
+        self.berry_of_body, self.berry_meshes = {}, {}
+        return ids
 
     def set_plant(self, plant: Plant) -> None:
         """Replace the world's plant: every body is removed and the world is rebuilt around it."""
-        self.clear()
+        bodies = scene_bodies(plant, self.leaflet_size, self.config)
+        ids = self.backend.set_bodies(bodies)
         self.plant = plant
-        static = meshes.plant_static_mesh(plant, self.leaflet_size)
-        # Highest triangles first: every camera looks down at the plant, so this is roughly
-        # near-to-far and TinyRenderer's early depth test skips shading more hidden leaf pixels.
-        order = np.argsort(-static.vertices[static.faces].mean(1)[:, 2], kind="stable")
-        static = meshes.reordered(static, order)
-        self.add_mesh(static, "plant")
-        self.berry_of_body = {}
-        self.berry_meshes = {}
-        for berry in plant.berries:
-            world = meshes.berry_world_mesh(berry)
-            body = self.add_mesh(world, f"berry_{berry.stage}_{berry.texture_variant}")
-            self.berry_of_body[body] = berry.berry_id
-            self.berry_meshes[berry.berry_id] = world
-        self._build_world()
+        self.berry_of_body = {i: b.berry_id for i, b in zip(ids, bodies) if b.berry_id is not None}
+        self.berry_meshes = {b.berry_id: b.mesh for b in bodies if b.berry_id is not None}
 
-    # -- rendering -----------------------------------------------------------------------------
     def render(self, camera: Camera, rng: np.random.Generator, lighting: Lighting | None = None) -> Render:
-        """Render RGB (with pixel noise) and segmentation from ``camera``; lighting sampled from rng."""
+        """Render RGB (with pixel noise) and per-pixel body ids from ``camera``; lighting sampled from rng."""
         if lighting is None:
             lighting = Lighting.sample(self.config, rng)
-        w, h = camera.size
-        _, _, rgba, _, seg = pb.getCameraImage(
-            w, h,
-            viewMatrix=camera.gl_view_matrix(),
-            projectionMatrix=camera.gl_projection_matrix(TINY_PIXEL_OFFSET),
-            lightDirection=list(lighting.direction),
-            lightColor=list(lighting.color),
-            lightDistance=3.0,
-            shadow=int(self.config.shadows),
-            lightAmbientCoeff=lighting.ambient,
-            lightDiffuseCoeff=lighting.diffuse,
-            lightSpecularCoeff=lighting.specular,
-            renderer=pb.ER_TINY_RENDERER,
-            physicsClientId=self.client,
-        )
-        rgb = np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[..., :3]
-        seg = np.asarray(seg, dtype=np.int32).reshape(h, w)
+        rgb, seg = self.backend.draw(camera, lighting)
         if self.config.noise_sigma > 0:
             noisy = rgb.astype(np.int16)
             noisy += pixel_noise(rng, rgb.shape, self.config.noise_sigma)
             rgb = np.clip(noisy, 0, 255).astype(np.uint8)
-        else:
-            rgb = rgb.copy()
         return Render(rgb, seg, dict(self.berry_of_body), lighting)
 
     def close(self) -> None:
-        if self.client is not None and self.client >= 0:
-            try:
-                pb.disconnect(physicsClientId=self.client)
-            except pb.error:  # already gone
-                pass
-            self.client = -1
-        self._tmp.cleanup()
+        if self.backend is not None:
+            self.backend.close()
+            self.backend = None
 
     def __enter__(self):
         return self

@@ -117,13 +117,16 @@ def main():
               help="Validation plants run at each checkpoint; the best by mean return is kept as best.pt (0: off).")
 @click.option("--keep-checkpoints", is_flag=True, help="Also keep every checkpoint as checkpoints/agent-STEP.pt.")
 @click.option("--device", default=None, help="torch device (default: cuda when present, else cpu).")
+@click.option("--renderer", type=click.Choice(["auto", "gl", "tiny"]), default=None,
+              help="berrydata's renderer: gl (OpenGL, headless EGL), tiny (pybullet TinyRenderer) or auto "
+                   "(gl where a context can be made) [default: auto].")
 @click.option("--resume", is_flag=True, help="Continue the run in --out from its agent.pt.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @_one_line_errors
 def train(detector, oracle, image_size, render_size, frame_stack, previous_pose, observe_confidence, observe_boxes,
           max_steps, preset, steps, out, seed, warmup, buffer, batch, gamma, pre_tanh_l2, updates_per_step, demos,
           demo_planner, demo_miss_cost, demo_share, bc_weight, serial, max_minutes,
-          checkpoint_every, validate_episodes, keep_checkpoints, device, resume, quiet):
+          checkpoint_every, validate_episodes, keep_checkpoints, device, renderer, resume, quiet):
     """Train a DDPG agent; OUT gets progress.csv, returns.png, agent.pt (latest), best.pt (best on the
     validation plants), validation.csv and config.json (and demos.npz with --demos)."""
     import os
@@ -155,6 +158,8 @@ def train(detector, oracle, image_size, render_size, frame_stack, previous_pose,
     dev = str(pick_device(device))
     opts = _env_options(image_size, render_size, frame_stack, previous_pose, observe_confidence, observe_boxes,
                         max_steps)
+    if renderer:
+        opts["renderer"] = renderer
     cfg = ddpg.preset(preset, warmup=warmup, buffer=buffer, batch=batch, gamma=gamma, pre_tanh_l2=pre_tanh_l2,
                       updates_per_step=updates_per_step, demo_share=demo_share, bc_weight=bc_weight)
     ViewpointEnv(src, device=dev, **opts).close()  # bad options fail here, in one line
@@ -213,11 +218,14 @@ def make_policies(env, agent_path=None, device="cpu"):
 @click.option("--seed", default=0, show_default=True, type=int)
 @click.option("--workers", default=None, type=int, help="Processes [default: usable cores].")
 @click.option("--trajectories", default=4, show_default=True, type=int, help="Episodes drawn per policy.")
+@click.option("--renderer", type=click.Choice(["auto", "gl", "tiny"]), default=None,
+              help="berrydata's renderer: gl (OpenGL, headless EGL), tiny (pybullet TinyRenderer) or auto "
+                   "(gl where a context can be made) [default: auto].")
 @click.option("--device", default="cpu", show_default=True, help="torch device of the agent and detector.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @_one_line_errors
 def eval_(agent_path, detector, oracle, episodes, plants, out, policies, render_size, max_steps, seed, workers,
-          trajectories, device, quiet):
+          trajectories, device, renderer, quiet):
     """Evaluate the baselines (and an agent and the hybrid) on the same unseen plants.
 
     OUT gets results.csv, results.json, episodes.csv, trajectories.json, avg_return.png,
@@ -246,6 +254,8 @@ def eval_(agent_path, detector, oracle, episodes, plants, out, policies, render_
             opts.pop("render_size", None)  # the detector's input size
     if render_size:
         opts["render_size"] = render_size
+    if renderer:
+        opts["renderer"] = renderer
     opts = evaluation_options(opts, max_steps)
     opts["split"] = "eval"
     env = ViewpointEnv(src, device=device, **opts)

@@ -56,7 +56,7 @@ from berrydata.annotate import berry_visibility
 from berrydata.camera import Camera, CameraConfig, Workspace
 from berrydata.collect import plant_rng
 from berrydata.plant import PlantConfig, generate_plant
-from berrydata.scene import Lighting, Render, Scene, SceneConfig
+from berrydata.scene import RENDERERS, Lighting, Render, Scene, SceneConfig
 
 from .errors import RLError
 
@@ -275,8 +275,12 @@ class ViewpointEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 
     def __init__(self, oracle: Any = "truth", config: EnvConfig | None = None, render_mode: str | None = None,
-                 device=None, **overrides):
+                 device=None, renderer: str | None = None, **overrides):
         config = config or EnvConfig()
+        if renderer is not None:  # "auto", "gl" or "tiny": berrydata's scene.renderer
+            if renderer not in RENDERERS:
+                raise RLError(f"renderer must be one of {', '.join(RENDERERS)}, got {renderer!r}")
+            config = replace(config, scene=replace(config.scene, renderer=renderer))
         names = {f.name for f in fields(EnvConfig)}
         unknown = sorted(set(overrides) - names)
         if unknown:
@@ -318,8 +322,26 @@ class ViewpointEnv(gym.Env):
     @property
     def scene(self) -> Scene:
         if self._scene is None:
-            self._scene = Scene(self.config.scene, leaflet_size=self.config.plant.leaflet_size)
+            self._scene = Scene(self._scene_config(), leaflet_size=self.config.plant.leaflet_size)
         return self._scene
+
+    def _scene_config(self) -> SceneConfig:
+        """The scene config; with the oracle on CUDA device N and no gl_device chosen, gl renders on
+        the EGL device of CUDA device N where the driver has one (NVIDIA's EGL_CUDA_DEVICE_NV)."""
+        sc = self.config.scene
+        dev = str(getattr(getattr(self.oracle, "detector", None), "device", "") or "")
+        if sc.renderer == "tiny" or sc.gl_device != -1 or not dev.startswith("cuda"):
+            return sc
+        index = int(dev.split(":")[1]) if ":" in dev else 0
+        from berrydata.errors import RendererError
+        from berrydata.render_gl import egl_devices
+
+        try:
+            if any(d["cuda_device"] == index for d in egl_devices()):
+                return replace(sc, gl_device=index)
+        except RendererError:  # no EGL library: the scene falls back (auto) or says so (gl)
+            pass
+        return sc
 
     def _look(self):
         """Render the current pose, ask the oracle; returns (frame at image_size, verdict, visible_ripe)."""

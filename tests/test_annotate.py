@@ -1,4 +1,5 @@
-"""Annotation geometry against real pybullet renders and against brute force."""
+"""Annotation geometry against real renders (both backends: pybullet's TinyRenderer and OpenGL) and
+against brute force."""
 
 import math
 from dataclasses import replace
@@ -11,12 +12,13 @@ from berrydata import annotate
 from berrydata.annotate import AnnotateConfig, annotate_view, rasterize_triangles, sphere_boxes
 from berrydata.camera import CameraConfig
 from berrydata.plant import LeafStem, Plant, PlantConfig, generate_plant
-from berrydata.scene import Scene, SceneConfig
+from berrydata.scene import Body, Scene, SceneConfig
 
 
-@pytest.fixture(scope="module")
-def scene():
-    s = Scene(SceneConfig(shadows=False, noise_sigma=0.0))
+@pytest.fixture(scope="module", params=["tiny", "gl"])
+def scene(request):
+    s = Scene(SceneConfig(renderer=request.param, shadows=False, noise_sigma=0.0))
+    assert s.renderer == request.param
     yield s
     s.close()
 
@@ -87,10 +89,9 @@ def test_sphere_box_equals_rendered_mask_within_one_pixel(scene):
     rng = np.random.default_rng(7)
     checked = edge_cases = 0
     for cam, c, r in _sphere_views(40, rng):
-        scene.clear()
         m = trimesh.Trimesh(sphere.vertices * r + c, sphere.faces, process=False)
         m.visual = trimesh.visual.TextureVisuals(uv=np.zeros((len(m.vertices), 2)))
-        body = scene.add_mesh(m)
+        (body,) = scene.set_bodies([Body(m, "dirt")])
         render = scene.render(cam, np.random.default_rng(0))
         ys, xs = np.nonzero(render.seg == body)
         W, H = cam.size

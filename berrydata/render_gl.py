@@ -1,0 +1,449 @@
+"""The ``gl`` backend: OpenGL 3.3 through moderngl on a headless context (EGL on Linux).
+
+On a CPU machine the context is Mesa's llvmpipe; on a machine with NVIDIA GPUs it is the EGL device
+of the CUDA device asked for (``SceneConfig.gl_device``, matched through ``EGL_CUDA_DEVICE_NV``).
+Where EGL is absent (macOS) moderngl's default standalone context is used. One context per process,
+made on first use and shared by every ``Scene`` of the process; a forked child makes its own.
+
+What is drawn reproduces the ``tiny`` backend (pybullet's TinyRenderer, ``render_tiny``):
+
+* the same bodies, textures (``scene.scene_textures``, nearest texel, repeating) and vertex normals;
+* TinyRenderer's lighting formula, per pixel, with the sampled sun direction ``l`` and colour ``c``::
+
+      n = normalize(interpolated normal);  r = normalize(2 (n.l) n - l)
+      diffuse = max(n.l, 0);  specular = max(r_z, 0)^2          (r_z: world z, as TinyRenderer)
+      rgb = min(255, floor(ka t + s (kd diffuse + ks specular) t c))   t: texel in [0, 255]
+
+  with s = 1 in light and 0.8 in shadow (TinyRenderer's shadow strength);
+* back faces culled as TinyRenderer culls them (counter-clockwise front faces);
+* shadows from a directional (orthographic) shadow map fitted to the bed around the plant
+  (``shadow_map_size`` texels over +- ``shadow_extent`` metres) instead of TinyRenderer's
+  perspective map from 3 m: sharper, and without its self-shadowing artefacts;
+* an integer id attachment written in the same pass (no blending, no multisampling): body index + 1,
+  0 for the sky; ``draw`` returns body index, -1 for the sky.
+
+Pixel convention: the projection comes from the camera's K exactly (``Camera.gl_projection_matrix``
+with no offset). OpenGL samples each pixel at its centre, so framebuffer pixel (col, r) is image pixel
+(col, H - 1 - r) sampled at (col + 0.5, H - 1 - r + 0.5) of ``camera``'s convention: the rows are read
+back flipped and the image is the pixel-centre sampling of ``annotate.rasterize_triangles``.
+TinyRenderer samples (col, row + 1) and is given a principal point moved by (-0.5, +0.5) pixels to
+land on the same centres (``render_tiny.TINY_PIXEL_OFFSET``); the two differ only in how pixels whose
+centre lies exactly on an edge are assigned.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import math
+import os
+import subprocess
+import sys
+
+import numpy as np
+
+from .camera import Camera
+from .errors import RendererError
+from .scene import Body, Lighting, SceneConfig, scene_textures
+
+__all__ = ["GLBackend", "gl_context", "egl_devices", "probe", "holds_context", "context_info", "light_matrix"]
+
+EGL_CUDA_DEVICE_NV = 0x323A
+
+_VERTEX = """
+#version 330
+uniform mat4 mvp;
+uniform mat4 light_mvp;
+in vec3 in_pos;
+in vec3 in_normal;
+in vec2 in_uv;
+out vec3 v_normal;
+out vec2 v_uv;
+out vec3 v_light;
+void main() {
+    gl_Position = mvp * vec4(in_pos, 1.0);
+    v_normal = in_normal;
+    v_uv = in_uv;
+    v_light = (light_mvp * vec4(in_pos, 1.0)).xyz * 0.5 + 0.5;  // orthographic: w = 1
+}
+"""
+
+_FRAGMENT = """
+#version 330
+uniform sampler2D tex;
+uniform sampler2DShadow shadow_map;
+uniform vec3 light_dir;
+uniform vec3 light_color;
+uniform vec3 coeffs;  // ambient, diffuse, specular
+uniform int shadows;
+uniform float bias_const;
+uniform float bias_slope;
+uniform int body;
+in vec3 v_normal;
+in vec2 v_uv;
+in vec3 v_light;
+layout(location = 0) out vec4 f_color;
+layout(location = 1) out int f_id;
+void main() {
+    vec3 n = normalize(v_normal);
+    float ndl = dot(n, light_dir);
+    vec3 r = normalize(n * (2.0 * ndl) - light_dir);
+    float specular = pow(max(r.z, 0.0), 2.0);
+    float diffuse = max(0.0, ndl);
+    float s = 1.0;
+    if (shadows == 1 && all(greaterThanEqual(v_light, vec3(0.0))) && all(lessThanEqual(v_light, vec3(1.0)))) {
+        float bias = bias_const + bias_slope * (1.0 - clamp(abs(ndl), 0.0, 1.0));
+        s = 0.8 + 0.2 * texture(shadow_map, vec3(v_light.xy, v_light.z - bias));
+    }
+    vec3 t = floor(texture(tex, v_uv).rgb * 255.0 + 0.5);
+    vec3 c = coeffs.x * t + s * (coeffs.y * diffuse + coeffs.z * specular) * t * light_color;
+    f_color = vec4(min(floor(c), vec3(255.0)) / 255.0, 1.0);
+    f_id = body;
+}
+"""
+
+_DEPTH_VERTEX = """
+#version 330
+uniform mat4 light_mvp;
+in vec3 in_pos;
+void main() { gl_Position = light_mvp * vec4(in_pos, 1.0); }
+"""
+
+_DEPTH_FRAGMENT = """
+#version 330
+void main() {}
+"""
+
+
+# --- context --------------------------------------------------------------------------------------
+def _egl_library():
+    from ctypes.util import find_library
+
+    name = find_library("EGL")
+    if name is None:
+        raise RendererError("no EGL library (libEGL.so) on this machine: install Mesa's libegl1 or a GPU driver, "
+                            "or use --renderer tiny")
+    try:
+        return ctypes.CDLL(name)
+    except OSError as e:
+        raise RendererError(f"cannot load the EGL library {name}: {e}") from None
+
+
+def egl_devices() -> list[dict]:
+    """The EGL devices of this machine, in EGL's order: [{"index", "cuda_device" (int or None)}].
+
+    ``cuda_device`` is the device's ``EGL_CUDA_DEVICE_NV`` attribute (NVIDIA drivers only; None on
+    Mesa). An empty list where EGL has no device enumeration (``EGL_EXT_device_enumeration``).
+    """
+    egl = _egl_library()
+    get = egl.eglGetProcAddress
+    get.restype = ctypes.c_void_p
+    get.argtypes = [ctypes.c_char_p]
+    q_devices, q_attrib = get(b"eglQueryDevicesEXT"), get(b"eglQueryDeviceAttribEXT")
+    if not q_devices:
+        return []
+    query_devices = ctypes.CFUNCTYPE(ctypes.c_uint, ctypes.c_int, ctypes.POINTER(ctypes.c_void_p),
+                                     ctypes.POINTER(ctypes.c_int))(q_devices)
+    n = ctypes.c_int(0)
+    if not query_devices(0, None, ctypes.byref(n)) or n.value <= 0:
+        return []
+    devices = (ctypes.c_void_p * n.value)()
+    query_devices(n.value, devices, ctypes.byref(n))
+    query_attrib = None
+    if q_attrib:
+        query_attrib = ctypes.CFUNCTYPE(ctypes.c_uint, ctypes.c_void_p, ctypes.c_int,
+                                        ctypes.POINTER(ctypes.c_ssize_t))(q_attrib)
+    out = []
+    for i in range(n.value):
+        cuda = None
+        if query_attrib is not None:
+            v = ctypes.c_ssize_t(-1)
+            if query_attrib(devices[i], EGL_CUDA_DEVICE_NV, ctypes.byref(v)):
+                cuda = int(v.value)
+        out.append({"index": i, "cuda_device": cuda})
+    return out
+
+
+def _egl_index(gl_device: int) -> int | None:
+    """The EGL device index that renders on CUDA device ``gl_device`` (-1: EGL's default device)."""
+    if gl_device < 0:
+        return None
+    devices = egl_devices()
+    for d in devices:
+        if d["cuda_device"] == gl_device:
+            return d["index"]
+    cuda = sorted(d["cuda_device"] for d in devices if d["cuda_device"] is not None)
+    raise RendererError(f"no EGL device renders on CUDA device {gl_device} "
+                        f"(EGL devices with CUDA: {cuda if cuda else 'none'}); use --gl-device -1 for EGL's default")
+
+
+_CONTEXTS: dict[tuple[int, int], object] = {}  # (process id, gl_device) -> moderngl.Context
+
+
+def gl_context(gl_device: int = -1):
+    """This process's moderngl context on ``gl_device`` (made on first use). Raises ``RendererError``."""
+    key = (os.getpid(), int(gl_device))
+    ctx = _CONTEXTS.get(key)
+    if ctx is not None:
+        return ctx
+    try:
+        import moderngl
+    except ImportError:
+        raise RendererError("the gl renderer needs moderngl (pip install moderngl); or use --renderer tiny") from None
+    try:
+        if sys.platform.startswith("linux"):
+            index = _egl_index(int(gl_device))
+            kwargs = {} if index is None else {"device_index": index}
+            ctx = moderngl.create_context(standalone=True, backend="egl", require=330, **kwargs)
+        else:  # macOS, Windows: the platform's own standalone context
+            ctx = moderngl.create_context(standalone=True, require=330)
+    except RendererError:
+        raise
+    except Exception as e:  # glcontext raises bare Exceptions naming the EGL call that failed
+        msg = " ".join(str(e).split()) or type(e).__name__
+        raise RendererError(f"cannot create a headless OpenGL 3.3 context: {msg}; use --renderer tiny") from None
+    _CONTEXTS[key] = ctx
+    return ctx
+
+
+def holds_context() -> bool:
+    """Whether this process has made a GL context (a forked child would inherit it broken)."""
+    pid = os.getpid()
+    return any(k[0] == pid for k in _CONTEXTS)
+
+
+def context_info(ctx) -> dict:
+    info = ctx.info
+    return {"backend": "gl", "vendor": info["GL_VENDOR"], "renderer": info["GL_RENDERER"], "version": info["GL_VERSION"]}
+
+
+def probe(gl_device: int = -1, timeout: float = 60.0) -> dict:
+    """Make a context in a child process and return its ``context_info``; raises ``RendererError``.
+
+    A child, so that the caller holds no GL context (a process that forks rendering workers must not).
+    """
+    code = ("import json,sys\nfrom berrydata.errors import RendererError\nfrom berrydata import render_gl as g\n"
+            "try:\n    print(json.dumps(g.context_info(g.gl_context(int(sys.argv[1])))))\n"
+            "except RendererError as e:\n    print(json.dumps({'error': str(e)}))\n")
+    try:
+        p = subprocess.run([sys.executable, "-c", code, str(int(gl_device))], capture_output=True, text=True,
+                           timeout=timeout)
+    except (OSError, subprocess.TimeoutExpired) as e:
+        raise RendererError(f"cannot probe for an OpenGL context: {e}") from None
+    lines = [ln for ln in p.stdout.splitlines() if ln.startswith("{")]
+    if p.returncode != 0 or not lines:
+        tail = (p.stderr.strip().splitlines() or ["no output"])[-1]
+        raise RendererError(f"cannot create a headless OpenGL context: {tail}")
+    out = json.loads(lines[-1])
+    if "error" in out:
+        raise RendererError(out["error"])
+    return out
+
+
+# --- per-context resources -------------------------------------------------------------------------
+_SHARED: dict[int, dict] = {}  # id(context) -> programs and textures (the same for every scene)
+
+
+def _shared(ctx) -> dict:
+    got = _SHARED.get(id(ctx))
+    if got is not None and got["ctx"] is ctx:
+        return got
+    import moderngl
+
+    textures = {}
+    for name, tex in scene_textures().items():
+        h, w = tex.shape[:2]
+        t = ctx.texture((w, h), 3, np.ascontiguousarray(tex).tobytes(), alignment=1)
+        t.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        t.repeat_x = t.repeat_y = True
+        textures[name] = t
+    got = {
+        "ctx": ctx,
+        "program": ctx.program(vertex_shader=_VERTEX, fragment_shader=_FRAGMENT),
+        "depth_program": ctx.program(vertex_shader=_DEPTH_VERTEX, fragment_shader=_DEPTH_FRAGMENT),
+        "textures": textures,
+    }
+    got["program"]["tex"].value = 0
+    got["program"]["shadow_map"].value = 1
+    _SHARED[id(ctx)] = got
+    return got
+
+
+def _mat(m: np.ndarray) -> bytes:
+    """A row-major (4, 4) matrix as the column-major float32 bytes GLSL reads."""
+    return np.ascontiguousarray(np.asarray(m, np.float64).T, dtype=np.float32).tobytes()
+
+
+def light_matrix(direction, target, extent: float, z_low: float, z_high: float) -> tuple[np.ndarray, float]:
+    """Orthographic world -> light clip transform (4, 4) fitted to the box target +- extent (x, y),
+    [z_low, z_high] (z), looking along -direction; and the depth range it spans (metres)."""
+    d = np.asarray(direction, float)
+    d = d / np.linalg.norm(d)
+    up = np.array([0.0, 0.0, 1.0]) if abs(d[2]) < 0.99 else np.array([1.0, 0.0, 0.0])
+    f = -d  # the light looks along -d
+    s = np.cross(f, up)
+    s /= np.linalg.norm(s)
+    u = np.cross(s, f)
+    t = np.asarray(target, float)
+    view = np.eye(4)
+    view[0, :3], view[1, :3], view[2, :3] = s, u, -f
+    view[:3, 3] = -view[:3, :3] @ t
+    xs = [t[0] - extent, t[0] + extent]
+    ys = [t[1] - extent, t[1] + extent]
+    corners = np.array([[x, y, z, 1.0] for x in xs for y in ys for z in (z_low, z_high)])
+    c = corners @ view.T
+    lo, hi = c[:, :3].min(0), c[:, :3].max(0)
+    near, far = -hi[2] - 0.05, -lo[2] + 0.05  # eye looks down -z: depth = -z
+    l, r, b, tp = lo[0], hi[0], lo[1], hi[1]
+    ortho = np.array([
+        [2 / (r - l), 0, 0, -(r + l) / (r - l)],
+        [0, 2 / (tp - b), 0, -(tp + b) / (tp - b)],
+        [0, 0, -2 / (far - near), -(far + near) / (far - near)],
+        [0, 0, 0, 1.0],
+    ])
+    return ortho @ view, far - near
+
+
+class GLBackend:
+    """The bodies of one world in vertex buffers of this process's GL context, drawn per view."""
+
+    name = "gl"
+
+    def __init__(self, config: SceneConfig):
+        self.config = config
+        self.ctx = gl_context(config.gl_device)
+        self._shared = _shared(self.ctx)
+        self._bodies: list[tuple] = []  # (vao, depth vao or None, texture, buffers)
+        self._targets: dict[tuple[int, int], tuple] = {}  # (w, h) -> framebuffer and its attachments
+        self._shadow = None  # (framebuffer, depth texture)
+        self._shadow_key = None
+        self._z_high = 0.5
+        self._generation = 0
+
+    def info(self) -> dict:
+        return context_info(self.ctx)
+
+    # -- bodies -------------------------------------------------------------------------------------
+    def _release_bodies(self):
+        for vao, dvao, _, bufs in self._bodies:
+            vao.release()
+            if dvao is not None:
+                dvao.release()
+            for b in bufs:
+                b.release()
+        self._bodies = []
+
+    def set_bodies(self, bodies: list[Body]) -> list[int]:
+        """Replace the world's bodies (buffers of the previous ones are released); returns their ids."""
+        self._release_bodies()
+        self._shadow_key = None
+        self._generation += 1
+        ctx, prog, dprog = self.ctx, self._shared["program"], self._shared["depth_program"]
+        z_high = -math.inf
+        for b in bodies:
+            m = b.mesh
+            v = np.hstack([m.vertices, m.vertex_normals, m.visual.uv]).astype(np.float32)
+            vbo = ctx.buffer(v.tobytes())
+            ibo = ctx.buffer(np.ascontiguousarray(m.faces, dtype=np.int32).tobytes())
+            vao = ctx.vertex_array(prog, [(vbo, "3f 3f 2f", "in_pos", "in_normal", "in_uv")], index_buffer=ibo,
+                                   index_element_size=4)
+            dvao = None
+            if b.caster:
+                dvao = ctx.vertex_array(dprog, [(vbo, "3f 20x", "in_pos")], index_buffer=ibo, index_element_size=4)
+                if b.texture != "mulch":  # the bed is long: the map's depth range is fitted to the plant
+                    z_high = max(z_high, float(m.vertices[:, 2].max()))
+            self._bodies.append((vao, dvao, b.texture, (vbo, ibo)))
+        self._z_high = z_high if math.isfinite(z_high) else 0.5
+        return list(range(len(bodies)))
+
+    # -- drawing ------------------------------------------------------------------------------------
+    def _target(self, w: int, h: int):
+        got = self._targets.get((w, h))
+        if got is None:
+            ctx = self.ctx
+            color = ctx.renderbuffer((w, h), 4)
+            ids = ctx.renderbuffer((w, h), 1, dtype="i4")
+            depth = ctx.depth_renderbuffer((w, h))
+            got = (ctx.framebuffer(color_attachments=[color, ids], depth_attachment=depth), color, ids, depth)
+            self._targets[(w, h)] = got
+        return got
+
+    def _shadow_pass(self, lighting: Lighting, target) -> tuple[bytes, float]:
+        """Draw the casters' depth from the sun (reused while the plant and the sun stay)."""
+        import moderngl
+
+        cfg = self.config
+        m, depth_range = light_matrix(lighting.direction, target, cfg.shadow_extent, -cfg.bed_height - 0.01,
+                                      self._z_high + 0.01)
+        key = (self._generation, tuple(lighting.direction), tuple(target))
+        if self._shadow is None:
+            tex = self.ctx.depth_texture((cfg.shadow_map_size, cfg.shadow_map_size))
+            tex.compare_func = "<="
+            tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
+            tex.repeat_x = tex.repeat_y = False
+            self._shadow = (self.ctx.framebuffer(depth_attachment=tex), tex)
+        mb = _mat(m)
+        if key != self._shadow_key:
+            fbo, _ = self._shadow
+            fbo.use()
+            fbo.clear(depth=1.0)
+            self.ctx.disable(moderngl.CULL_FACE)
+            self.ctx.enable(moderngl.DEPTH_TEST)
+            self._shared["depth_program"]["light_mvp"].write(mb)
+            for _, dvao, _, _ in self._bodies:
+                if dvao is not None:
+                    dvao.render(moderngl.TRIANGLES)
+            self._shadow_key = key
+        return mb, depth_range
+
+    def draw(self, camera: Camera, lighting: Lighting) -> tuple[np.ndarray, np.ndarray]:
+        """RGB (H, W, 3) uint8 without noise and body ids (H, W) int32 (-1 = sky)."""
+        import moderngl
+
+        cfg = self.config
+        ctx, prog, textures = self.ctx, self._shared["program"], self._shared["textures"]
+        w, h = camera.size
+        shadows = cfg.shadows and bool(self._bodies)
+        if shadows:
+            light_mvp, depth_range = self._shadow_pass(lighting, camera.config.target)
+            texel = 2.0 * cfg.shadow_extent / cfg.shadow_map_size
+            prog["bias_const"].value = 1.0 * texel / depth_range
+            prog["bias_slope"].value = 2.0 * texel / depth_range
+            prog["light_mvp"].write(light_mvp)
+            self._shadow[1].use(location=1)
+        fbo = self._target(w, h)[0]
+        fbo.use()
+        fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)  # ids 0: the sky
+        ctx.enable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
+        ctx.front_face = "ccw"
+        ctx.cull_face = "back"
+        view = np.array(camera.gl_view_matrix(), float).reshape(4, 4).T
+        proj = np.array(camera.gl_projection_matrix(), float).reshape(4, 4).T
+        prog["mvp"].write(_mat(proj @ view))
+        prog["light_dir"].value = tuple(float(x) for x in lighting.direction)
+        prog["light_color"].value = tuple(float(x) for x in lighting.color)
+        prog["coeffs"].value = (lighting.ambient, lighting.diffuse, lighting.specular)
+        prog["shadows"].value = int(shadows)
+        for i, (vao, _, texture, _) in enumerate(self._bodies):
+            textures[texture].use(location=0)
+            prog["body"].value = i + 1
+            vao.render(moderngl.TRIANGLES)
+        rgba = np.frombuffer(fbo.read(components=4, attachment=0, alignment=1), np.uint8).reshape(h, w, 4)
+        ids = np.frombuffer(fbo.read(components=1, attachment=1, dtype="i4", alignment=1), np.int32).reshape(h, w)
+        seg = ids[::-1] - 1
+        rgb = np.ascontiguousarray(rgba[::-1, :, :3])
+        rgb[seg < 0] = 255  # the sky: TinyRenderer's white (a clear colour would clear the ids too)
+        return rgb, np.ascontiguousarray(seg, dtype=np.int32)
+
+    def close(self) -> None:
+        """Release this world's buffers and framebuffers (the context and its textures stay for the process)."""
+        self._release_bodies()
+        for fbo, *atts in self._targets.values():
+            fbo.release()
+            for a in atts:
+                a.release()
+        self._targets = {}
+        if self._shadow is not None:
+            self._shadow[0].release()
+            self._shadow[1].release()
+            self._shadow = None

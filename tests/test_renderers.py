@@ -1,0 +1,259 @@
+"""The two rendering backends: the OpenGL one (llvmpipe here) against TinyRenderer, its pixel rule,
+its determinism and its resources; choosing a backend and the errors of a bad choice."""
+
+import json
+import math
+import os
+import subprocess
+import sys
+from dataclasses import replace
+
+import cv2
+import numpy as np
+import pytest
+import trimesh
+
+from berrydata.annotate import AnnotateConfig, annotate_view
+from berrydata.camera import CameraConfig
+from berrydata.collect import collect, merge, plant_rng, view_rng
+from berrydata.errors import DatasetError
+from berrydata.plant import PlantConfig, generate_plant
+from berrydata.scene import Body, Lighting, Scene, SceneConfig
+
+from .conftest import tiny_recipe
+
+MIN_AREA = 40  # px: a berry this visible in one backend is visible in the other
+
+
+def _pair(**kw):
+    cfg = SceneConfig(**kw)
+    return Scene(replace(cfg, renderer="tiny")), Scene(replace(cfg, renderer="gl"))
+
+
+def test_gl_agrees_with_tinyrenderer_on_seeded_plants_and_views():
+    """50 views (10 plants x 5) at 416 px with shadows: masks, visibility, keep decisions, boxes."""
+    tiny, gl = _pair()
+    cam_cfg, ws, plant_cfg = CameraConfig(), CameraConfig(), PlantConfig()
+    cfg = AnnotateConfig(min_visible_pixels=0)
+    ious, keep_same, keep_all, views = [], 0, 0, 0
+    hue_agree = []
+    rgb_diff = []
+    try:
+        for pid in range(10):
+            plant = generate_plant(plant_cfg, plant_rng(11, pid), pid)
+            tiny.set_plant(plant)
+            gl.set_plant(plant)
+            for v in range(5):
+                rng = view_rng(11, pid, v)
+                from berrydata.camera import Workspace
+
+                th, ph = Workspace().sample(rng, 1)[0]
+                cam = cam_cfg.at(th, ph)
+                light = Lighting.sample(tiny.config, rng)
+                rt = tiny.render(cam, np.random.default_rng(v), light)
+                rg = gl.render(cam, np.random.default_rng(v), light)
+                rgb_diff.append(np.abs(rt.rgb.astype(int) - rg.rgb.astype(int)).mean())
+                at = {a.berry_id: a for a in annotate_view(plant, cam, rt.rgb, rt.berry_mask, tiny.berry_meshes, cfg)}
+                ag = {a.berry_id: a for a in annotate_view(plant, cam, rg.rgb, rg.berry_mask, gl.berry_meshes, cfg)}
+                assert set(at) == set(ag)  # in frame: geometry only
+                for b in at:
+                    # boxes come from geometry, not from the renderer
+                    assert at[b].bbox_sphere == ag[b].bbox_sphere
+                    assert at[b].silhouette_pixels == ag[b].silhouette_pixels
+                    if max(at[b].visible_pixels, ag[b].visible_pixels) >= MIN_AREA:
+                        assert min(at[b].visible_pixels, ag[b].visible_pixels) > 0, (pid, v, b)
+                    mt, mg = rt.berry_mask == b, rg.berry_mask == b
+                    if mt.sum() >= 200:
+                        ious.append((mt & mg).sum() / (mt | mg).sum())
+                    keep_all += 1
+                    keep_same += at[b].keep == ag[b].keep
+                    hue_agree.append((ag[b].hue_fraction >= AnnotateConfig().min_hue)
+                                     == (ag[b].visible_fraction >= AnnotateConfig().min_visible))
+                views += 1
+    finally:
+        tiny.close()
+        gl.close()
+    assert views == 50 and len(ious) >= 40
+    assert min(ious) >= 0.95, sorted(ious)[:5]
+    assert keep_same / keep_all >= 0.97, (keep_same, keep_all)
+    assert np.mean(hue_agree) >= 0.95, np.mean(hue_agree)
+    assert np.median(rgb_diff) < 3.0  # the same lighting model: mean |difference| of a few grey levels
+
+
+@pytest.mark.parametrize("renderer", ["gl", "tiny"])
+def test_a_camera_facing_quad_lights_exactly_the_pixels_whose_centres_it_covers(renderer):
+    """A quad seen straight down, edges at fractional pixels: the pixels of camera.py's convention."""
+    cam = CameraConfig(image_size=64, radius=0.35).at(0.0, 0.0)  # straight down on the origin
+    K, R, C = cam.K, cam.rotation, cam.position
+    depth = 0.2  # metres in front of the camera
+    x0, x1, y0, y1 = 10.3, 40.8, 7.6, 29.2  # pixels (continuous), none on a pixel centre
+
+    def world(u, v):
+        ray = np.array([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], 1.0]) * depth
+        return R.T @ ray + C
+
+    V = np.array([world(x0, y0), world(x1, y0), world(x1, y1), world(x0, y1)])
+    quad = trimesh.Trimesh(V, [[0, 2, 1], [0, 3, 2]] if np.dot(np.cross(V[1] - V[0], V[2] - V[0]), C - V[0]) < 0
+                           else [[0, 1, 2], [0, 2, 3]], process=False)
+    quad.visual = trimesh.visual.TextureVisuals(uv=np.zeros((4, 2)))
+    with Scene(SceneConfig(renderer=renderer, shadows=False, noise_sigma=0.0)) as scene:
+        (body,) = scene.set_bodies([Body(quad, "dirt")])
+        got = scene.render(cam, np.random.default_rng(0)).seg == body
+    cols, rows = np.arange(64) + 0.5, np.arange(64) + 0.5
+    want = ((rows[:, None] > y0) & (rows[:, None] < y1)) & ((cols[None, :] > x0) & (cols[None, :] < x1))
+    assert got.sum() == want.sum() == 31 * 21  # columns 10..40, rows 8..28
+    assert np.array_equal(got, want)
+
+
+def test_gl_releases_and_reproduces_across_plants():
+    """Plant A, then B, then A again in one context: A's bytes exactly; no GL object left behind."""
+    cfg = SceneConfig(renderer="gl")
+    pc = PlantConfig()
+    a, b = generate_plant(pc, plant_rng(3, 0), 0), generate_plant(pc, plant_rng(3, 1), 1)
+    cam = CameraConfig(image_size=128).at(0.4, 0.7)
+    light = Lighting.sample(cfg, np.random.default_rng(1))
+    with Scene(cfg) as scene:
+        ctx = scene.backend.ctx
+        scene.set_plant(a)
+        first = scene.render(cam, np.random.default_rng(0), light)
+        scene.set_plant(b)
+        other = scene.render(cam, np.random.default_rng(0), light)
+        n_objects = len(ctx.objects) if hasattr(ctx, "objects") else None
+        for _ in range(3):  # more plants: nothing grows
+            scene.set_plant(b)
+            scene.render(cam, np.random.default_rng(0), light)
+        if n_objects is not None:
+            assert len(ctx.objects) == n_objects
+        scene.set_plant(a)
+        again = scene.render(cam, np.random.default_rng(0), light)
+        assert scene.info["backend"] == "gl" and scene.info["renderer"]
+    assert not np.array_equal(first.rgb, other.rgb)
+    assert np.array_equal(first.rgb, again.rgb) and np.array_equal(first.seg, again.seg)
+
+
+def test_gl_frames_are_the_same_in_another_process():
+    cfg = SceneConfig(renderer="gl")
+    plant = generate_plant(PlantConfig(), plant_rng(0, 4), 4)
+    cam = CameraConfig(image_size=96).at(-1.0, 0.5)
+    light = Lighting.sample(cfg, np.random.default_rng(2))
+    with Scene(cfg) as scene:
+        scene.set_plant(plant)
+        here = scene.render(cam, np.random.default_rng(5), light)
+    code = ("import numpy as np, sys\nfrom berrydata.scene import Scene, SceneConfig, Lighting\n"
+            "from berrydata.camera import CameraConfig\nfrom berrydata.collect import plant_rng\n"
+            "from berrydata.plant import PlantConfig, generate_plant\n"
+            "cfg = SceneConfig(renderer='gl')\ns = Scene(cfg)\n"
+            "s.set_plant(generate_plant(PlantConfig(), plant_rng(0, 4), 4))\n"
+            "r = s.render(CameraConfig(image_size=96).at(-1.0, 0.5), np.random.default_rng(5), "
+            "Lighting.sample(cfg, np.random.default_rng(2)))\n"
+            "sys.stdout.buffer.write(r.rgb.tobytes() + r.seg.tobytes())\n")
+    env = {**os.environ, "LP_NUM_THREADS": "1"}  # another number of render threads, too
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, env=env, check=True).stdout
+    assert out == here.rgb.tobytes() + here.seg.tobytes()
+
+
+def test_tiny_collections_are_the_same_for_any_workers(tmp_path):
+    r = tiny_recipe(**{"scene.renderer": "tiny", "dataset.num_plants": 3, "dataset.num_views": 2,
+                       "camera.image_size": 96})
+    m1 = collect(r, tmp_path / "w1", workers=1)
+    collect(r, tmp_path / "w2", workers=2)
+    assert m1["renderer"] == {"backend": "tiny"}
+    files = sorted(p.relative_to(tmp_path / "w1") for p in (tmp_path / "w1").rglob("*") if p.is_file())
+    for f in files:
+        assert (tmp_path / "w1" / f).read_bytes() == (tmp_path / "w2" / f).read_bytes(), f
+
+
+def test_manifest_records_the_gl_renderer(tiny_dataset):
+    _, manifest = tiny_dataset
+    r = manifest["renderer"]
+    assert r["backend"] == "gl" and r["vendor"] and r["renderer"] and r["version"]  # auto on this machine
+    assert manifest["recipe"]["scene"]["renderer"] == "auto"
+
+
+def _cli(*args, env=None):
+    return subprocess.run([sys.executable, "-m", "berrydata.cli", *args], capture_output=True, text=True,
+                          env={**os.environ, **(env or {})})
+
+
+NO_EGL = {"GLCONTEXT_LINUX_LIBEGL": "/nonexistent/libEGL.so.1"}  # glcontext's own override: no EGL here
+
+
+def test_gl_without_a_context_is_one_line_and_nothing_written(tmp_path):
+    out = tmp_path / "ds"
+    p = _cli("collect", "--out", str(out), "--plants", "1", "--views", "1", "--renderer", "gl", "--quiet", env=NO_EGL)
+    assert p.returncode == 2, p.stderr
+    lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error:") and "OpenGL" in lines[0], p.stderr
+    assert not out.exists()
+    p = _cli("collect", "--out", str(out), "--renderer", "egl")
+    assert p.returncode == 2 and "egl" in p.stderr
+
+
+def test_auto_falls_back_to_tiny_and_says_so(tmp_path):
+    out = tmp_path / "ds"
+    p = _cli("collect", "--out", str(out), "--plants", "1", "--views", "1", "--image-size", "64", "--quiet",
+             env=NO_EGL)
+    assert p.returncode == 0, p.stderr
+    assert "renderer: tiny" in p.stderr
+    assert json.loads((out / "dataset.json").read_text())["renderer"] == {"backend": "tiny"}
+
+
+def test_shards_or_a_resume_of_another_renderer_are_refused(tmp_path, monkeypatch):
+    base = {"dataset.num_plants": 2, "dataset.num_views": 1, "camera.image_size": 64,
+            "dataset.splits": {"train": 1.0}}
+    collect(tiny_recipe(**base, **{"scene.renderer": "tiny"}), tmp_path / "s0", shard=(0, 2))
+    collect(tiny_recipe(**base, **{"scene.renderer": "tiny"}), tmp_path / "s1", shard=(1, 2))
+    collect(tiny_recipe(**base, **{"scene.renderer": "gl"}), tmp_path / "g1", shard=(1, 2))
+    # same recipe text ("tiny" vs "gl" differ in it), so compare renderers of "auto" shards as well:
+    with pytest.raises(DatasetError, match="recipe|renderer"):
+        merge(tmp_path / "m", [tmp_path / "s0", tmp_path / "g1"])
+    manifest = merge(tmp_path / "ok", [tmp_path / "s0", tmp_path / "s1"])
+    assert manifest["renderer"] == {"backend": "tiny"}
+    # an auto shard rendered by gl and one rendered by tiny: the recipes are equal, the renderers are not
+    m = json.loads((tmp_path / "g1" / "dataset.json").read_text())
+    auto_recipe = tiny_recipe(**base)
+    m["recipe"] = auto_recipe.to_dict()
+    (tmp_path / "g1" / "dataset.json").write_text(json.dumps(m))
+    m0 = json.loads((tmp_path / "s0" / "dataset.json").read_text())
+    m0["recipe"] = auto_recipe.to_dict()
+    (tmp_path / "s0" / "dataset.json").write_text(json.dumps(m0))
+    with pytest.raises(DatasetError, match="one renderer"):
+        merge(tmp_path / "m2", [tmp_path / "s0", tmp_path / "g1"])
+    # an unfinished gl collection is not resumed by tiny
+    part = tmp_path / "part"
+    m = json.loads((tmp_path / "g1" / "dataset.json").read_text())
+    part.mkdir()
+    (part / "dataset.json").write_text(json.dumps({**m, "complete": False, "shard": None}))
+    monkeypatch.setenv(*next(iter(NO_EGL.items())))  # auto resolves to tiny now
+    with pytest.raises(DatasetError, match="rendered by gl"):
+        collect(auto_recipe, part)
+    assert sorted(p.name for p in part.iterdir()) == ["dataset.json"]  # nothing written
+
+
+def test_environment_runs_on_either_renderer():
+    import gymnasium as gym
+
+    import berryrl  # noqa: F401 - registers the environment
+
+    obs = {}
+    for renderer in ("gl", "tiny"):
+        env = gym.make("berryrl/Viewpoint-v0", oracle="truth", image_size=32, render_size=96, renderer=renderer)
+        o, info = env.reset(seed=3, options={"plant_id": 7})
+        o2, r, *_ = env.step(np.array([0.5, 0.5], np.float32))
+        assert env.unwrapped.scene.renderer == renderer
+        obs[renderer] = (o["image"], info["confidence"], r)
+        env.close()
+    assert obs["gl"][0].shape == obs["tiny"][0].shape
+    assert abs(obs["gl"][1] - obs["tiny"][1]) < 0.05
+    assert np.abs(obs["gl"][0].astype(int) - obs["tiny"][0].astype(int)).mean() < 4
+    with pytest.raises(Exception, match="renderer"):
+        gym.make("berryrl/Viewpoint-v0", oracle="truth", renderer="vulkan")
+
+
+def test_show_draws_a_gl_dataset(tmp_path, tiny_dataset):
+    ds, _ = tiny_dataset
+    p = _cli("show", str(ds), "--out", str(tmp_path / "sheet.png"), "--n", "2")
+    assert p.returncode == 0, p.stderr
+    img = cv2.imread(str(tmp_path / "sheet.png"))
+    assert img is not None and img.std() > 10
+    assert math.isfinite(float(img.mean()))
