@@ -212,6 +212,26 @@ def export(dataset, fmt, out, overwrite):
     click.echo(f"wrote {out}: {parts}")
 
 
+@main.command("compare-renderers")
+@click.option("--recipe", "recipe_path", type=click.Path(dir_okay=False), default=None,
+              help="TOML recipe (default: the embedded demo recipe).")
+@click.option("--views", type=click.IntRange(1, 64), default=4, show_default=True,
+              help="The recipe's first views (collect's poses, lighting and noise).")
+@click.option("--out", required=True, type=click.Path(dir_okay=False), help="PNG file to write.")
+@_one_line_errors
+def compare_renderers_cmd(recipe_path, views, out):
+    """Render the same views with both backends (tiny and gl) side by side, with their difference."""
+    from .recipe import Recipe, load_recipe
+    from .show import compare_renderers
+
+    recipe = load_recipe(recipe_path) if recipe_path else Recipe()
+    for s in compare_renderers(recipe, out, views):
+        click.echo(f"plant {s['plant_id']} view {s['view_id']}: mean |gl - tiny| {s['mean_abs_rgb_difference']:.2f} "
+                   f"grey levels, ids agree on {100 * s['id_agreement']:.2f} % of pixels, kept berries "
+                   f"tiny {s['kept_tiny']} / gl {s['kept_gl']}")
+    click.echo(f"wrote {out}")
+
+
 @main.command("calibrate-hue")
 @click.option("--recipe", "recipe_path", type=click.Path(dir_okay=False), default=None,
               help="TOML recipe (default: the embedded demo recipe).")

@@ -15,7 +15,7 @@ import numpy as np
 from .coco import annotation_path, image_dir, read_manifest
 from .errors import DatasetError
 
-__all__ = ["draw_annotations", "contact_sheet"]
+__all__ = ["draw_annotations", "contact_sheet", "compare_renderers"]
 
 
 _CATEGORY_COLOURS_BGR = {1: (40, 230, 255), 2: (40, 40, 255)}  # unripe yellow, ripe red
@@ -48,6 +48,76 @@ def draw_annotations(bgr: np.ndarray, annotations: list[dict], scale: float = 1.
             cv2.putText(img, f"{a['visible_fraction']:.2f}", (p0[0], max(8, p0[1] - 2)), cv2.FONT_HERSHEY_SIMPLEX,
                         0.3 * max(1.0, scale), colour, 1, cv2.LINE_AA)
     return img
+
+
+def _write_png(out, sheet: np.ndarray) -> Path:
+    from .coco import atomic_write_bytes
+
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    ok, buf = cv2.imencode(".png", sheet)
+    atomic_write_bytes(out, buf.tobytes())
+    return out
+
+
+def compare_renderers(recipe, out: str | Path, views: int = 4, tile: int = 320) -> list[dict]:
+    """A PNG of the recipe's first ``views`` views rendered by both backends, side by side.
+
+    Row k: view k (plant k // num_views ... in collect's order, with collect's seeds): tiny | gl |
+    |gl - tiny| x 4, boxes of both annotations drawn. Returns per view the mean absolute RGB difference
+    (grey levels), the share of pixels where both agree on sky or not and on the berry, and the
+    berries kept by each backend.
+    """
+    from dataclasses import replace
+
+    from .annotate import annotate_view
+    from .collect import plant_rng, view_rng
+    from .plant import generate_plant
+    from .scene import Scene
+
+    def coco(anns):
+        return [{"bbox": [a.bbox_sphere[0], a.bbox_sphere[1], a.bbox_sphere[2] - a.bbox_sphere[0],
+                          a.bbox_sphere[3] - a.bbox_sphere[1]], "category_id": a.category_id,
+                 "iscrowd": int(not a.keep), "visible_fraction": a.visible_fraction} for a in anns]
+
+    ds = recipe.dataset
+    scenes = {r: Scene(replace(recipe.scene, renderer=r), leaflet_size=recipe.plant.leaflet_size) for r in ("tiny", "gl")}
+    rows, stats = [], []
+    try:
+        for k in range(views):
+            pid, vid = divmod(k, ds.num_views)
+            if vid == 0:
+                plant = generate_plant(recipe.plant, plant_rng(ds.seed, pid), pid)
+                for sc in scenes.values():
+                    sc.set_plant(plant)
+            got = {}
+            for name, sc in scenes.items():
+                rng = view_rng(ds.seed, pid, vid)  # the same pose, lighting and noise for both
+                theta, phi = recipe.workspace.sample(rng, 1)[0]
+                cam = recipe.camera.at(theta, phi)
+                r = sc.render(cam, rng)
+                got[name] = (r, annotate_view(plant, cam, r.rgb, r.berry_mask, sc.berry_meshes, recipe.annotate))
+            (rt, at), (rg, ag) = got["tiny"], got["gl"]
+            scale = tile / max(rt.rgb.shape[:2])
+            diff = np.abs(rt.rgb.astype(np.int16) - rg.rgb.astype(np.int16)).max(2)
+            heat = cv2.applyColorMap(np.clip(diff * 4, 0, 255).astype(np.uint8), cv2.COLORMAP_INFERNO)
+            tiles = [draw_annotations(np.ascontiguousarray(rt.rgb[..., ::-1]), coco(at), scale),
+                     draw_annotations(np.ascontiguousarray(rg.rgb[..., ::-1]), coco(ag), scale),
+                     cv2.resize(heat, None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST)]
+            for t, label in zip(tiles, ("tiny", "gl", "|gl - tiny| x4")):
+                cv2.putText(t, f"{label}  plant {pid} view {vid}", (4, t.shape[0] - 6), cv2.FONT_HERSHEY_SIMPLEX,
+                            0.4, (255, 255, 255), 1, cv2.LINE_AA)
+            rows.append(np.hstack(tiles))
+            stats.append({"plant_id": pid, "view_id": vid,
+                          "mean_abs_rgb_difference": round(float(np.abs(rt.rgb.astype(int) - rg.rgb.astype(int)).mean()), 3),
+                          "id_agreement": round(float((((rt.seg >= 0) == (rg.seg >= 0))
+                                                       & (rt.berry_mask == rg.berry_mask)).mean()), 5),
+                          "kept_tiny": sum(a.keep for a in at), "kept_gl": sum(a.keep for a in ag)})
+    finally:
+        for sc in scenes.values():
+            sc.close()
+    _write_png(out, np.vstack(rows))
+    return stats
 
 
 def contact_sheet(root: str | Path, out: str | Path, split: str = "train", n: int = 12, cols: int = 4,
@@ -83,10 +153,4 @@ def contact_sheet(root: str | Path, out: str | Path, split: str = "train", n: in
     for k, t in enumerate(tiles):
         r, c = divmod(k, cols)
         sheet[r * h:r * h + t.shape[0], c * w:c * w + t.shape[1]] = t
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    ok, buf = cv2.imencode(".png", sheet)
-    from .coco import atomic_write_bytes
-
-    atomic_write_bytes(out, buf.tobytes())
-    return out
+    return _write_png(out, sheet)

@@ -257,3 +257,13 @@ def test_show_draws_a_gl_dataset(tmp_path, tiny_dataset):
     img = cv2.imread(str(tmp_path / "sheet.png"))
     assert img is not None and img.std() > 10
     assert math.isfinite(float(img.mean()))
+
+
+def test_compare_renderers_writes_a_sheet_and_reports_agreement(tmp_path):
+    out = tmp_path / "cmp.png"
+    p = _cli("compare-renderers", "--views", "2", "--out", str(out))
+    assert p.returncode == 0, p.stderr
+    lines = [ln for ln in p.stdout.splitlines() if ln.startswith("plant")]
+    assert len(lines) == 2 and all("ids agree" in ln for ln in lines)
+    img = cv2.imread(str(out))
+    assert img.shape[0] == 2 * 320 and img.shape[1] == 3 * 320
