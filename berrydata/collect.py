@@ -210,18 +210,25 @@ class PlantRenderer:
 
 
 # --- worker processes --------------------------------------------------------------------------
-_WORKER: PlantRenderer | None = None
+_WORKER: PlantRenderer | Exception | None = None
 
 
 def _worker_init(recipe: Recipe, out: str, splits: list[str]):
     # No PR_SET_PDEATHSIG here: the pool forks replacement workers from a helper thread, whose end
     # would kill them while they hold the task queue's lock and hang Pool.terminate(). A worker
     # orphaned by a killed collection finishes its plant (atomically) and exits on the broken pipe.
+    # A failing initializer makes multiprocessing.Pool start replacements forever (the map never
+    # returns): the error is kept and raised by the first task instead, which ends the collection.
     global _WORKER
-    _WORKER = PlantRenderer(recipe, out, splits)
+    try:
+        _WORKER = PlantRenderer(recipe, out, splits)
+    except Exception as e:  # noqa: BLE001 - re-raised in _worker_run
+        _WORKER = e
 
 
 def _worker_run(plant_id: int) -> PlantResult:
+    if isinstance(_WORKER, Exception):
+        raise _WORKER
     assert _WORKER is not None
     return _WORKER(plant_id)
 

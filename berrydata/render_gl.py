@@ -226,8 +226,10 @@ def probe(gl_device: int = -1, timeout: float = 60.0) -> dict:
             "try:\n    print(json.dumps(g.context_info(g.gl_context(int(sys.argv[1])))))\n"
             "except RendererError as e:\n    print(json.dumps({'error': str(e)}))\n")
     try:
+        here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))  # berrydata importable in the child
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [here, os.environ.get("PYTHONPATH")]))}
         p = subprocess.run([sys.executable, "-c", code, str(int(gl_device))], capture_output=True, text=True,
-                           timeout=timeout)
+                           timeout=timeout, env=env)
     except (OSError, subprocess.TimeoutExpired) as e:
         raise RendererError(f"cannot probe for an OpenGL context: {e}") from None
     lines = [ln for ln in p.stdout.splitlines() if ln.startswith("{")]
@@ -274,9 +276,9 @@ def _mat(m: np.ndarray) -> bytes:
     return np.ascontiguousarray(np.asarray(m, np.float64).T, dtype=np.float32).tobytes()
 
 
-def light_matrix(direction, target, extent: float, z_low: float, z_high: float) -> tuple[np.ndarray, float]:
+def light_matrix(direction, target, extent: float, z_low: float, z_high: float) -> tuple[np.ndarray, float, float]:
     """Orthographic world -> light clip transform (4, 4) fitted to the box target +- extent (x, y),
-    [z_low, z_high] (z), looking along -direction; and the depth range it spans (metres)."""
+    [z_low, z_high] (z), looking along -direction; the depth range it spans and its wider side (metres)."""
     d = np.asarray(direction, float)
     d = d / np.linalg.norm(d)
     up = np.array([0.0, 0.0, 1.0]) if abs(d[2]) < 0.99 else np.array([1.0, 0.0, 0.0])
@@ -301,7 +303,7 @@ def light_matrix(direction, target, extent: float, z_low: float, z_high: float) 
         [0, 0, -2 / (far - near), -(far + near) / (far - near)],
         [0, 0, 0, 1.0],
     ])
-    return ortho @ view, far - near
+    return ortho @ view, far - near, max(r - l, tp - b)
 
 
 class GLBackend:
@@ -312,7 +314,11 @@ class GLBackend:
     def __init__(self, config: SceneConfig):
         self.config = config
         self.ctx = gl_context(config.gl_device)
-        self._shared = _shared(self.ctx)
+        try:
+            self._shared = _shared(self.ctx)
+        except Exception as e:  # moderngl.Error: a driver that cannot compile or upload what we need
+            msg = " ".join(str(e).split()) or type(e).__name__
+            raise RendererError(f"the OpenGL context cannot run berrydata's shaders: {msg}; use --renderer tiny") from None
         self._bodies: list[tuple] = []  # (vao, depth vao or None, texture, buffers)
         self._targets: dict[tuple[int, int], tuple] = {}  # (w, h) -> framebuffer and its attachments
         self._shadow = None  # (framebuffer, depth texture)
@@ -357,9 +363,17 @@ class GLBackend:
         return list(range(len(bodies)))
 
     # -- drawing ------------------------------------------------------------------------------------
+    def _release_targets(self):
+        for fbo, *atts in self._targets.values():
+            fbo.release()
+            for a in atts:
+                a.release()
+        self._targets = {}
+
     def _target(self, w: int, h: int):
         got = self._targets.get((w, h))
         if got is None:
+            self._release_targets()  # one size at a time: nothing grows when sizes change
             ctx = self.ctx
             color = ctx.renderbuffer((w, h), 4)
             ids = ctx.renderbuffer((w, h), 1, dtype="i4")
@@ -368,13 +382,13 @@ class GLBackend:
             self._targets[(w, h)] = got
         return got
 
-    def _shadow_pass(self, lighting: Lighting, target) -> tuple[bytes, float]:
+    def _shadow_pass(self, lighting: Lighting, target) -> tuple[bytes, float, float]:
         """Draw the casters' depth from the sun (reused while the plant and the sun stay)."""
         import moderngl
 
         cfg = self.config
-        m, depth_range = light_matrix(lighting.direction, target, cfg.shadow_extent, -cfg.bed_height - 0.01,
-                                      self._z_high + 0.01)
+        m, depth_range, side = light_matrix(lighting.direction, target, cfg.shadow_extent, -cfg.bed_height - 0.01,
+                                            self._z_high + 0.01)
         key = (self._generation, tuple(lighting.direction), tuple(target))
         if self._shadow is None:
             tex = self.ctx.depth_texture((cfg.shadow_map_size, cfg.shadow_map_size))
@@ -394,7 +408,7 @@ class GLBackend:
                 if dvao is not None:
                     dvao.render(moderngl.TRIANGLES)
             self._shadow_key = key
-        return mb, depth_range
+        return mb, depth_range, side / cfg.shadow_map_size
 
     def draw(self, camera: Camera, lighting: Lighting) -> tuple[np.ndarray, np.ndarray]:
         """RGB (H, W, 3) uint8 without noise and body ids (H, W) int32 (-1 = sky)."""
@@ -405,15 +419,14 @@ class GLBackend:
         w, h = camera.size
         shadows = cfg.shadows and bool(self._bodies)
         if shadows:
-            light_mvp, depth_range = self._shadow_pass(lighting, camera.config.target)
-            texel = 2.0 * cfg.shadow_extent / cfg.shadow_map_size
+            light_mvp, depth_range, texel = self._shadow_pass(lighting, camera.config.target)  # texel: metres
             prog["bias_const"].value = 1.0 * texel / depth_range
             prog["bias_slope"].value = 2.0 * texel / depth_range
             prog["light_mvp"].write(light_mvp)
             self._shadow[1].use(location=1)
         fbo = self._target(w, h)[0]
         fbo.use()
-        fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)  # ids 0: the sky
+        fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)  # ids 0: the sky (all-zero clear: exact for the int attachment too)
         ctx.enable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
         ctx.front_face = "ccw"
         ctx.cull_face = "back"
@@ -438,11 +451,7 @@ class GLBackend:
     def close(self) -> None:
         """Release this world's buffers and framebuffers (the context and its textures stay for the process)."""
         self._release_bodies()
-        for fbo, *atts in self._targets.values():
-            fbo.release()
-            for a in atts:
-                a.release()
-        self._targets = {}
+        self._release_targets()
         if self._shadow is not None:
             self._shadow[0].release()
             self._shadow[1].release()

@@ -81,9 +81,11 @@ def compare_renderers(recipe, out: str | Path, views: int = 4, tile: int = 320) 
                  "iscrowd": int(not a.keep), "visible_fraction": a.visible_fraction} for a in anns]
 
     ds = recipe.dataset
-    scenes = {r: Scene(replace(recipe.scene, renderer=r), leaflet_size=recipe.plant.leaflet_size) for r in ("tiny", "gl")}
+    scenes: dict = {}
     rows, stats = [], []
     try:
+        for r in ("tiny", "gl"):
+            scenes[r] = Scene(replace(recipe.scene, renderer=r), leaflet_size=recipe.plant.leaflet_size)
         for k in range(views):
             pid, vid = divmod(k, ds.num_views)
             if vid == 0:

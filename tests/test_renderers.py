@@ -33,7 +33,7 @@ def _pair(**kw):
 def test_gl_agrees_with_tinyrenderer_on_seeded_plants_and_views():
     """50 views (10 plants x 5) at 416 px with shadows: masks, visibility, keep decisions, boxes."""
     tiny, gl = _pair()
-    cam_cfg, ws, plant_cfg = CameraConfig(), CameraConfig(), PlantConfig()
+    cam_cfg, plant_cfg = CameraConfig(), PlantConfig()
     cfg = AnnotateConfig(min_visible_pixels=0)
     ious, keep_same, keep_all, views = [], 0, 0, 0
     hue_agree = []
@@ -114,16 +114,18 @@ def test_gl_releases_and_reproduces_across_plants():
     light = Lighting.sample(cfg, np.random.default_rng(1))
     with Scene(cfg) as scene:
         ctx = scene.backend.ctx
+        import moderngl
+
         scene.set_plant(a)
         first = scene.render(cam, np.random.default_rng(0), light)
+        a_objects = [o for vao, dvao, _, bufs in scene.backend._bodies for o in (vao, dvao, *bufs) if o is not None]
         scene.set_plant(b)
         other = scene.render(cam, np.random.default_rng(0), light)
-        n_objects = len(ctx.objects) if hasattr(ctx, "objects") else None
-        for _ in range(3):  # more plants: nothing grows
-            scene.set_plant(b)
-            scene.render(cam, np.random.default_rng(0), light)
-        if n_objects is not None:
-            assert len(ctx.objects) == n_objects
+        assert all(isinstance(o.mglo, moderngl.InvalidObject) for o in a_objects)  # A's buffers are released
+        target = scene.backend._target(128, 128)
+        scene.render(CameraConfig(image_size=64).at(0.4, 0.7), np.random.default_rng(0), light)
+        assert all(isinstance(o.mglo, moderngl.InvalidObject) for o in target)  # one framebuffer size at a time
+        assert len(scene.backend._targets) == 1 and ctx is scene.backend.ctx
         scene.set_plant(a)
         again = scene.render(cam, np.random.default_rng(0), light)
         assert scene.info["backend"] == "gl" and scene.info["renderer"]
@@ -267,3 +269,15 @@ def test_compare_renderers_writes_a_sheet_and_reports_agreement(tmp_path):
     assert len(lines) == 2 and all("ids agree" in ln for ln in lines)
     img = cv2.imread(str(out))
     assert img.shape[0] == 2 * 320 and img.shape[1] == 3 * 320
+
+
+def test_a_worker_whose_renderer_cannot_start_fails_its_first_task(tmp_path, monkeypatch):
+    """Not a pool that restarts a failing initializer forever: the error reaches the collection."""
+    from berrydata import collect as c
+    from berrydata.errors import RendererError
+
+    monkeypatch.setattr(c, "_WORKER", None)
+    bad = tiny_recipe(**{"scene.renderer": "gl", "scene.gl_device": 99})  # no EGL device of CUDA device 99
+    c._worker_init(bad, str(tmp_path), ["train"] * 5)
+    with pytest.raises(RendererError, match="CUDA device 99"):
+        c._worker_run(0)
