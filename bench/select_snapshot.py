@@ -8,7 +8,8 @@ the seeds ``ddpg.validate`` uses (so ``--rule return`` reproduces ``berryrl trai
 
 - ``--rule return``: the rule ``berryrl train`` applies at each checkpoint: the best mean return of the
   deterministic actor.
-- ``--rule targets``: the issue's two targets, on the validation plants: the baselines π1-π5 run once,
+- ``--rule targets``: the two targets (the agent faster to its first reward than every baseline, the
+  hybrid above every baseline on return), on the validation plants: the baselines π1-π5 run once,
   each snapshot runs as the agent and as the hybrid; a snapshot's margin is the smaller of
   (best baseline's mean steps to first reward - the agent's) / best baseline's, and
   (hybrid's mean return - best baseline's) / |best baseline's|; the largest margin wins.

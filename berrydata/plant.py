@@ -2,7 +2,7 @@
 
 A plant is a crown at the origin with leaf stems (petioles, three leaflets each) and berry
 stems ending in berries that rest on or near the bed (z = 0). Distributions follow the original
-implementation (``shared/notes/original-implementation.md``); departures are named where they are.
+implementation (``docs/original-implementation.md``); departures are named where they are.
 
 Units: metres and radians. Orientations are unit quaternions (x, y, z, w) as pybullet uses.
 """

@@ -28,7 +28,7 @@ import numpy as np
 
 from . import mesh as meshes
 from .camera import Camera
-from .errors import RecipeError
+from .errors import RecipeError, RendererError
 from .plant import STAGES, Plant
 
 __all__ = ["SceneConfig", "Render", "Lighting", "Scene", "Body", "RENDERERS", "scene_bodies", "scene_textures",
@@ -219,7 +219,6 @@ def _backend(config: SceneConfig):
     """The backend object for ``config.renderer`` ("auto" resolved here, in this process)."""
     name = config.renderer
     if name in ("gl", "auto"):
-        from .errors import RendererError
         from .render_gl import GLBackend
 
         try:
@@ -241,7 +240,6 @@ def renderer_info(config: SceneConfig) -> dict:
     """
     if config.renderer == "tiny":
         return {"backend": "tiny"}
-    from .errors import RendererError
     from .render_gl import probe
 
     try:

@@ -428,7 +428,7 @@ def plot_trajectories(results: list[EpisodeResult], policy: str, path, plant_for
 
 def headline(rows: list[dict], results: list[EpisodeResult] | None = None) -> dict:
     """The paper's comparisons: the agent's return over random's, how much faster the agent reaches its
-    first reward than the best baseline (relative), and the issue's two targets: the agent beats every
+    first reward than the best baseline (relative), and the paper's two claims as targets: the agent beats every
     baseline on mean timesteps until the first reward, the hybrid beats every baseline on mean return.
     With ``results``, also the agent against that fastest baseline on the plants both reward
     (``paired_first_reward``)."""

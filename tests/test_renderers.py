@@ -2,7 +2,6 @@
 its determinism and its resources; choosing a backend and the errors of a bad choice."""
 
 import json
-import math
 import os
 import subprocess
 import sys
@@ -14,7 +13,7 @@ import pytest
 import trimesh
 
 from berrydata.annotate import AnnotateConfig, annotate_view
-from berrydata.camera import CameraConfig
+from berrydata.camera import CameraConfig, Workspace
 from berrydata.collect import collect, merge, plant_rng, view_rng
 from berrydata.errors import DatasetError
 from berrydata.plant import PlantConfig, generate_plant
@@ -45,8 +44,6 @@ def test_gl_agrees_with_tinyrenderer_on_seeded_plants_and_views():
             gl.set_plant(plant)
             for v in range(5):
                 rng = view_rng(11, pid, v)
-                from berrydata.camera import Workspace
-
                 th, ph = Workspace().sample(rng, 1)[0]
                 cam = cam_cfg.at(th, ph)
                 light = Lighting.sample(tiny.config, rng)
@@ -258,7 +255,6 @@ def test_show_draws_a_gl_dataset(tmp_path, tiny_dataset):
     assert p.returncode == 0, p.stderr
     img = cv2.imread(str(tmp_path / "sheet.png"))
     assert img is not None and img.std() > 10
-    assert math.isfinite(float(img.mean()))
 
 
 def test_compare_renderers_writes_a_sheet_and_reports_agreement(tmp_path):
