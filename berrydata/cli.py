@@ -36,13 +36,6 @@ def _one_line_errors(fn):
     return wrapper
 
 
-def _describe(info: dict) -> str:
-    """One line naming a renderer record: 'gl (Mesa/X.org, llvmpipe ..., 4.5 ...)' or 'tiny (pybullet TinyRenderer)'."""
-    if info.get("backend") == "gl":
-        return f"gl ({info.get('vendor')}, {info.get('renderer')}, OpenGL {info.get('version')})"
-    return "tiny (pybullet TinyRenderer)"
-
-
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="berrydata")
 def main():
@@ -94,6 +87,7 @@ def collect(recipe_path, out, plants, views, seed, image_size, filter_, image_fo
     from .collect import collect as run
     from .collect import parse_shard, shard_plants
     from .recipe import Recipe, load_recipe
+    from .scene import describe_renderer
 
     recipe = load_recipe(recipe_path) if recipe_path else Recipe()
     recipe = recipe.override(**{
@@ -117,7 +111,7 @@ def collect(recipe_path, out, plants, views, seed, image_size, filter_, image_fo
     try:
         manifest = run(recipe, out, workers=workers, overwrite=overwrite, shard=shard_, progress=progress,
                        backend=backend, ray_address=ray_address, gpus_per_worker=gpus_per_worker,
-                       on_renderer=lambda info: click.echo(f"renderer: {_describe(info)}", err=True))
+                       on_renderer=lambda info: click.echo(f"renderer: {describe_renderer(info)}", err=True))
     except KeyboardInterrupt:
         bar.close()
         click.echo(f"interrupted: run the same command again to continue {out}", err=True)

@@ -26,12 +26,11 @@ merge into the dataset a single run writes.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import multiprocessing as mp
 import os
 import shutil
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Callable
 
@@ -45,6 +44,7 @@ from .coco import (FORMAT, MANIFEST, annotation_path, atomic_write_bytes, atomic
 from .errors import DatasetError
 from .plant import CATEGORIES, Plant, generate_plant
 from .recipe import Recipe
+from .scene import describe_renderer, renderer_info
 
 __all__ = ["plant_rng", "view_rng", "assign_splits", "render_views", "render_plant", "store_plant", "PlantRenderer",
            "PlantResult", "collect",
@@ -323,8 +323,9 @@ def prepare_output(out: str | os.PathLike, recipe: Recipe, shard: tuple[int, int
         raise DatasetError(f"--out {out} holds an unfinished collection of another recipe or shard; "
                            f"pass --overwrite to discard it")
     if renderer is not None and manifest.get("renderer") != renderer:
-        raise DatasetError(f"--out {out} holds an unfinished collection rendered by {_renderer_name(manifest.get('renderer'))}, "
-                           f"not {_renderer_name(renderer)}; resume it with the same renderer or pass --overwrite")
+        raise DatasetError(f"--out {out} holds an unfinished collection rendered by "
+                           f"{describe_renderer(manifest.get('renderer'))}, not {describe_renderer(renderer)}; "
+                           f"resume it with the same renderer or pass --overwrite")
     # resume: stray temporary files of killed writers go; finished plants stay
     for tmp in out.rglob(".*.tmp"):
         tmp.unlink(missing_ok=True)
@@ -345,23 +346,14 @@ def _manifest(recipe: Recipe, shard: tuple[int, int] | None, renderer: dict | No
             "seed": recipe.dataset.seed, "shard": _shard_json(shard), "recipe": recipe.to_dict(), "renderer": renderer}
 
 
-def _renderer_name(info) -> str:
-    """'gl (llvmpipe ...)' / 'tiny' / 'an unrecorded renderer' for messages."""
-    if not isinstance(info, dict):
-        return "an unrecorded renderer"
-    return info.get("backend", "?") + (f" ({info['renderer']})" if info.get("renderer") else "")
-
-
 def resolve_renderer(recipe: Recipe) -> tuple[Recipe, dict]:
     """The recipe with ``scene.renderer`` resolved ("auto" -> "gl" or "tiny") and the renderer's record.
 
     Probed in a child process (``scene.renderer_info``); raises ``RendererError`` for "gl" where no
     headless context can be made.
     """
-    from .scene import renderer_info
-
     info = renderer_info(recipe.scene)
-    return dataclasses.replace(recipe, scene=dataclasses.replace(recipe.scene, renderer=info["backend"])), info
+    return replace(recipe, scene=replace(recipe.scene, renderer=info["backend"])), info
 
 
 def _pool_context():
@@ -529,8 +521,8 @@ def merge(out: str | os.PathLike, shard_dirs: list[str | os.PathLike], overwrite
         if m["shard"]["count"] != count:
             raise DatasetError(f"shard {d} is one of {m['shard']['count']}, not of {count}")
         if m.get("renderer") != first.get("renderer"):
-            raise DatasetError(f"shard {d} was rendered by {_renderer_name(m.get('renderer'))}, {shard_dirs[0]} by "
-                               f"{_renderer_name(first.get('renderer'))}: shards of one dataset need one renderer")
+            raise DatasetError(f"shard {d} was rendered by {describe_renderer(m.get('renderer'))}, {shard_dirs[0]} by "
+                               f"{describe_renderer(first.get('renderer'))}: shards of one dataset need one renderer")
     indices = [m["shard"]["index"] for m in manifests]
     dup = sorted({i for i in indices if indices.count(i) > 1})
     if dup:

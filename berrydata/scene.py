@@ -32,7 +32,7 @@ from .errors import RecipeError, RendererError
 from .plant import STAGES, Plant
 
 __all__ = ["SceneConfig", "Render", "Lighting", "Scene", "Body", "RENDERERS", "scene_bodies", "scene_textures",
-           "pixel_noise", "renderer_info"]
+           "pixel_noise", "renderer_info", "describe_renderer"]
 
 RENDERERS = ("auto", "gl", "tiny")
 N_BERRY_TEXTURE_VARIANTS = 3  # must match plant.Berry.texture_variant's range
@@ -229,6 +229,17 @@ def _backend(config: SceneConfig):
     from .render_tiny import TinyBackend
 
     return TinyBackend(config)
+
+
+def describe_renderer(info) -> str:
+    """One line naming a renderer record (``renderer_info``, a manifest's ``renderer``):
+    'gl (Mesa/X.org, llvmpipe (...), OpenGL 4.5 ...)', 'tiny (pybullet TinyRenderer)' or
+    'an unrecorded renderer'."""
+    if not isinstance(info, dict):
+        return "an unrecorded renderer"
+    if info.get("backend") == "gl":
+        return f"gl ({info.get('vendor')}, {info.get('renderer')}, OpenGL {info.get('version')})"
+    return "tiny (pybullet TinyRenderer)" if info.get("backend") == "tiny" else str(info.get("backend", "?"))
 
 
 def renderer_info(config: SceneConfig) -> dict:
