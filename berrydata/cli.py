@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import functools
 import sys
 import time
 
 import click
 
 from . import __version__
-from .errors import BerryError
+from .errors import one_line_errors
 
 
 def usable_cores() -> int:
@@ -19,21 +18,6 @@ def usable_cores() -> int:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:  # pragma: no cover - not Linux
         return max(1, os.cpu_count() or 1)
-
-
-def _one_line_errors(fn):
-    @functools.wraps(fn)
-    def wrapper(*args, **kwargs):
-        try:
-            return fn(*args, **kwargs)
-        except BerryError as e:
-            click.echo(f"error: {e}", err=True)
-            sys.exit(2)
-        except OSError as e:  # an unwritable folder, a full disk: the user's to fix, not a crash
-            where = f": {e.filename}" if e.filename else ""
-            click.echo(f"error: {e.strerror or e}{where}", err=True)
-            sys.exit(2)
-    return wrapper
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -74,7 +58,7 @@ def main():
               help="With --backend ray: GPUs Ray gives each task (1 = a GPU per gl worker).")
 @click.option("--overwrite", is_flag=True, help="Replace a dataset (complete or not) already in --out.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
-@_one_line_errors
+@one_line_errors
 def collect(recipe_path, out, plants, views, seed, image_size, filter_, image_format, workers, backend, ray_address,
             shard, renderer, gl_device, gpus_per_worker, overwrite, quiet):
     """Collect a dataset (Algorithm 1): render plants from random viewpoints and write COCO.
@@ -129,7 +113,7 @@ def collect(recipe_path, out, plants, views, seed, image_size, filter_, image_fo
 @click.argument("out", type=click.Path(file_okay=False))
 @click.argument("shards", nargs=-1, required=True, type=click.Path(file_okay=False))
 @click.option("--overwrite", is_flag=True, help="Replace a dataset already in OUT.")
-@_one_line_errors
+@one_line_errors
 def merge(out, shards, overwrite):
     """Merge complete shards (collect --shard I/N) into OUT, identical to a single run."""
     from .collect import merge as run
@@ -144,7 +128,7 @@ def merge(out, shards, overwrite):
 @click.option("--split", default="train", show_default=True, help="Split to show.")
 @click.option("--n", "n", type=int, default=12, show_default=True, help="Number of images.")
 @click.option("--cols", type=int, default=4, show_default=True, help="Images per row.")
-@_one_line_errors
+@one_line_errors
 def show(dataset, out, split, n, cols):
     """Write a contact sheet of DATASET's images with boxes drawn.
 
@@ -161,7 +145,7 @@ def show(dataset, out, split, n, cols):
 @main.command()
 @click.argument("dataset", type=click.Path(file_okay=False))
 @click.option("--json", "as_json", is_flag=True, help="Print the statistics as JSON.")
-@_one_line_errors
+@one_line_errors
 def stats(dataset, as_json):
     """Images and boxes per split and class, boxes per image, box-size and visible-fraction histograms."""
     import json
@@ -196,7 +180,7 @@ def validate(dataset, no_images):
 @click.option("--format", "fmt", type=click.Choice(["yolo"]), required=True, help="Target format.")
 @click.option("--out", required=True, type=click.Path(file_okay=False), help="Output folder.")
 @click.option("--overwrite", is_flag=True, help="Replace a previous export in --out.")
-@_one_line_errors
+@one_line_errors
 def export(dataset, fmt, out, overwrite):
     """Export DATASET for other tools: YOLO/darknet labels (class cx cy w h, normalised) and data.yaml."""
     from .export import export_yolo
@@ -212,7 +196,7 @@ def export(dataset, fmt, out, overwrite):
 @click.option("--views", type=click.IntRange(1, 64), default=4, show_default=True,
               help="The recipe's first views (collect's poses, lighting and noise).")
 @click.option("--out", required=True, type=click.Path(dir_okay=False), help="PNG file to write.")
-@_one_line_errors
+@one_line_errors
 def compare_renderers_cmd(recipe_path, views, out):
     """Render the same views with both backends (tiny and gl) side by side, with their difference."""
     from .recipe import Recipe, load_recipe
@@ -234,7 +218,7 @@ def compare_renderers_cmd(recipe_path, views, out):
 @click.option("--renderer", type=click.Choice(["auto", "gl", "tiny"]), default=None,
               help="Override scene.renderer [recipe default: auto].")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON.")
-@_one_line_errors
+@one_line_errors
 def calibrate_hue_cmd(recipe_path, plants, views, renderer, as_json):
     """Measure the hue heuristic's HSV ranges per stage and its best threshold against exact visibility.
 

@@ -6,7 +6,7 @@ Layout of a dataset folder::
     DIR/annotations/instances_{split}.json    one COCO file per split (train, val, test)
     DIR/images/{split}/p{plant:06d}_v{view:03d}.{jpg|png}
 
-Every file is written atomically (a temporary file in the same folder, then ``os.replace``), and
+Every file is written atomically (``berrydata.atomic``: a temporary file in the same folder, then ``os.replace``), and
 the manifest is written first with ``"complete": false`` and last with ``"complete": true``: a folder
 whose manifest is not complete is never taken for a finished dataset.
 """
@@ -15,9 +15,9 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from pathlib import Path
 
+from .atomic import atomic_write_bytes, atomic_write_json  # noqa: F401 - re-exported
 from .errors import DatasetError
 
 __all__ = [
@@ -35,29 +35,6 @@ __all__ = [
 
 MANIFEST = "dataset.json"
 FORMAT = "berry-coco-1"  # the manifest's "format": bumped when the layout changes
-
-
-def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
-    """Write ``data`` to ``path`` so that readers see the old file or the whole new one, never a part."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix="." + path.name + ".", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-
-
-def atomic_write_json(path: str | os.PathLike, obj, indent: int | None = None) -> None:
-    atomic_write_bytes(path, json.dumps(obj, indent=indent, separators=None if indent else (",", ":")).encode("utf-8"))
 
 
 def annotation_path(root: str | os.PathLike, split: str) -> Path:

@@ -10,8 +10,8 @@ recomputed alone, in any process, in any order. Plants are split into train/val/
 permutation drawn from ``SeedSequence([seed, 2])``.
 
 Rendering runs in worker processes (``workers``), each with its own renderer (``scene.Scene``: a
-pybullet client or a GL context); a process is replaced after ``PLANTS_PER_PROCESS`` plants because
-pybullet does not give back the memory of removed visual shapes (measured: ~9 MB per plant).
+pybullet client or a GL context), run by ``berrydata.pool``: a process is replaced after
+``pool.PLANTS_PER_PROCESS`` plants because pybullet does not give back the memory of removed visual shapes.
 The recipe's ``scene.renderer`` is resolved once, before anything is written ("auto": gl where a
 headless context can be made, else tiny); every worker renders with that backend, the manifest
 records it (``renderer``: backend and, for gl, the driver's vendor, renderer and version strings),
@@ -27,7 +27,6 @@ merge into the dataset a single run writes.
 from __future__ import annotations
 
 import json
-import multiprocessing as mp
 import os
 import shutil
 from dataclasses import dataclass, field, replace
@@ -37,7 +36,7 @@ from typing import Callable
 import cv2
 import numpy as np
 
-from . import __version__
+from . import __version__, pool
 from .annotate import BerryAnnotation, annotate_view
 from .coco import (FORMAT, MANIFEST, annotation_path, atomic_write_bytes, atomic_write_json, coco_document,
                    image_dir, image_name, image_size, read_manifest, read_split)
@@ -50,7 +49,6 @@ __all__ = ["plant_rng", "view_rng", "assign_splits", "render_views", "render_pla
            "PlantResult", "collect",
            "prepare_output", "finalize", "merge", "shard_plants", "parse_shard", "part_path"]
 
-PLANTS_PER_PROCESS = 25
 PARTS = "parts"  # DIR/parts/plant_XXXXXX.json: finished plants of an unfinished collection
 
 
@@ -210,27 +208,9 @@ class PlantRenderer:
 
 
 # --- worker processes --------------------------------------------------------------------------
-_WORKER: PlantRenderer | Exception | None = None
-
-
-def _worker_init(recipe: Recipe, out: str, splits: list[str]):
-    # No PR_SET_PDEATHSIG here: the pool forks replacement workers from a helper thread, whose end
-    # would kill them while they hold the task queue's lock and hang Pool.terminate(). A worker
-    # orphaned by a killed collection finishes its plant (atomically) and exits on the broken pipe.
-    # A failing initializer makes multiprocessing.Pool start replacements forever (the map never
-    # returns): the error is kept and raised by the first task instead, which ends the collection.
-    global _WORKER
-    try:
-        _WORKER = PlantRenderer(recipe, out, splits)
-    except Exception as e:  # noqa: BLE001 - re-raised in _worker_run
-        _WORKER = e
-
-
-def _worker_run(plant_id: int) -> PlantResult:
-    if isinstance(_WORKER, Exception):
-        raise _WORKER
-    assert _WORKER is not None
-    return _WORKER(plant_id)
+def _render_and_store(renderer: PlantRenderer, plant_id: int) -> PlantResult:
+    """A pool task (``berrydata.pool``): one plant rendered and stored by the process's renderer."""
+    return renderer(plant_id)
 
 
 def part_path(root: str | os.PathLike, plant_id: int) -> Path:
@@ -280,8 +260,8 @@ def _collect_ray(recipe: Recipe, out: Path, todo: list[int], splits: list[str], 
             ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)  # a local instance
         started = True
     try:
-        # one task per plant; a worker process is replaced after PLANTS_PER_PROCESS plants (pybullet leaks)
-        task = ray.remote(num_cpus=1, num_gpus=gpus_per_worker, max_calls=PLANTS_PER_PROCESS)(_ray_render)
+        # one task per plant; a worker process is replaced after pool.PLANTS_PER_PROCESS plants (pybullet leaks)
+        task = ray.remote(num_cpus=1, num_gpus=gpus_per_worker, max_calls=pool.PLANTS_PER_PROCESS)(_ray_render)
         recipe_json = json.dumps(recipe.to_dict(), sort_keys=True)
         pending = [task.remote(recipe_json, splits, p) for p in todo]
         while pending:
@@ -356,14 +336,6 @@ def resolve_renderer(recipe: Recipe) -> tuple[Recipe, dict]:
     return replace(recipe, scene=replace(recipe.scene, renderer=info["backend"])), info
 
 
-def _pool_context():
-    """fork, unless this process holds a GL context (a forked child must not inherit one): then spawn."""
-    import sys
-
-    gl = sys.modules.get("berrydata.render_gl")
-    return mp.get_context("spawn" if gl is not None and gl.holds_context() else "fork")
-
-
 def _shard_json(shard: tuple[int, int] | None):
     return None if shard is None else {"index": shard[0], "count": shard[1]}
 
@@ -423,19 +395,10 @@ def collect(recipe: Recipe, out: str | os.PathLike, workers: int = 1, overwrite:
     if todo and backend == "ray":
         _collect_ray(render_recipe, out, todo, splits, workers, ray_address, progress, gpus_per_worker)
     elif todo:
-        ctx = _pool_context()
-        pool = ctx.Pool(min(workers, len(todo)), initializer=_worker_init, initargs=(render_recipe, str(out), splits),
-                        maxtasksperchild=PLANTS_PER_PROCESS)
-        try:
-            for res in pool.imap_unordered(_worker_run, todo, chunksize=1):
-                if progress is not None:
-                    progress(res)
-            pool.close()  # a clean end: let the workers exit by themselves
-        except BaseException:
-            pool.terminate()
-            raise
-        finally:
-            pool.join()
+        for res in pool.imap(PlantRenderer, (render_recipe, str(out), splits), _render_and_store, todo, workers,
+                             inline=False):
+            if progress is not None:
+                progress(res)
     results = [PlantResult.from_json(json.loads(part_path(out, p).read_text(encoding="utf-8"))) for p in plants]
     manifest = finalize(out, recipe, results, shard, renderer)
     shutil.rmtree(out / PARTS, ignore_errors=True)

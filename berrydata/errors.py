@@ -1,4 +1,15 @@
-"""Errors a user can cause. The CLI turns each into one line and exit status 2."""
+"""Errors a user can cause, and the one way the command lines report them.
+
+``BerryError`` is the root of every user-facing error in berry (berrydet's ``DetError`` and berryrl's
+``RLError`` derive from it). ``one_line_errors`` wraps a CLI command: a ``BerryError`` or an ``OSError``
+(an unwritable folder, a full disk: the user's to fix, not a crash) becomes one line on stderr and exit
+status 2; anything else is a bug and keeps its traceback.
+"""
+
+from __future__ import annotations
+
+import functools
+import sys
 
 
 class BerryError(Exception):
@@ -15,3 +26,21 @@ class DatasetError(BerryError):
 
 class RendererError(BerryError):
     """A rendering backend cannot be used here (no OpenGL library, context or device)."""
+
+
+def one_line_errors(fn):
+    """Decorator for CLI commands: user errors are one line ``error: ...`` and exit status 2."""
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        try:
+            return fn(*args, **kwargs)
+        except BerryError as e:
+            print(f"error: {e}", file=sys.stderr)
+            sys.exit(2)
+        except OSError as e:
+            where = f": {e.filename}" if e.filename else ""
+            print(f"error: {e.strerror or e}{where}", file=sys.stderr)
+            sys.exit(2)
+
+    return wrapper

@@ -3,7 +3,7 @@
 One backend owns one pybullet client. TinyRenderer's cost grows with the number of bodies, so the
 scene merges everything static of the plant into one body. pybullet does not give back the memory of
 removed visual shapes (~9 MB a plant), so long-running users replace their process now and then
-(``collect.PLANTS_PER_PROCESS``).
+(``berrydata.pool.PLANTS_PER_PROCESS``).
 
 Pixel convention: TinyRenderer samples pixel (col, row) at the point (col, row + 1) of ``camera``'s
 convention; ``TINY_PIXEL_OFFSET`` moves the principal point it is given so that it samples pixel

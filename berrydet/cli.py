@@ -2,29 +2,15 @@
 
 from __future__ import annotations
 
-import functools
 import json
-import sys
 from pathlib import Path
 
 import click
 
 from . import __version__
+from berrydata.errors import one_line_errors
+
 from .errors import DetError
-
-
-def _one_line_errors(fn):
-    @functools.wraps(fn)
-    def wrapper(*args, **kwargs):
-        try:
-            return fn(*args, **kwargs)
-        except DetError as e:
-            click.echo(f"error: {e}", err=True)
-            sys.exit(2)
-        except OSError as e:
-            click.echo(f"error: {e.strerror or e}" + (f": {e.filename}" if e.filename else ""), err=True)
-            sys.exit(2)
-    return wrapper
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -55,7 +41,7 @@ def main():
 @click.option("--device", default=None, help="torch device (default: cuda when present, else cpu).")
 @click.option("--resume", is_flag=True, help="Continue the run in --out from its last.pt.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
-@_one_line_errors
+@one_line_errors
 def train(data, out, model, width, img, epochs, batch, lr, optimizer, anchors, no_augment, multiscale, workers, seed,
           device, resume, quiet):
     """Train on DATA's train split, validating on val each epoch.
@@ -78,7 +64,7 @@ def train(data, out, model, width, img, epochs, batch, lr, optimizer, anchors, n
 @click.option("--img", default=416, show_default=True, type=int, help="Input size the anchors are for.")
 @click.option("-k", "k", default=5, show_default=True, type=int, help="Number of anchors.")
 @click.option("--seed", default=0, show_default=True, type=int)
-@_one_line_errors
+@one_line_errors
 def anchors(data, split, img, k, seed):
     """Anchors by k-means (1 - IoU distance) on DATA's boxes, in grid cells of stride 32."""
     from .anchors import kmeans_anchors, mean_best_iou
@@ -104,7 +90,7 @@ def anchors(data, split, img, k, seed):
 @click.option("--out", required=True, type=click.Path(file_okay=False), help="Folder for metrics and curves.")
 @click.option("--category", default="ripe", show_default=True, help="Class of the PR curves.")
 @click.option("--device", default=None)
-@_one_line_errors
+@one_line_errors
 def evaluate(ckpt, data, split, out, category, device):
     """COCO AP (AP, AP50, AP75, per class) and the paper's precision-recall curves on DATA's SPLIT.
 
@@ -152,7 +138,7 @@ def evaluate(ckpt, data, split, out, category, device):
 @click.option("--out", required=True, type=click.Path(file_okay=False))
 @click.option("--conf", default=0.25, show_default=True, type=float, help="Minimum confidence.")
 @click.option("--device", default=None)
-@_one_line_errors
+@one_line_errors
 def predict(ckpt, images, out, conf, device):
     """Detect in IMAGES: annotated copies and detections.json (COCO results, image_id = position)."""
     import cv2

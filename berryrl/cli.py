@@ -4,30 +4,14 @@ from __future__ import annotations
 
 import functools
 import json
-import sys
 from pathlib import Path
 
 import click
 
 from . import __version__
+from berrydata.errors import one_line_errors
+
 from .errors import RLError
-
-
-def _one_line_errors(fn):
-    @functools.wraps(fn)
-    def wrapper(*args, **kwargs):
-        from berrydata.errors import BerryError
-        from berrydet.errors import DetError
-
-        try:
-            return fn(*args, **kwargs)
-        except (RLError, DetError, BerryError) as e:
-            click.echo(f"error: {e}", err=True)
-            sys.exit(2)
-        except OSError as e:
-            click.echo(f"error: {e.strerror or e}" + (f": {e.filename}" if e.filename else ""), err=True)
-            sys.exit(2)
-    return wrapper
 
 
 def _env_options(image_size, render_size, frame_stack, previous_pose, observe_confidence, observe_boxes,
@@ -122,7 +106,7 @@ def main():
                    "(gl where a context can be made) [default: auto].")
 @click.option("--resume", is_flag=True, help="Continue the run in --out from its agent.pt.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
-@_one_line_errors
+@one_line_errors
 def train(detector, oracle, image_size, render_size, frame_stack, previous_pose, observe_confidence, observe_boxes,
           max_steps, preset, steps, out, seed, warmup, buffer, batch, gamma, pre_tanh_l2, updates_per_step, demos,
           demo_planner, demo_miss_cost, demo_share, bc_weight, serial, max_minutes,
@@ -223,7 +207,7 @@ def make_policies(env, agent_path=None, device="cpu"):
                    "(gl where a context can be made) [default: auto].")
 @click.option("--device", default="cpu", show_default=True, help="torch device of the agent and detector.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
-@_one_line_errors
+@one_line_errors
 def eval_(agent_path, detector, oracle, episodes, plants, out, policies, render_size, max_steps, seed, workers,
           trajectories, device, renderer, quiet):
     """Evaluate the baselines (and an agent and the hybrid) on the same unseen plants.
@@ -304,7 +288,7 @@ def eval_(agent_path, detector, oracle, episodes, plants, out, policies, render_
 @click.option("--policy", default="agent", show_default=True, help="The policy compared with the others.")
 @click.option("--against", default=None, help="Comma-separated policies to compare it with [default: all others].")
 @click.option("--out", default=None, type=click.Path(dir_okay=False), help="Also write the comparisons as JSON.")
-@_one_line_errors
+@one_line_errors
 def compare(folders, policy, against, out):
     """Compare a policy with others plant by plant, on the plants both reward.
 

@@ -61,9 +61,9 @@ def test_drop_rejected_and_visible_boxes(tmp_path):
 
 def test_recycled_worker_processes_give_the_same_dataset(tmp_path, tiny_dataset, monkeypatch):
     """Rendering processes are replaced every PLANTS_PER_PROCESS plants (pybullet leaks): no hang, same bytes."""
-    import berrydata.collect as collect_mod
+    import berrydata.pool as pool_mod
 
-    monkeypatch.setattr(collect_mod, "PLANTS_PER_PROCESS", 1)
+    monkeypatch.setattr(pool_mod, "PLANTS_PER_PROCESS", 1)
     ref, _ = tiny_dataset
     out = tmp_path / "recycled"
     collect(tiny_recipe(), out, workers=2)

@@ -267,13 +267,12 @@ def test_compare_renderers_writes_a_sheet_and_reports_agreement(tmp_path):
     assert img.shape[0] == 2 * 320 and img.shape[1] == 3 * 320
 
 
-def test_a_worker_whose_renderer_cannot_start_fails_its_first_task(tmp_path, monkeypatch):
+def test_a_worker_whose_renderer_cannot_start_fails_its_first_task(tmp_path):
     """Not a pool that restarts a failing initializer forever: the error reaches the collection."""
-    from berrydata import collect as c
+    from berrydata import pool
+    from berrydata.collect import PlantRenderer, _render_and_store
     from berrydata.errors import RendererError
 
-    monkeypatch.setattr(c, "_WORKER", None)
     bad = tiny_recipe(**{"scene.renderer": "gl", "scene.gl_device": 99})  # no EGL device of CUDA device 99
-    c._worker_init(bad, str(tmp_path), ["train"] * 5)
     with pytest.raises(RendererError, match="CUDA device 99"):
-        c._worker_run(0)
+        list(pool.imap(PlantRenderer, (bad, str(tmp_path), ["train"] * 5), _render_and_store, [0, 1], 2, inline=False))

@@ -1,0 +1,61 @@
+"""berrydata.pool: the one worker-pool helper (recycling, failing initializers, order, inline runs)."""
+
+import os
+
+import pytest
+
+from berrydata import pool
+
+
+class _State:
+    closed = []
+
+    def __init__(self, tag):
+        self.tag = tag
+
+    def close(self):
+        _State.closed.append(self.tag)
+
+
+def _make(tag):
+    return _State(tag)
+
+
+def _fail(tag):
+    raise RuntimeError(f"cannot start {tag}")
+
+
+def _pid(state, task):
+    return task, state.tag, os.getpid()
+
+
+@pytest.mark.parametrize("start", ["fork", "spawn"])
+def test_processes_are_replaced_after_their_share_of_tasks(start):
+    out = list(pool.imap(_make, ("s",), _pid, range(6), 1, ordered=True, inline=False, start=start,
+                         tasks_per_process=2))
+    assert [t for t, _, _ in out] == list(range(6)) and {tag for _, tag, _ in out} == {"s"}
+    pids = [p for _, _, p in out]
+    assert len(set(pids)) == 3 and pids[0] == pids[1] != pids[2] == pids[3] != pids[4] == pids[5]
+    assert os.getpid() not in pids
+
+
+def test_the_default_recycle_policy_is_read_when_the_pool_starts(monkeypatch):
+    monkeypatch.setattr(pool, "PLANTS_PER_PROCESS", 1)
+    pids = [p for _, _, p in pool.imap(_make, ("s",), _pid, range(3), 1, inline=False)]
+    assert len(set(pids)) == 3
+
+
+@pytest.mark.parametrize("start", ["fork", "spawn"])
+def test_a_failing_initializer_fails_the_first_task_instead_of_restarting_forever(start):
+    with pytest.raises(RuntimeError, match="cannot start x"):
+        list(pool.imap(_fail, ("x",), _pid, range(4), 2, inline=False, start=start))
+
+
+def test_unordered_results_are_all_there_and_inline_runs_close_their_state():
+    got = sorted(t for t, _, _ in pool.imap(_make, ("u",), _pid, range(7), 2))
+    assert got == list(range(7))
+    _State.closed.clear()
+    out = list(pool.imap(_make, ("inline",), _pid, [3, 1, 2], 1))
+    assert [t for t, _, _ in out] == [3, 1, 2] and {p for _, _, p in out} == {os.getpid()}
+    assert _State.closed == ["inline"]
+    assert list(pool.imap(_make, ("none",), _pid, [], 2)) == []
