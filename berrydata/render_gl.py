@@ -34,6 +34,7 @@ centre lies exactly on an edge are assigned.
 from __future__ import annotations
 
 import ctypes
+import importlib.util
 import json
 import math
 import os
@@ -180,6 +181,21 @@ def _egl_index(gl_device: int) -> int | None:
 _CONTEXTS: dict[tuple[int, int], object] = {}  # (process id, gl_device) -> moderngl.Context
 
 
+def _load_triton_first() -> None:
+    """Load triton, where it is installed, before the first context loads Mesa's libLLVM (llvmpipe).
+
+    triton (torch's kernel compiler, installed with CUDA builds of torch) bundles its own LLVM; loaded
+    after Mesa's, it crashes the process (measured: ``import triton`` after a context: SIGSEGV; before
+    it: both work). torch imports it lazily (e.g. on the first optimiser), so a process that renders
+    first and trains second would crash. berrydata does not use triton; it only orders the two loads."""
+    if "triton" in sys.modules or importlib.util.find_spec("triton") is None:
+        return
+    try:
+        import triton  # noqa: F401
+    except Exception:  # noqa: BLE001 - a broken triton is torch's concern, not the renderer's
+        pass
+
+
 def gl_context(gl_device: int = -1):
     """This process's moderngl context on ``gl_device`` (made on first use). Raises ``RendererError``."""
     key = (os.getpid(), int(gl_device))
@@ -192,6 +208,7 @@ def gl_context(gl_device: int = -1):
         raise RendererError("the gl renderer needs moderngl (pip install moderngl); or use --renderer tiny") from None
     try:
         if sys.platform.startswith("linux"):
+            _load_triton_first()
             index = _egl_index(int(gl_device))
             kwargs = {} if index is None else {"device_index": index}
             ctx = moderngl.create_context(standalone=True, backend="egl", require=330, **kwargs)
