@@ -1,22 +1,17 @@
 """Anchor boxes by k-means with the 1 - IoU distance (YOLOv2), on box shapes only.
 
-Shapes are (w, h) centred at the origin, so IoU(a, b) = min(w)min(h) / (wa ha + wb hb - min(w)min(h)).
-Anchors are returned in grid cells of the model's stride (32 px), sorted by area.
+Shapes are (w, h) centred at the origin (``boxes.shape_iou``). Anchors are returned in grid cells of
+the model's stride (32 px), sorted by area.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["shape_iou", "kmeans_anchors", "mean_best_iou"]
+from .boxes import shape_iou
+from .config import NUM_ANCHORS
 
-
-def shape_iou(wh: np.ndarray, anchors: np.ndarray) -> np.ndarray:
-    """IoU of centred boxes: wh (N, 2), anchors (K, 2) -> (N, K)."""
-    wh = np.asarray(wh, float)[:, None, :]
-    an = np.asarray(anchors, float)[None, :, :]
-    inter = np.minimum(wh[..., 0], an[..., 0]) * np.minimum(wh[..., 1], an[..., 1])
-    return inter / (wh[..., 0] * wh[..., 1] + an[..., 0] * an[..., 1] - inter)
+__all__ = ["kmeans_anchors", "mean_best_iou"]
 
 
 def mean_best_iou(wh: np.ndarray, anchors: np.ndarray) -> float:
@@ -24,7 +19,7 @@ def mean_best_iou(wh: np.ndarray, anchors: np.ndarray) -> float:
     return float(shape_iou(wh, anchors).max(1).mean())
 
 
-def kmeans_anchors(wh: np.ndarray, k: int = 5, seed: int = 0, iters: int = 300, stride: float = 32.0,
+def kmeans_anchors(wh: np.ndarray, k: int = NUM_ANCHORS, seed: int = 0, iters: int = 300, stride: float = 32.0,
                    restarts: int = 5) -> np.ndarray:
     """k anchors (k, 2) in grid cells from box sizes wh (N, 2) in pixels; the best of ``restarts`` runs.
 

@@ -12,6 +12,8 @@ from pathlib import Path
 
 import torch
 
+from berrydata.atomic import atomic_open
+
 from .errors import DetError
 from .model import YOLO
 
@@ -22,16 +24,13 @@ REQUIRED = ("model", "width", "img_size", "anchors", "class_names", "category_id
 
 
 def save_checkpoint(path: str | Path, model: YOLO, img_size: int, class_names, category_ids, **extra) -> None:
-    """Write atomically (temporary file, then rename)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    """Write atomically (``berrydata.atomic.atomic_open``: a unique temporary file, fsync, rename)."""
     ckpt = {"format": FORMAT, "model": model.name, "width": model.width, "img_size": int(img_size),
             "anchors": model.anchors.detach().cpu().tolist(), "class_names": list(class_names),
             "category_ids": [int(c) for c in category_ids],
             "state_dict": {k: v.detach().cpu() for k, v in model.state_dict().items()}, **extra}
-    tmp = path.with_name("." + path.name + ".tmp")
-    torch.save(ckpt, tmp)
-    tmp.replace(path)
+    with atomic_open(path) as f:
+        torch.save(ckpt, f)
 
 
 def load_checkpoint(path: str | Path) -> dict:

@@ -1,4 +1,7 @@
-"""The ``berrydet`` command line: thin over the library; user errors are one line and exit status 2."""
+"""The ``berrydet`` command line: thin over the library; user errors are one line and exit status 2.
+
+Option defaults and choices come from ``berrydet.config`` (torch-free), one default per setting.
+"""
 
 from __future__ import annotations
 
@@ -7,10 +10,16 @@ from pathlib import Path
 
 import click
 
-from . import __version__
+from berrydata.atomic import atomic_open, atomic_write_bytes, atomic_write_json
 from berrydata.errors import one_line_errors
 
+from . import __version__
+from .config import ANCHOR_SOURCES, MODEL_NAMES, NUM_ANCHORS, OPTIMIZERS, TrainConfig, default_of
 from .errors import DetError
+
+
+def _train_default(name: str):
+    return default_of(TrainConfig, name)
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -26,20 +35,23 @@ def main():
 @main.command()
 @click.argument("data", type=click.Path(exists=True))
 @click.option("--out", required=True, type=click.Path(file_okay=False), help="Run folder.")
-@click.option("--model", default="yolov2-tiny", show_default=True, type=click.Choice(["yolov2-tiny", "yolov2"]))
-@click.option("--width", default=1.0, show_default=True, type=float, help="Channel width multiplier.")
-@click.option("--img", default=416, show_default=True, type=int, help="Input size (multiple of 32).")
-@click.option("--epochs", default=30, show_default=True, type=int)
-@click.option("--batch", default=16, show_default=True, type=int)
-@click.option("--lr", default=1e-3, show_default=True, type=float)
-@click.option("--optimizer", default="adamw", show_default=True, type=click.Choice(["adamw", "sgd"]))
-@click.option("--anchors", "anchors", default="kmeans", show_default=True, type=click.Choice(["kmeans", "voc"]))
-@click.option("--no-augment", is_flag=True, help="No HSV/flip/scale/translate augmentation.")
-@click.option("--multiscale", is_flag=True, help="A random input size per batch (img +- 96 px).")
-@click.option("--workers", default=2, show_default=True, type=int, help="DataLoader workers.")
-@click.option("--seed", default=0, show_default=True, type=int)
-@click.option("--device", default=None, help="torch device (default: cuda when present, else cpu).")
-@click.option("--resume", is_flag=True, help="Continue the run in --out from its last.pt.")
+@click.option("--model", default=_train_default("model"), show_default=True, type=click.Choice(MODEL_NAMES))
+@click.option("--width", default=_train_default("width"), show_default=True,
+              type=click.FloatRange(0, 4, min_open=True), help="Channel width multiplier.")
+@click.option("--img", default=_train_default("img"), show_default=True, type=int, help="Input size (multiple of 32).")
+@click.option("--epochs", default=_train_default("epochs"), show_default=True, type=click.IntRange(min=1))
+@click.option("--batch", default=_train_default("batch"), show_default=True, type=click.IntRange(min=1))
+@click.option("--lr", default=_train_default("lr"), show_default=True, type=float, help="Learning rate, in (0, 1].")
+@click.option("--optimizer", default=_train_default("optimizer"), show_default=True, type=click.Choice(OPTIMIZERS))
+@click.option("--anchors", "anchors", default=_train_default("anchors"), show_default=True,
+              type=click.Choice(ANCHOR_SOURCES))
+@click.option("--no-augment", is_flag=True, default=not _train_default("augment"), help="No HSV/flip/scale/translate augmentation.")
+@click.option("--multiscale", is_flag=True, default=_train_default("multiscale"), help="A random input size per batch (img +- 96 px).")
+@click.option("--workers", default=_train_default("workers"), show_default=True, type=click.IntRange(min=0),
+              help="DataLoader workers.")
+@click.option("--seed", default=_train_default("seed"), show_default=True, type=int)
+@click.option("--device", default=_train_default("device"), help="torch device (default: cuda when present, else cpu).")
+@click.option("--resume", is_flag=True, default=_train_default("resume"), help="Continue the run in --out from its last.pt.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @one_line_errors
 def train(data, out, model, width, img, epochs, batch, lr, optimizer, anchors, no_augment, multiscale, workers, seed,
@@ -48,7 +60,6 @@ def train(data, out, model, width, img, epochs, batch, lr, optimizer, anchors, n
 
     The run folder gets results.csv, results.png (loss and mAP curves), best.pt and last.pt.
     """
-    from .train import TrainConfig
     from .train import train as run
 
     cfg = TrainConfig(data=data, out=out, model=model, width=width, img=img, epochs=epochs, batch=batch, lr=lr,
@@ -60,13 +71,16 @@ def train(data, out, model, width, img, epochs, batch, lr, optimizer, anchors, n
 
 @main.command()
 @click.argument("data", type=click.Path(exists=True))
-@click.option("--split", default="train", show_default=True)
-@click.option("--img", default=416, show_default=True, type=int, help="Input size the anchors are for.")
-@click.option("-k", "k", default=5, show_default=True, type=int, help="Number of anchors.")
-@click.option("--seed", default=0, show_default=True, type=int)
+@click.option("--split", default=_train_default("train_split"), show_default=True)
+@click.option("--img", default=_train_default("img"), show_default=True, type=int,
+              help="Input size the anchors are for.")
+@click.option("-k", "k", default=NUM_ANCHORS, show_default=True, type=click.IntRange(min=1), help="Number of anchors.")
+@click.option("--seed", default=_train_default("seed"), show_default=True, type=int)
 @one_line_errors
 def anchors(data, split, img, k, seed):
-    """Anchors by k-means (1 - IoU distance) on DATA's boxes, in grid cells of stride 32."""
+    """Anchors by k-means (1 - IoU distance) on DATA's boxes, in grid cells of stride 32.
+
+    With the defaults, the anchors ``berrydet train`` fits (its --img and --seed)."""
     from .anchors import kmeans_anchors, mean_best_iou
     from .data import CocoDetection, resolve_split
     from .model import VOC_ANCHORS
@@ -108,7 +122,7 @@ def evaluate(ckpt, data, split, out, category, device):
         raise DetError(f"unknown category {category!r} (known: {', '.join(ds.class_names)})")
     results = predict_dataset(det.model, ds, det.device)
     metrics = coco_metrics(ann, results)
-    doc = json.loads(Path(ann).read_text())
+    doc = json.loads(Path(ann).read_text(encoding="utf-8"))
     pr = pr_curves(doc, results, ds.category_ids[ds.class_names.index(category)])
     i5 = pr["ious"].index(0.5)
     j6 = pr["confidences"].index(0.6)
@@ -118,8 +132,8 @@ def evaluate(ckpt, data, split, out, category, device):
                     "pr_curve": pr})
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
-    with open(out / "pr_curve.csv", "w") as f:
+    atomic_write_json(out / "metrics.json", metrics, indent=2)
+    with atomic_open(out / "pr_curve.csv", "w") as f:
         f.write("iou,confidence,precision,recall\n")
         for i, t in enumerate(pr["ious"]):
             for j, c in enumerate(pr["confidences"]):
@@ -136,11 +150,12 @@ def evaluate(ckpt, data, split, out, category, device):
 @click.argument("ckpt", type=click.Path())
 @click.argument("images", nargs=-1, required=True, type=click.Path(exists=True, dir_okay=False))
 @click.option("--out", required=True, type=click.Path(file_okay=False))
-@click.option("--conf", default=0.25, show_default=True, type=float, help="Minimum confidence.")
+@click.option("--conf", default=0.25, show_default=True, type=click.FloatRange(0, 1), help="Minimum confidence.")
 @click.option("--device", default=None)
 @one_line_errors
 def predict(ckpt, images, out, conf, device):
-    """Detect in IMAGES: annotated copies and detections.json (COCO results, image_id = position)."""
+    """Detect in IMAGES: annotated copies and detections.json (COCO results, image_id = position,
+    category_id = the checkpoint's COCO category id of the class)."""
     import cv2
 
     from .detector import Detector
@@ -157,15 +172,19 @@ def predict(ckpt, images, out, conf, device):
         (d,) = det.detect([cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)], conf_thresh=conf)
         for b, s, c in zip(d.boxes.numpy(), d.scores.numpy(), d.classes.numpy()):
             name = det.class_names[int(c)]
-            results.append({"image_id": k, "file_name": Path(path).name, "category": name, "category_id": int(c) + 1,
+            results.append({"image_id": k, "file_name": Path(path).name, "category": name,
+                            "category_id": det.category_ids[int(c)],
                             "bbox": [float(b[0]), float(b[1]), float(b[2] - b[0]), float(b[3] - b[1])],
                             "score": float(s)})
             p0, p1 = (int(b[0]), int(b[1])), (int(b[2]), int(b[3]))
             cv2.rectangle(bgr, p0, p1, colours.get(name, (255, 255, 255)), 1)
             cv2.putText(bgr, f"{name} {s:.2f}", (p0[0], max(8, p0[1] - 2)), cv2.FONT_HERSHEY_SIMPLEX, 0.35,
                         colours.get(name, (255, 255, 255)), 1, cv2.LINE_AA)
-        cv2.imwrite(str(out / (Path(path).stem + "_pred.png")), bgr)
-    (out / "detections.json").write_text(json.dumps(results, indent=1))
+        ok, png = cv2.imencode(".png", bgr)
+        if not ok:
+            raise DetError(f"cannot encode the annotated copy of {path}")
+        atomic_write_bytes(out / (Path(path).stem + "_pred.png"), png.tobytes())
+    atomic_write_json(out / "detections.json", results, indent=1)
     click.echo(f"wrote {out}: {len(images)} annotated images, {len(results)} detections in detections.json")
 
 

@@ -2,7 +2,8 @@
 
 Reads any COCO detection file (berrydata's first: ``DIR`` with ``annotations/instances_{split}.json``
 and ``images/{split}``). Categories are numbered 0..C-1 in the order of their ids. Boxes are
-``(M, 4) xyxy`` in letterboxed input pixels; ``iscrowd`` boxes come as ignore regions.
+``(M, 4) xyxy`` in letterboxed input pixels; ``iscrowd`` boxes come as ignore regions. ``unletterbox``
+maps boxes back to the original image (for detections).
 
 Augmentation (train): HSV jitter (darknet's hue 0.1, saturation and exposure 1.5), horizontal flip,
 random scale (0.75-1.25) and translation (10 %). Randomness of item i in epoch e comes from
@@ -21,7 +22,7 @@ import torch
 
 from .errors import DetError
 
-__all__ = ["Augment", "CocoDetection", "collate", "resolve_split", "letterbox"]
+__all__ = ["Augment", "CocoDetection", "collate", "resolve_split", "letterbox", "unletterbox"]
 
 
 def resolve_split(data: str | Path, split: str, images: str | Path | None = None) -> tuple[Path, Path]:
@@ -50,6 +51,16 @@ def letterbox(img: np.ndarray, size: int, fill: int = 114) -> tuple[np.ndarray, 
     py, px = (size - nh) // 2, (size - nw) // 2
     out[py:py + nh, px:px + nw] = cv2.resize(img, (nw, nh), interpolation=cv2.INTER_LINEAR if s < 1 else cv2.INTER_CUBIC)
     return out, s, (px, py)
+
+
+def unletterbox(boxes: torch.Tensor, scale: float, pad: tuple[float, float]) -> torch.Tensor:
+    """xyxy boxes (K, 4) in letterboxed input pixels -> original image pixels (a new tensor): the inverse
+    of ``letterbox``'s ``scale`` and ``pad``."""
+    px, py = pad
+    b = boxes.clone()
+    b[:, [0, 2]] = (b[:, [0, 2]] - px) / scale
+    b[:, [1, 3]] = (b[:, [1, 3]] - py) / scale
+    return b
 
 
 @dataclass(frozen=True)

@@ -3,6 +3,7 @@
     det = Detector.load("runs/x/best.pt")          # CUDA when present
     det.max_confidence(images, category="ripe")   # one float per image, batched, no grad
     det.detect(images)                            # boxes (K, 4) xyxy original pixels, scores, classes
+    det.category_ids[c]                           # the COCO category id of class c (from the checkpoint)
 
 Images are uint8 HWC RGB numpy arrays of any size (a list, or one (N, H, W, 3) array).
 """
@@ -13,7 +14,7 @@ import numpy as np
 import torch
 
 from .checkpoint import load_checkpoint, model_from_checkpoint
-from .data import letterbox
+from .data import letterbox, unletterbox
 from .errors import DetError
 from .model import Detections, decode, postprocess
 
@@ -21,19 +22,26 @@ __all__ = ["Detector"]
 
 
 class Detector:
+    """A model with its input size and classes. ``category_ids`` are the COCO ids of ``class_names`` (as
+    the checkpoint stores them; ``None`` for a model built in memory without them)."""
+
     def __init__(self, model, img_size: int, class_names, device=None, conf_thresh: float = 0.01,
-                 nms_iou: float = 0.4):
+                 nms_iou: float = 0.4, category_ids=None):
         from .train import pick_device
 
         self.device = pick_device(device)
         self.model = model.to(self.device).eval()
         self.img_size, self.class_names = int(img_size), list(class_names)
+        self.category_ids = None if category_ids is None else [int(c) for c in category_ids]
+        if self.category_ids is not None and len(self.category_ids) != len(self.class_names):
+            raise DetError(f"{len(self.category_ids)} category ids for {len(self.class_names)} classes")
         self.conf_thresh, self.nms_iou = conf_thresh, nms_iou
 
     @classmethod
     def load(cls, ckpt, device=None, **kw) -> "Detector":
         c = load_checkpoint(ckpt)
-        return cls(model_from_checkpoint(c), c["img_size"], c["class_names"], device, **kw)
+        return cls(model_from_checkpoint(c), c["img_size"], c["class_names"], device,
+                   category_ids=c["category_ids"], **kw)
 
     def _batch(self, images):
         if isinstance(images, np.ndarray) and images.ndim == 3:
@@ -56,13 +64,8 @@ class Detector:
         raw = self.model(x)
         dets = postprocess(*decode(raw, self.model.anchors, self.model.stride),
                            self.conf_thresh if conf_thresh is None else conf_thresh, self.nms_iou)
-        out = []
-        for d, (s, (px, py)) in zip(dets, metas):
-            b = d.boxes.clone()
-            b[:, [0, 2]] = (b[:, [0, 2]] - px) / s
-            b[:, [1, 3]] = (b[:, [1, 3]] - py) / s
-            out.append(Detections(b.cpu(), d.scores.cpu(), d.classes.cpu()))
-        return out
+        return [Detections(unletterbox(d.boxes, s, pad).cpu(), d.scores.cpu(), d.classes.cpu())
+                for d, (s, pad) in zip(dets, metas)]
 
     @torch.no_grad()
     def max_confidence(self, images, category: str = "ripe") -> np.ndarray:

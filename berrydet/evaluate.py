@@ -4,6 +4,7 @@ The paper's curve (its Figure "precision-recall curve"): for one class, for each
 0.1 ... 0.9, sweep the minimum confidence from 0.01 to 1.0; at each, match detections greedily one to
 one by IoU within the class (highest IoU first), and pool precision and recall over the split.
 Ignore regions (``iscrowd``) neither count as ground truth nor penalise a detection inside them.
+Overlaps come from ``berrydet.boxes`` (IoU; intersection over the detection's area for ignore regions).
 """
 
 from __future__ import annotations
@@ -14,6 +15,8 @@ import io
 import numpy as np
 import torch
 
+from .boxes import box_ioa, box_iou
+
 __all__ = ["predict_dataset", "coco_metrics", "pr_curves", "greedy_matches", "PR_IOUS", "PR_CONFIDENCES"]
 
 PR_IOUS = tuple(round(0.1 * k, 1) for k in range(1, 10))
@@ -23,21 +26,21 @@ PR_CONFIDENCES = tuple(np.round(np.arange(0.01, 1.0001, 0.01), 2).tolist())
 @torch.no_grad()
 def predict_dataset(model, dataset, device="cpu", batch_size: int = 8, conf_thresh: float = 0.005,
                     nms_iou: float = 0.4, max_det: int = 100) -> list[dict]:
-    """COCO results (image_id, category_id, bbox xywh in original pixels, score) for every image."""
-    from .data import collate
+    """COCO results (image_id, category_id, bbox xywh in original pixels, score) for every image.
+
+    ``category_id`` is the dataset's id of the class; torch's global RNG is not drawn from."""
+    from .data import collate, unletterbox
     from .model import decode, postprocess
 
     model.eval()
-    loader = torch.utils.data.DataLoader(dataset, batch_size=batch_size, shuffle=False, collate_fn=collate)
+    loader = torch.utils.data.DataLoader(dataset, batch_size=batch_size, shuffle=False, collate_fn=collate,
+                                         generator=torch.Generator())  # its own: the global RNG is left alone
     out = []
     for x, _, metas in loader:
         raw = model(x.to(device))
         dets = postprocess(*decode(raw, model.anchors, model.stride), conf_thresh, nms_iou, max_det)
         for d, meta in zip(dets, metas):
-            s, (px, py) = meta["scale"], meta["pad"]
-            b = d.boxes.cpu().numpy().copy()
-            b[:, [0, 2]] = (b[:, [0, 2]] - px) / s
-            b[:, [1, 3]] = (b[:, [1, 3]] - py) / s
+            b = unletterbox(d.boxes.cpu(), meta["scale"], meta["pad"]).numpy()
             for box, score, c in zip(b, d.scores.cpu().numpy(), d.classes.cpu().numpy()):
                 out.append({"image_id": meta["image_id"], "category_id": dataset.category_ids[int(c)],
                             "bbox": [float(box[0]), float(box[1]), float(box[2] - box[0]), float(box[3] - box[1])],
@@ -68,17 +71,6 @@ def coco_metrics(ann_file, results: list[dict]) -> dict:
         per[name] = {"AP": float(p[p > -1].mean()) if (p > -1).any() else 0.0,
                      "AP50": float(p50[p50 > -1].mean()) if (p50 > -1).any() else 0.0}
     return {"AP": float(ev.stats[0]), "AP50": float(ev.stats[1]), "AP75": float(ev.stats[2]), "per_class": per}
-
-
-def _iou_matrix(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """IoU of xyxy boxes a (N, 4) and b (M, 4)."""
-    if len(a) == 0 or len(b) == 0:
-        return np.zeros((len(a), len(b)))
-    lt = np.maximum(a[:, None, :2], b[None, :, :2])
-    rb = np.minimum(a[:, None, 2:], b[None, :, 2:])
-    inter = np.prod(np.clip(rb - lt, 0, None), axis=2)
-    area = lambda x: (x[:, 2] - x[:, 0]) * (x[:, 3] - x[:, 1])  # noqa: E731
-    return inter / (area(a)[:, None] + area(b)[None, :] - inter)
 
 
 def greedy_matches(ious: np.ndarray, thresh: float) -> int:
@@ -122,13 +114,9 @@ def pr_curves(gt_doc: dict, results: list[dict], category_id: int, ious=PR_IOUS,
         d = np.asarray(dets.get(img, []), float).reshape(-1, 5)
         c = np.asarray(crowds.get(img, []), float).reshape(-1, 4)
         if len(d) and len(c):  # drop detections inside ignore regions (area of overlap / detection area)
-            lt = np.maximum(d[:, None, :2], c[None, :, :2])
-            rb = np.minimum(d[:, None, 2:4], c[None, :, 2:])
-            inter = np.prod(np.clip(rb - lt, 0, None), axis=2)
-            da = np.maximum((d[:, 2] - d[:, 0]) * (d[:, 3] - d[:, 1]), 1e-9)
-            best_gt_iou = _iou_matrix(d[:, :4], g).max(1) if len(g) else np.zeros(len(d))
-            d = d[~(((inter / da[:, None]) >= 0.5).any(1) & (best_gt_iou < min(ious)))]
-        ious_m = _iou_matrix(d[:, :4], g)
+            best_gt_iou = box_iou(d[:, :4], g).max(1) if len(g) else np.zeros(len(d))
+            d = d[~((box_ioa(d[:, :4], c) >= 0.5).any(1) & (best_gt_iou < min(ious)))]
+        ious_m = box_iou(d[:, :4], g)
         for j, conf in enumerate(confidences):
             keep = d[:, 4] >= conf
             nd[j] += keep.sum()

@@ -20,14 +20,15 @@ All sizes are clamped before exp/log; a non-finite loss raises ``FloatingPointEr
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import torch
 import torch.nn.functional as F
-from torchvision.ops import box_iou
 
+from .boxes import box_iou, shape_iou
 from .model import TW_CLAMP, decode
 
-__all__ = ["LossConfig", "Targets", "region_loss", "build_targets"]
+__all__ = ["LossConfig", "Targets", "Assigned", "region_loss", "build_targets"]
 
 
 @dataclass(frozen=True)
@@ -54,17 +55,31 @@ class Targets:
         return Targets(self.boxes.to(device), self.classes.to(device), self.batch_index.to(device), self.crowd.to(device))
 
 
-def _shape_iou(wh: torch.Tensor, anchors: torch.Tensor) -> torch.Tensor:
-    inter = torch.minimum(wh[:, None, 0], anchors[None, :, 0]) * torch.minimum(wh[:, None, 1], anchors[None, :, 1])
-    return inter / (wh[:, None, 0] * wh[:, None, 1] + anchors[None, :, 0] * anchors[None, :, 1] - inter)
+class Assigned(NamedTuple):
+    """The responsible prediction of each non-crowd box (M of them) and what it should regress to."""
+
+    batch_index: torch.Tensor  # (M,) image in the batch
+    anchor: torch.Tensor  # (M,) anchor of the best shape IoU
+    row: torch.Tensor  # (M,) grid row of the box centre
+    col: torch.Tensor  # (M,) grid column of the box centre
+    tx: torch.Tensor  # (M,) centre offset in the cell, in (0, 1)
+    ty: torch.Tensor
+    tw: torch.Tensor  # (M,) log(size / anchor), clamped
+    th: torch.Tensor
+    classes: torch.Tensor  # (M,) 0-based
+    wh_norm: torch.Tensor  # (M, 2) box size over the image size
+    boxes: torch.Tensor  # (M, 4) xyxy input pixels
+
+    @property
+    def index(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """(batch_index, anchor, row, col): indexes (B, A, h, w, ...) tensors at the responsible predictions."""
+        return self.batch_index, self.anchor, self.row, self.col
 
 
-def build_targets(targets: Targets, anchors: torch.Tensor, grid: tuple[int, int], stride: int = 32):
-    """Responsible (b, a, row, col) of each non-crowd box and its regression targets.
+def build_targets(targets: Targets, anchors: torch.Tensor, grid: tuple[int, int], stride: int = 32) -> Assigned:
+    """The responsible (image, anchor, row, col) of each non-crowd box and its regression targets.
 
-    Returns index tensors b, a, gy, gx (M,), targets tx, ty in (0, 1), tw, th (log), the class (M,),
-    the box size normalised to the image (M, 2), and the boxes (M, 4). When two boxes claim the same
-    prediction the later one wins.
+    When two boxes claim the same prediction the later one wins.
     """
     keep = ~targets.crowd
     boxes = targets.boxes[keep]
@@ -75,13 +90,13 @@ def build_targets(targets: Targets, anchors: torch.Tensor, grid: tuple[int, int]
     bh = (boxes[:, 3] - boxes[:, 1]).clamp(min=1e-3) / stride
     gx = cx.floor().long().clamp(0, w - 1)
     gy = cy.floor().long().clamp(0, h - 1)
-    a = _shape_iou(torch.stack([bw, bh], 1), anchors).argmax(1)
-    tx = (cx - gx).clamp(1e-4, 1 - 1e-4)
-    ty = (cy - gy).clamp(1e-4, 1 - 1e-4)
-    tw = torch.log(bw / anchors[a, 0]).clamp(-TW_CLAMP, TW_CLAMP)
-    th = torch.log(bh / anchors[a, 1]).clamp(-TW_CLAMP, TW_CLAMP)
-    wh_norm = torch.stack([bw / w, bh / h], 1)
-    return (targets.batch_index[keep], a, gy, gx, tx, ty, tw, th, targets.classes[keep], wh_norm, boxes)
+    a = shape_iou(torch.stack([bw, bh], 1), anchors).argmax(1)
+    return Assigned(
+        batch_index=targets.batch_index[keep], anchor=a, row=gy, col=gx,
+        tx=(cx - gx).clamp(1e-4, 1 - 1e-4), ty=(cy - gy).clamp(1e-4, 1 - 1e-4),
+        tw=torch.log(bw / anchors[a, 0]).clamp(-TW_CLAMP, TW_CLAMP),
+        th=torch.log(bh / anchors[a, 1]).clamp(-TW_CLAMP, TW_CLAMP),
+        classes=targets.classes[keep], wh_norm=torch.stack([bw / w, bh / h], 1), boxes=boxes)
 
 
 def region_loss(raw: torch.Tensor, targets: Targets, anchors: torch.Tensor, seen: int = 10**9,
@@ -103,19 +118,19 @@ def region_loss(raw: torch.Tensor, targets: Targets, anchors: torch.Tensor, seen
             if len(gt):
                 best = box_iou(boxes[b], gt).max(1).values.view(A, h, w)
                 noobj[b] &= best <= cfg.ignore_iou
-    bi, ai, gy, gx, tx, ty, tw, th, tcls, wh, gt_boxes = build_targets(targets, anchors, (h, w), stride)
-    noobj[bi, ai, gy, gx] = False
+    t = build_targets(targets, anchors, (h, w), stride)
+    noobj[t.index] = False
     terms = {}
-    pred = raw[bi, ai, gy, gx]  # (M, 5 + C)
-    scale = cfg.coord_scale * (2.0 - wh[:, 0] * wh[:, 1])
-    coord = (scale * ((torch.sigmoid(pred[:, 0]) - tx) ** 2 + (torch.sigmoid(pred[:, 1]) - ty) ** 2
-                      + (pred[:, 2] - tw) ** 2 + (pred[:, 3] - th) ** 2)).sum()
+    pred = raw[t.index]  # (M, 5 + C)
+    scale = cfg.coord_scale * (2.0 - t.wh_norm[:, 0] * t.wh_norm[:, 1])
+    coord = (scale * ((torch.sigmoid(pred[:, 0]) - t.tx) ** 2 + (torch.sigmoid(pred[:, 1]) - t.ty) ** 2
+                      + (pred[:, 2] - t.tw) ** 2 + (pred[:, 3] - t.th) ** 2)).sum()
     with torch.no_grad():
-        pb = boxes.view(B, A, h, w, 4)[bi, ai, gy, gx]
-        iou = box_iou(pb, gt_boxes).diagonal() if len(pb) else pb.new_zeros(0)
-    objl = cfg.object_scale * ((obj[bi, ai, gy, gx] - iou) ** 2).sum()
+        pb = boxes.view(B, A, h, w, 4)[t.index]
+        iou = box_iou(pb, t.boxes).diagonal() if len(pb) else pb.new_zeros(0)
+    objl = cfg.object_scale * ((obj[t.index] - iou) ** 2).sum()
     noobjl = cfg.noobject_scale * (obj[noobj] ** 2).sum()
-    clsl = cfg.class_scale * F.cross_entropy(pred[:, 5:], tcls, reduction="sum") if len(pred) else raw.sum() * 0
+    clsl = cfg.class_scale * F.cross_entropy(pred[:, 5:], t.classes, reduction="sum") if len(pred) else raw.sum() * 0
     loss = coord + objl + noobjl + clsl
     if seen < cfg.warmup_images:
         prior = cfg.prior_scale * ((torch.sigmoid(raw[..., 0]) - 0.5) ** 2 + (torch.sigmoid(raw[..., 1]) - 0.5) ** 2

@@ -23,6 +23,8 @@ import torch.nn.functional as F
 from torch import nn
 from torchvision.ops import batched_nms
 
+from .config import MODEL_NAMES
+
 __all__ = ["MODELS", "VOC_ANCHORS", "YOLO", "build_model", "split_head", "decode", "postprocess", "Detections"]
 
 #: The VOC anchors (grid cells at stride 32) the original used unfitted; berrydet fits its own by k-means.
@@ -100,7 +102,7 @@ class Darknet19Backbone(nn.Module):
         return self.fuse(torch.cat([p, f32], 1))
 
 
-MODELS = {"yolov2-tiny": TinyBackbone, "yolov2": Darknet19Backbone}
+MODELS = dict(zip(MODEL_NAMES, (TinyBackbone, Darknet19Backbone), strict=True))  # names: berrydet.config
 
 
 class YOLO(nn.Module):

@@ -2,71 +2,36 @@
 
 Reads top to bottom: data -> anchors (k-means on the training boxes, stored in the checkpoint) ->
 model -> optimiser and schedule -> epochs of region-loss steps -> validation mAP (pycocotools) ->
-checkpoints. Departures from darknet's recipe are named in ``TrainConfig``.
+checkpoints. Departures from darknet's recipe are named in ``TrainConfig`` (``berrydet.config``,
+re-exported here). Seeded by ``cfg.seed`` inside forked torch RNGs: the caller's random state is untouched.
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
-import json
 import math
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
 import torch
 import torch.nn.functional as F
 
+from berrydata.atomic import atomic_open, atomic_write_json
+
 from .anchors import kmeans_anchors, mean_best_iou
 from .checkpoint import load_checkpoint, save_checkpoint
+from .config import NUM_ANCHORS, TrainConfig
 from .data import Augment, CocoDetection, collate, resolve_split
 from .errors import DetError
 from .evaluate import coco_metrics, predict_dataset
 from .loss import Targets, region_loss
-from .model import MODELS, VOC_ANCHORS, YOLO
+from .model import VOC_ANCHORS, YOLO
+from .plots import plot_history
 
 __all__ = ["TrainConfig", "train", "pick_device"]
-
-
-@dataclass(frozen=True)
-class TrainConfig:
-    data: str
-    out: str
-    model: str = "yolov2-tiny"  # the original's model
-    width: float = 1.0  # channel multiplier
-    img: int = 416  # input size (the original: 416)
-    epochs: int = 30
-    batch: int = 16
-    lr: float = 1e-3  # darknet's 0.001
-    optimizer: str = "adamw"  # departure: AdamW converges in a CPU budget; "sgd" is darknet's (momentum 0.9)
-    weight_decay: float = 5e-4  # darknet's decay
-    warmup_epochs: float = 1.0  # linear warm-up (darknet: burn_in), then cosine to 5 % (departure: darknet steps)
-    anchors: str = "kmeans"  # "kmeans" on the training boxes, or "voc" (the original's unfitted anchors)
-    augment: bool = True
-    multiscale: bool = False  # per batch, a size in [img - 96, img + 96] step 32 (YOLOv2's multi-scale)
-    workers: int = 2
-    seed: int = 0
-    device: str | None = None  # default: CUDA when present
-    val_split: str = "val"
-    train_split: str = "train"
-    resume: bool = False
-
-    def __post_init__(self):
-        if self.model not in MODELS:
-            raise DetError(f"--model must be one of {', '.join(MODELS)}, got {self.model!r}")
-        if self.img % 32 or not 64 <= self.img <= 1024:
-            raise DetError(f"--img must be a multiple of 32 in [64, 1024], got {self.img}")
-        if not (0 < self.width <= 4):
-            raise DetError(f"--width must be in (0, 4], got {self.width}")
-        if self.epochs < 1 or self.batch < 1 or self.workers < 0:
-            raise DetError("--epochs and --batch must be >= 1 and --workers >= 0")
-        if not (math.isfinite(self.lr) and 0 < self.lr <= 1.0):
-            raise DetError(f"--lr must be in (0, 1], got {self.lr}")
-        if self.optimizer not in ("adamw", "sgd"):
-            raise DetError(f"--optimizer must be 'adamw' or 'sgd', got {self.optimizer!r}")
-        if self.anchors not in ("kmeans", "voc"):
-            raise DetError(f"--anchors must be 'kmeans' or 'voc', got {self.anchors!r}")
 
 
 def pick_device(name: str | None = None) -> torch.device:
@@ -91,33 +56,32 @@ def _resize_batch(x: torch.Tensor, t: Targets, size: int) -> tuple[torch.Tensor,
         Targets(t.boxes * s, t.classes, t.batch_index, t.crowd)
 
 
-def _plot(history: list[dict], path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    ep = [h["epoch"] for h in history]
-    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
-    for k in ("loss", "coord", "obj", "noobj", "cls"):
-        ax[0].plot(ep, [h[k] for h in history], label=k)
-    ax[0].set_xlabel("epoch"), ax[0].set_ylabel("train loss / image"), ax[0].set_yscale("log"), ax[0].legend()
-    for k in ("val_AP", "val_AP50", "val_ripe_AP50"):
-        ax[1].plot(ep, [h[k] for h in history], label=k.replace("val_", ""))
-    ax[1].set_xlabel("epoch"), ax[1].set_ylabel("validation"), ax[1].set_ylim(0, 1), ax[1].legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+@contextlib.contextmanager
+def _seeded(seed: int, device: torch.device):
+    """torch's RNGs (CPU, and ``device`` if CUDA) start from ``seed`` inside; the caller's states come back after."""
+    cuda = [device.index if device.index is not None else torch.cuda.current_device()] if device.type == "cuda" else []
+    with torch.random.fork_rng(devices=cuda, device_type="cuda"):
+        torch.default_generator.manual_seed(seed)
+        for i in cuda:
+            with torch.cuda.device(i):
+                torch.cuda.manual_seed(seed)
+        yield
 
 
 def train(cfg: TrainConfig, progress: bool = True, log=print) -> dict:
-    """Train a detector; returns the final history row. The run folder is ``cfg.out``."""
+    """Train a detector; returns the final history row. The run folder is ``cfg.out``.
+
+    Seeded by ``cfg.seed`` alone; the caller's random state is left as it was (torch's RNGs are forked,
+    numpy's global RNG is not used)."""
+    device = pick_device(cfg.device)
+    with _seeded(cfg.seed, device):
+        return _train(cfg, device, progress, log)
+
+
+def _train(cfg: TrainConfig, device: torch.device, progress: bool, log) -> dict:
     from tqdm import tqdm
 
     out = Path(cfg.out)
-    device = pick_device(cfg.device)
-    torch.manual_seed(cfg.seed)
-    np.random.seed(cfg.seed % 2**32)
     # -- data
     tr_ann, tr_root = resolve_split(cfg.data, cfg.train_split)
     va_ann, va_root = resolve_split(cfg.data, cfg.val_split)
@@ -138,10 +102,11 @@ def train(cfg: TrainConfig, progress: bool = True, log=print) -> dict:
         anchors = np.asarray(VOC_ANCHORS)
     else:
         wh = train_ds.box_sizes()
-        anchors = kmeans_anchors(wh, 5, seed=cfg.seed) if len(wh) >= 5 else np.asarray(VOC_ANCHORS)
+        enough = len(wh) >= NUM_ANCHORS
+        anchors = kmeans_anchors(wh, NUM_ANCHORS, seed=cfg.seed) if enough else np.asarray(VOC_ANCHORS)
         log(f"anchors (k-means, grid cells): {np.round(anchors, 2).tolist()}; mean best IoU "
             f"{mean_best_iou(wh, anchors * 32):.3f} (VOC anchors: {mean_best_iou(wh, np.asarray(VOC_ANCHORS) * 32):.3f})"
-            if len(wh) >= 5 else "fewer than 5 boxes: VOC anchors")
+            if enough else f"fewer than {NUM_ANCHORS} boxes: VOC anchors")
     model = YOLO(cfg.model, len(train_ds.class_names), anchors.tolist(), cfg.width).to(device)
     if cfg.optimizer == "adamw":
         opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
@@ -156,7 +121,7 @@ def train(cfg: TrainConfig, progress: bool = True, log=print) -> dict:
             log(f"{out} already trained {start_epoch} epochs")
             return history[-1] if history else {}
     out.mkdir(parents=True, exist_ok=True)
-    (out / "args.json").write_text(json.dumps(asdict(cfg), indent=2))
+    atomic_write_json(out / "args.json", asdict(cfg), indent=2)
     amp = device.type == "cuda"
     scaler = torch.amp.GradScaler("cuda", enabled=amp)
     steps_per_epoch = math.ceil(len(train_ds) / cfg.batch)
@@ -207,11 +172,11 @@ def train(cfg: TrainConfig, progress: bool = True, log=print) -> dict:
                "val_AP": m["AP"], "val_AP50": m["AP50"], "val_ripe_AP50": ripe,
                "train_s": round(train_time, 2), "img_s": round(n_img / train_time, 2)}
         history.append(row)
-        with open(out / "results.csv", "w", newline="") as f:
+        with atomic_open(out / "results.csv", "w", newline="") as f:  # rewritten whole each epoch
             w = csv.DictWriter(f, fieldnames=list(row))
             w.writeheader()
             w.writerows(history)
-        _plot(history, out / "results.png")
+        plot_history(history, out / "results.png")
         is_best = m["AP50"] > best
         best = max(best, m["AP50"])
         save_checkpoint(out / "last.pt", model, cfg.img, **extra, epoch=epoch, optimizer=opt.state_dict(),

@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 import torch
 
-from berrydet.anchors import kmeans_anchors, shape_iou
+from berrydet.anchors import kmeans_anchors
+from berrydet.boxes import shape_iou
 from berrydet.loss import Targets, build_targets, region_loss
 from berrydet.model import YOLO, decode, postprocess
 
@@ -30,15 +31,17 @@ def test_encode_decode_round_trip():
     anchors = torch.tensor([[0.5, 0.5], [1.0, 2.0], [2.0, 1.0], [3.0, 3.0], [5.0, 4.0]])
     boxes = torch.tensor([[10.0, 12.0, 30.0, 28.0], [40.0, 5.0, 100.0, 125.0], [70.0, 70.0, 120.0, 90.0]])
     t = Targets(boxes, torch.tensor([0, 1, 1]), torch.tensor([0, 0, 1]), torch.tensor([False, False, False]))
-    bi, ai, gy, gx, tx, ty, tw, th, cls, _, _ = build_targets(t, anchors, (4, 4))
+    a = build_targets(t, anchors, (4, 4))
+    assert torch.equal(a.boxes, boxes) and a.wh_norm.shape == (3, 2)
+    bi, ai, gy, gx = a.index
     raw = torch.zeros(2, 5, 4, 4, 7)
-    raw[bi, ai, gy, gx, 0] = torch.logit(tx)
-    raw[bi, ai, gy, gx, 1] = torch.logit(ty)
-    raw[bi, ai, gy, gx, 2] = tw
-    raw[bi, ai, gy, gx, 3] = th
+    raw[bi, ai, gy, gx, 0] = torch.logit(a.tx)
+    raw[bi, ai, gy, gx, 1] = torch.logit(a.ty)
+    raw[bi, ai, gy, gx, 2] = a.tw
+    raw[bi, ai, gy, gx, 3] = a.th
     raw[..., 4] = -20.0
     raw[bi, ai, gy, gx, 4] = 20.0
-    raw[bi, ai, gy, gx, 5 + cls] = 10.0
+    raw[bi, ai, gy, gx, 5 + a.classes] = 10.0
     dets = postprocess(*decode(raw, anchors), conf_thresh=0.5)
     assert torch.allclose(dets[0].boxes[dets[0].boxes[:, 0].argsort()], boxes[:2], atol=1e-3)
     assert torch.allclose(dets[1].boxes, boxes[2:], atol=1e-3)
@@ -77,8 +80,9 @@ def test_loss_is_finite_even_for_wild_outputs():
 def test_crowd_boxes_are_never_positives():
     anchors = torch.ones(5, 2)
     _, t = _batch()
-    bi, *_ = build_targets(t, anchors, (3, 3))
-    assert len(bi) == 2  # the crowd box is not assigned
+    a = build_targets(t, anchors, (3, 3))
+    assert len(a.batch_index) == 2 and a.batch_index.tolist() == [0, 1]  # the crowd box is not assigned
+    assert torch.equal(a.boxes, t.boxes[:2])
 
 
 def test_a_loss_step_lowers_the_loss_on_a_fixed_batch():

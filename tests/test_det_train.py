@@ -13,6 +13,7 @@ from berrydet.cli import main
 from berrydet.data import CocoDetection, collate, resolve_split
 from berrydet.detector import Detector
 from berrydet.errors import DetError
+from berrydet.evaluate import predict_dataset
 from berrydet.loss import region_loss
 from berrydet.model import YOLO, decode, postprocess
 
@@ -131,3 +132,30 @@ def test_multiscale_sgd_training_runs_and_records_its_epochs(tiny_dataset, tmp_p
     assert row["epoch"] == 2 and np.isfinite(row["loss"])
     ck = load_checkpoint(tmp_path / "ms" / "last.pt")
     assert ck["args"]["multiscale"] is True and ck["epoch"] == 1 and len(ck["history"]) == 2
+
+
+@pytest.mark.slow
+def test_training_is_seeded_by_its_config_alone_and_leaves_the_callers_rng_alone(tiny_dataset, tmp_path):
+    from berrydet.train import TrainConfig, train
+
+    out, _ = tiny_dataset
+    runs = []
+    for k, caller_seed in enumerate((1, 2)):  # the caller's own random state differs between the runs
+        torch.manual_seed(caller_seed)
+        np.random.seed(caller_seed)
+        torch_state, np_state = torch.get_rng_state(), np.random.get_state()
+        train(TrainConfig(data=str(out), out=str(tmp_path / f"r{k}"), img=64, width=0.25, epochs=1, batch=4,
+                          workers=0, seed=3), progress=False, log=lambda *_: None)
+        assert torch.equal(torch.get_rng_state(), torch_state)
+        after = np.random.get_state()
+        assert after[0] == np_state[0] and np.array_equal(after[1], np_state[1]) and after[2:] == np_state[2:]
+        runs.append(load_checkpoint(tmp_path / f"r{k}" / "last.pt"))
+    det = Detector.load(tmp_path / "r0" / "last.pt")
+    state = torch.get_rng_state()
+    assert predict_dataset(det.model, CocoDetection(*resolve_split(out, "val"), img_size=64), det.device) is not None
+    assert torch.equal(torch.get_rng_state(), state)  # evaluation draws from no global RNG either
+    a, b = runs
+    assert a["anchors"] == b["anchors"] and set(a["state_dict"]) == set(b["state_dict"])
+    assert all(torch.equal(a["state_dict"][k], b["state_dict"][k]) for k in a["state_dict"])
+    strip = lambda h: [{k: v for k, v in row.items() if k not in ("train_s", "img_s")} for row in h]  # noqa: E731
+    assert strip(a["history"]) == strip(b["history"])

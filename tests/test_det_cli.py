@@ -1,0 +1,165 @@
+"""berrydet's CLI and files: one default per setting, category ids from the checkpoint, atomic writes,
+figures without pyplot."""
+
+import inspect
+import json
+import shutil
+import subprocess
+import sys
+
+import click
+import cv2
+import numpy as np
+import pytest
+import torch
+from click.testing import CliRunner
+
+from berrydet.anchors import kmeans_anchors
+from berrydet.checkpoint import load_checkpoint, save_checkpoint
+from berrydet.cli import main
+from berrydet.config import ANCHOR_SOURCES, MODEL_NAMES, NUM_ANCHORS, OPTIMIZERS, TrainConfig, default_of
+from berrydet.model import MODELS, YOLO
+
+CLI_ONLY = {"out", "quiet"}  # train options no TrainConfig field holds
+
+
+def _defaults(command: str) -> dict:
+    cmd = main.commands[command]
+    ctx = click.Context(cmd)
+    return {p.name: p.get_default(ctx) for p in cmd.params if isinstance(p, click.Option)}
+
+
+def _options(command: str) -> dict[str, click.Option]:
+    return {p.name: p for p in main.commands[command].params if isinstance(p, click.Option)}
+
+
+def test_train_option_defaults_are_train_config_defaults():
+    fields = set(TrainConfig.__dataclass_fields__)
+    checked = set()
+    for name, default in _defaults("train").items():
+        if name in CLI_ONLY:
+            continue
+        if name == "no_augment":
+            assert default is (not default_of(TrainConfig, "augment"))
+        else:
+            assert name in fields, f"--{name} has no TrainConfig field"
+            assert default == default_of(TrainConfig, name) and type(default) is type(default_of(TrainConfig, name)), name
+        checked.add(name)
+    assert checked >= {"model", "width", "img", "epochs", "batch", "lr", "optimizer", "anchors", "no_augment",
+                       "multiscale", "workers", "seed", "device", "resume"}
+    opts = _options("train")
+    assert list(opts["model"].type.choices) == list(MODEL_NAMES) == list(MODELS)
+    assert list(opts["optimizer"].type.choices) == list(OPTIMIZERS)
+    assert list(opts["anchors"].type.choices) == list(ANCHOR_SOURCES)
+
+
+def test_anchors_option_defaults_are_what_train_fits():
+    d = _defaults("anchors")
+    assert d["split"] == default_of(TrainConfig, "train_split")
+    assert d["img"] == default_of(TrainConfig, "img")
+    assert d["seed"] == default_of(TrainConfig, "seed")
+    assert d["k"] == NUM_ANCHORS == inspect.signature(kmeans_anchors).parameters["k"].default
+
+
+@pytest.mark.parametrize("args, name", [(["--epochs", "0"], "--epochs"), (["--batch", "0"], "--batch"),
+                                        (["--workers", "-1"], "--workers"), (["--width", "0"], "--width"),
+                                        (["--width", "5"], "--width")])
+def test_out_of_range_options_are_usage_errors(tmp_path, args, name):
+    res = CliRunner().invoke(main, ["train", str(tmp_path), "--out", str(tmp_path / "r"), *args])
+    assert res.exit_code == 2, res.output
+    errors = [line for line in res.output.splitlines() if line.startswith("Error:")]
+    assert len(errors) == 1 and name in errors[0] and "Traceback" not in res.output
+    assert not (tmp_path / "r").exists()
+
+
+def _checkpoint_with_ids(path, ids):
+    torch.manual_seed(0)
+    save_checkpoint(path, YOLO("yolov2-tiny", 2, width=0.25).eval(), 64, ["unripe", "ripe"], ids)
+
+
+def test_predict_writes_the_checkpoints_category_ids(tmp_path):
+    ck = tmp_path / "det.pt"
+    _checkpoint_with_ids(ck, [5, 9])
+    img = tmp_path / "a.png"
+    cv2.imwrite(str(img), np.random.default_rng(0).integers(0, 255, (80, 60, 3), dtype=np.uint8))
+    res = CliRunner().invoke(main, ["predict", str(ck), str(img), "--out", str(tmp_path / "p"), "--conf", "0"])
+    assert res.exit_code == 0, res.output
+    dets = json.loads((tmp_path / "p" / "detections.json").read_text())
+    assert dets and {d["category_id"] for d in dets} <= {5, 9}
+    assert all(d["category_id"] == {"unripe": 5, "ripe": 9}[d["category"]] for d in dets)
+    assert (tmp_path / "p" / "a_pred.png").is_file()
+    res = CliRunner().invoke(main, ["predict", str(ck), str(img), "--out", str(tmp_path / "q"), "--conf", "2"])
+    assert res.exit_code == 2 and "--conf" in res.output
+
+
+@pytest.mark.slow
+def test_a_model_trained_on_other_category_ids_predicts_them(tiny_dataset, tmp_path):
+    out, _ = tiny_dataset
+    data = tmp_path / "ids"
+    shutil.copytree(out, data)
+    remap = {1: 5, 2: 9}
+    for f in (data / "annotations").glob("instances_*.json"):
+        doc = json.loads(f.read_text())
+        assert {c["id"] for c in doc["categories"]} == set(remap)
+        for c in doc["categories"]:
+            c["id"] = remap[c["id"]]
+        for a in doc["annotations"]:
+            a["category_id"] = remap[a["category_id"]]
+        f.write_text(json.dumps(doc))
+    r = CliRunner()
+    res = r.invoke(main, ["train", str(data), "--out", str(tmp_path / "run"), "--img", "64", "--width", "0.25",
+                          "--epochs", "1", "--batch", "4", "--workers", "0", "--quiet"])
+    assert res.exit_code == 0, res.output
+    assert load_checkpoint(tmp_path / "run" / "last.pt")["category_ids"] == [5, 9]
+    imgs = sorted((data / "images" / "test").glob("*.jpg"))[:2]
+    res = r.invoke(main, ["predict", str(tmp_path / "run" / "last.pt"), *map(str, imgs), "--out", str(tmp_path / "p"),
+                          "--conf", "0"])
+    assert res.exit_code == 0, res.output
+    dets = json.loads((tmp_path / "p" / "detections.json").read_text())
+    assert dets and {d["category_id"] for d in dets} <= {5, 9}
+
+
+def test_checkpoints_are_written_atomically(tmp_path, monkeypatch):
+    p = tmp_path / "a.pt"
+    _checkpoint_with_ids(p, [1, 2])
+    _checkpoint_with_ids(p, [1, 2])  # overwriting works
+    before = p.read_bytes()
+    assert [q.name for q in tmp_path.iterdir()] == ["a.pt"]
+
+    def broken_save(obj, f):
+        f.write(b"half a checkpoint")
+        raise OSError("disk full")
+
+    monkeypatch.setattr("berrydet.checkpoint.torch.save", broken_save)
+    with pytest.raises(OSError, match="disk full"):
+        _checkpoint_with_ids(p, [1, 2])
+    assert p.read_bytes() == before and [q.name for q in tmp_path.iterdir()] == ["a.pt"]
+
+
+def test_figures_leave_matplotlib_alone(tmp_path):
+    """Drawing imports neither pyplot nor a backend: a notebook's backend and figures are untouched."""
+    code = f"""
+import sys
+import matplotlib
+backend = dict.__getitem__(matplotlib.rcParams, "backend")
+from berrydet.plots import plot_history, plot_pr
+pr = {{"ious": [0.1, 0.5], "recall": [[1.0, 0.5], [0.5, 0.0]], "precision": [[0.2, 0.8], [0.1, 1.0]]}}
+plot_pr(pr, {str(tmp_path / "pr.png")!r}, title="t")
+row = dict(epoch=1, loss=1.0, coord=0.5, obj=0.2, noobj=0.1, cls=0.2, val_AP=0.1, val_AP50=0.2, val_ripe_AP50=0.3)
+plot_history([row, dict(row, epoch=2)], {str(tmp_path / "h.png")!r})
+assert "matplotlib.pyplot" not in sys.modules, "pyplot was imported"
+assert dict.__getitem__(matplotlib.rcParams, "backend") is backend or \\
+    dict.__getitem__(matplotlib.rcParams, "backend") == backend, "the backend changed"
+"""
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    for name in ("pr.png", "h.png"):
+        assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert sorted(q.name for q in tmp_path.iterdir()) == ["h.png", "pr.png"]  # no temporary files left
+
+
+def test_the_cli_module_imports_no_torch():
+    """Defaults and choices come from berrydet.config, which is torch-free: ``berrydet --help`` stays quick."""
+    code = "import sys, berrydet.cli; assert 'torch' not in sys.modules, sorted(m for m in sys.modules if 'torch' in m)"
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
