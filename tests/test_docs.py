@@ -1,0 +1,125 @@
+"""The documentation holds together: links resolve inside the repository, the commands it shows exist,
+and the README stays a short user's document. Fast: nothing is rendered."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+README = ROOT / "README.md"
+CLI_DOC = ROOT / "docs" / "cli.md"
+MAX_README_LINES = 220
+
+FENCE = re.compile(r"^(\s*)(```|~~~)(.*)$")
+LINK = re.compile(r"!?\[(?:[^\[\]]|\[[^\]]*\])*\]\(\s*<?([^)\s>]+)>?(?:\s+\"[^\"]*\")?\s*\)")
+INLINE_CODE = re.compile(r"`[^`\n]*`")
+COMMAND = re.compile(r"^(berrydata|berrydet|berryrl)\s+([A-Za-z][\w-]*)")
+
+
+def markdown_files() -> list[Path]:
+    return [README, *sorted((ROOT / "docs").rglob("*.md"))]
+
+
+def split_code(text: str) -> tuple[list[str], list[tuple[str, list[str]]]]:
+    """(prose lines, [(info string, lines) of each fenced code block])."""
+    prose, blocks = [], []
+    block = None
+    for line in text.splitlines():
+        m = FENCE.match(line)
+        if block is None and m:
+            block = (m.group(3).strip().lower(), [])
+        elif block is not None and m and not m.group(3).strip():
+            blocks.append(block)
+            block = None
+        elif block is not None:
+            block[1].append(line)
+        else:
+            prose.append(line)
+    assert block is None, "an unclosed code block"
+    return prose, blocks
+
+
+def relative_links(path: Path) -> list[str]:
+    prose, _ = split_code(path.read_text(encoding="utf-8"))
+    text = INLINE_CODE.sub("", "\n".join(prose))
+    out = []
+    for target in LINK.findall(text):
+        if re.match(r"^[a-z][a-z0-9+.-]*:", target, re.I) or target.startswith("#"):
+            continue  # http(s), mailto, ...; anchors within the page
+        out.append(target)
+    return out
+
+
+@pytest.mark.parametrize("path", markdown_files(), ids=lambda p: str(p.relative_to(ROOT)))
+def test_relative_links_resolve_inside_the_repository(path):
+    broken = []
+    for target in relative_links(path):
+        file_part = target.split("#", 1)[0].split("?", 1)[0]
+        if not file_part:
+            continue
+        resolved = (path.parent / file_part).resolve()
+        if not resolved.is_relative_to(ROOT):
+            broken.append(f"{target} (outside the repository)")
+        elif not resolved.exists():
+            broken.append(f"{target} (no such file)")
+    assert not broken, f"{path.relative_to(ROOT)}: " + ", ".join(broken)
+
+
+def test_the_readme_has_links_and_pictures():
+    links = relative_links(README)
+    assert any(t.endswith(".png") for t in links)
+    assert any(t.startswith("docs/") and t.endswith(".md") for t in links)
+
+
+def named_commands(path: Path) -> list[tuple[str, str, str]]:
+    """(cli, subcommand, line) for each command line of the file's shell code blocks."""
+    _, blocks = split_code(path.read_text(encoding="utf-8"))
+    out = []
+    for info, lines in blocks:
+        if info.startswith(("python", "py", "toml", "json")):
+            continue
+        for line in lines:
+            code = re.split(r"\s#", " " + line, maxsplit=1)[0]  # drop a trailing comment
+            for segment in re.split(r"&&|\|\||;|\|", code):
+                m = COMMAND.match(segment.strip().removeprefix("$").strip())
+                if m:
+                    out.append((m.group(1), m.group(2), line.strip()))
+    return out
+
+
+def cli_groups():
+    from berrydata.cli import main as berrydata
+    from berrydet.cli import main as berrydet
+    from berryrl.cli import main as berryrl
+
+    return {"berrydata": berrydata, "berrydet": berrydet, "berryrl": berryrl}
+
+
+@pytest.mark.parametrize("path", [README, CLI_DOC], ids=lambda p: str(p.relative_to(ROOT)))
+def test_commands_shown_are_real_subcommands(path):
+    groups = cli_groups()
+    found = named_commands(path)
+    assert found, f"{path.name} shows no berrydata/berrydet/berryrl command"
+    unknown = [line for cli, sub, line in found if sub not in groups[cli].commands]
+    assert not unknown, f"{path.name}: unknown subcommands in: " + " | ".join(unknown)
+
+
+def test_cli_doc_covers_every_subcommand():
+    found = {(cli, sub) for cli, sub, _ in named_commands(CLI_DOC)}
+    missing = [f"{cli} {sub}" for cli, group in cli_groups().items() for sub in group.commands
+               if (cli, sub) not in found]
+    assert not missing, "docs/cli.md does not show: " + ", ".join(missing)
+
+
+def test_readme_is_short():
+    n = len(README.read_text(encoding="utf-8").splitlines())
+    assert n <= MAX_README_LINES, f"README.md has {n} lines (at most {MAX_README_LINES})"
+
+
+def test_readme_quickstart_commands():
+    text = README.read_text(encoding="utf-8")
+    assert "pip install -e . && berrydata collect --out datasets/demo\n" in text
+    assert "pip install -e '.[test]' && python -m pytest\n" in text
