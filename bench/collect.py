@@ -29,7 +29,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from berrydata import collect as collect_mod  # noqa: E402
+from berrydata import render as collect_mod  # noqa: E402 - the module that calls annotate_view, cv2, store_plant
 from berrydata import scene as scene_mod  # noqa: E402
 from berrydata.collect import PlantRenderer, assign_splits, collect  # noqa: E402
 from berrydata.recipe import load_recipe  # noqa: E402

@@ -11,12 +11,17 @@ Two occlusion measures are computed for every berry in frame and stored on every
 
 The recipe chooses which one filters (``filter = "visible"`` by default, or ``"hue"`` as the
 paper) and the threshold. Boxes are ``(N, 4) xyxy`` continuous pixels (see ``camera``).
+
+``annotate_view`` gives whole annotations (``BerryAnnotation``); ``berry_visibility`` gives only the
+exact visibility (``BerryVisibility``, for berryrl's truth oracle). Both measure it in one place
+(the window, visible mask and silhouette of each berry in frame).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import cv2
 import numpy as np
@@ -24,12 +29,13 @@ from pycocotools import mask as mask_utils
 
 from .camera import Camera
 from .errors import RecipeError
-from .plant import STAGES, Plant
+from .plant import STAGES, Berry, Plant
 
 __all__ = [
     "AnnotateConfig",
     "HUE_RANGES",
     "BerryAnnotation",
+    "BerryVisibility",
     "sphere_boxes",
     "image_sphere_boxes",
     "berry_visibility",
@@ -305,37 +311,82 @@ def encode_rle(mask: np.ndarray) -> dict:
     return rle
 
 
-def berry_visibility(plant: Plant, camera: Camera, berry_mask: np.ndarray, berry_meshes: dict,
-                     category_id: int | None = None) -> list[tuple[int, float, int, tuple[float, float, float, float]]]:
-    """Exact visibility of the berries in one rendered view, without the rest of the annotation.
+class BerryVisibility(NamedTuple):
+    """Exact visibility of one berry in one view (``berry_visibility``)."""
+
+    berry_id: int
+    visible_fraction: float  # as ``BerryAnnotation.visible_fraction``
+    visible_pixels: int
+    bbox_visible: tuple[float, float, float, float]  # xyxy pixels of its visible pixels
+
+
+@dataclass(frozen=True)
+class _Measured:
+    """A berry in frame with its exact visibility: what ``annotate_view`` and ``berry_visibility`` share."""
+
+    berry: Berry
+    center_cam: np.ndarray  # (3,) camera frame, metres
+    bbox_sphere: tuple[float, float, float, float]  # ``image_sphere_boxes``
+    window: tuple[int, int, int, int]  # (c0, r0, c1, r1) pixels covering bbox_sphere
+    visible: np.ndarray  # (r1-r0, c1-c0) bool: the berry's pixels of berry_mask in the window
+    visible_pixels: int
+    silhouette_pixels: int  # of its unoccluded silhouette (``silhouette_mask``)
+    visible_fraction: float  # visible / silhouette pixels, at most 1 (1 with visible pixels but no silhouette)
+    bbox_visible: tuple[float, float, float, float] | None  # None without visible pixels
+
+
+def _measure_berries(berries: list[Berry], camera: Camera, berry_mask: np.ndarray, berry_meshes: dict,
+                     min_pixels: int) -> list[_Measured]:
+    """Exact visibility of ``berries`` in one rendered view: those in frame with >= ``min_pixels`` visible pixels.
 
     berry_mask: (H, W) int32 berry id per pixel (-1 elsewhere); berry_meshes: berry id -> trimesh in
-    world metres; ``category_id`` keeps only berries of that category (None: all).
-    Returns, for every berry with at least one visible pixel, (berry_id, visible_fraction,
-    visible_pixels, visible box xyxy pixels); visible_fraction is as in ``annotate_view``.
+    world metres. Berries behind the camera or entirely outside the frame are left out.
     """
-    berries = [b for b in plant.berries if category_id is None or STAGES[b.stage].category_id == category_id]
     if not berries:
         return []
     W, H = camera.size
-    K = camera.K
     cam_c = camera.to_camera(np.array([b.center for b in berries]))
-    boxes, in_frame = image_sphere_boxes(cam_c, np.array([b.radius for b in berries]), K, W, H)
+    boxes, in_frame = image_sphere_boxes(cam_c, np.array([b.radius for b in berries]), camera.K, W, H)
     out = []
     for i, berry in enumerate(berries):
         if not in_frame[i]:
-            continue
-        c0, r0, c1, r1 = window = _pixel_window(boxes[i], W, H)
+            continue  # behind the camera or entirely outside the frame
+        window = _pixel_window(boxes[i], W, H)
+        c0, r0, c1, r1 = window
         vis = berry_mask[r0:r1, c0:c1] == berry.berry_id
         n_vis = int(vis.sum())
-        if n_vis == 0:
+        if n_vis < min_pixels:
             continue
         m = berry_meshes[berry.berry_id]
         n_sil = int(silhouette_mask(m.vertices, m.faces, camera, window).sum())
         ys, xs = np.nonzero(vis)
-        vbox = (float(c0 + xs.min()), float(r0 + ys.min()), float(c0 + xs.max() + 1), float(r0 + ys.max() + 1))
-        out.append((berry.berry_id, min(1.0, n_vis / n_sil) if n_sil else 1.0, n_vis, vbox))
+        vbox = (float(c0 + xs.min()), float(r0 + ys.min()), float(c0 + xs.max() + 1), float(r0 + ys.max() + 1)) if n_vis else None
+        out.append(_Measured(
+            berry=berry,
+            center_cam=cam_c[i],
+            bbox_sphere=tuple(float(x) for x in boxes[i]),
+            window=window,
+            visible=vis,
+            visible_pixels=n_vis,
+            silhouette_pixels=n_sil,
+            visible_fraction=float(min(1.0, n_vis / n_sil) if n_sil else float(n_vis > 0)),
+            bbox_visible=vbox,
+        ))
     return out
+
+
+def berry_visibility(plant: Plant, camera: Camera, berry_mask: np.ndarray, berry_meshes: dict,
+                     category_id: int | None = None) -> list[BerryVisibility]:
+    """Exact visibility of the berries in one rendered view, without the rest of the annotation.
+
+    berry_mask: (H, W) int32 berry id per pixel (-1 elsewhere); berry_meshes: berry id -> trimesh in
+    world metres; ``category_id`` keeps only berries of that category (None: all).
+    Returns a ``BerryVisibility`` for every berry in frame with at least one visible pixel, in berry
+    order; ``visible_fraction`` is ``annotate_view``'s.
+    """
+    berries = [b for b in plant.berries if category_id is None or STAGES[b.stage].category_id == category_id]
+    return [BerryVisibility(m.berry.berry_id, m.visible_fraction, m.visible_pixels, m.bbox_visible)
+            for m in _measure_berries(berries, camera, berry_mask, berry_meshes, min_pixels=1)]
 
 
 def annotate_view(plant: Plant, camera: Camera, rgb: np.ndarray, berry_mask: np.ndarray,
@@ -350,44 +401,27 @@ def annotate_view(plant: Plant, camera: Camera, rgb: np.ndarray, berry_mask: np.
         return []
     W, H = camera.size
     K = camera.K
-    centers = np.array([b.center for b in plant.berries])
-    radii = np.array([b.radius for b in plant.berries])
-    cam_c = camera.to_camera(centers)
-    boxes, in_frame = image_sphere_boxes(cam_c, radii, K, W, H)
     hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)
     out: list[BerryAnnotation] = []
-    for i, berry in enumerate(plant.berries):
-        if not in_frame[i]:
-            continue  # behind the camera or entirely outside the frame
-        b = boxes[i]
-        window = _pixel_window(b, W, H)
-        c0, r0, c1, r1 = window
-        vis_local = berry_mask[r0:r1, c0:c1] == berry.berry_id
-        n_vis = int(vis_local.sum())
-        if n_vis < config.min_visible_pixels:
-            continue
-        m = berry_meshes[berry.berry_id]
-        sil = silhouette_mask(m.vertices, m.faces, camera, window)
-        n_sil = int(sil.sum())
-        vis_frac = min(1.0, n_vis / n_sil) if n_sil else float(n_vis > 0)
-        disc = sphere_disc_mask(cam_c[i], berry.radius, K, window)
-        stage = STAGES[berry.stage]
-        hue_frac = hue_fraction(hsv, disc, window, stage.name)
-        ys, xs = np.nonzero(vis_local)
-        vbox = (float(c0 + xs.min()), float(r0 + ys.min()), float(c0 + xs.max() + 1), float(r0 + ys.max() + 1)) if n_vis else None
+    for m in _measure_berries(plant.berries, camera, berry_mask, berry_meshes, config.min_visible_pixels):
+        c0, r0, c1, r1 = m.window
+        disc = sphere_disc_mask(m.center_cam, m.berry.radius, K, m.window)
+        stage = STAGES[m.berry.stage]
+        hue_frac = hue_fraction(hsv, disc, m.window, stage.name)
         full = np.zeros((H, W), bool)
-        full[r0:r1, c0:c1] = vis_local
-        keep = n_vis > 0 and (vis_frac >= config.min_visible if config.filter == "visible" else hue_frac >= config.min_hue)
+        full[r0:r1, c0:c1] = m.visible
+        keep = m.visible_pixels > 0 and (m.visible_fraction >= config.min_visible if config.filter == "visible"
+                                         else hue_frac >= config.min_hue)
         out.append(BerryAnnotation(
-            berry_id=berry.berry_id,
+            berry_id=m.berry.berry_id,
             stage=stage.name,
             category_id=stage.category_id,
-            bbox_sphere=tuple(float(x) for x in b),
-            bbox_visible=vbox,
-            visible_fraction=float(vis_frac),
+            bbox_sphere=m.bbox_sphere,
+            bbox_visible=m.bbox_visible,
+            visible_fraction=m.visible_fraction,
             hue_fraction=float(hue_frac),
-            visible_pixels=n_vis,
-            silhouette_pixels=n_sil,
+            visible_pixels=m.visible_pixels,
+            silhouette_pixels=m.silhouette_pixels,
             segmentation=encode_rle(full),
             keep=bool(keep),
         ))

@@ -32,7 +32,7 @@ def _stage_hue(stage) -> float:
 
 def calibrate_hue(recipe: Recipe, plants: int, progress=None) -> dict:
     """Render ``plants`` plants of ``recipe`` and measure hue ranges and the best threshold."""
-    from .collect import render_views
+    from .render import render_views
     from .scene import Scene
 
     samples: dict[str, list[np.ndarray]] = {s.name: [] for s in STAGES}

@@ -8,7 +8,7 @@ import time
 import click
 
 from . import __version__
-from .errors import one_line_errors
+from .errors import OneLineGroup, one_line_errors
 
 
 def usable_cores() -> int:
@@ -20,7 +20,7 @@ def usable_cores() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.group(cls=OneLineGroup, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="berrydata")
 def main():
     """Procedural strawberry plants rendered in pybullet, annotated as COCO datasets.
@@ -69,7 +69,7 @@ def collect(recipe_path, out, plants, views, seed, image_size, filter_, image_fo
     from tqdm import tqdm
 
     from .collect import collect as run
-    from .collect import parse_shard, shard_plants
+    from .output import parse_shard, shard_plants
     from .recipe import Recipe, load_recipe
     from .scene import describe_renderer
 
@@ -116,7 +116,7 @@ def collect(recipe_path, out, plants, views, seed, image_size, filter_, image_fo
 @one_line_errors
 def merge(out, shards, overwrite):
     """Merge complete shards (collect --shard I/N) into OUT, identical to a single run."""
-    from .collect import merge as run
+    from .output import merge as run
 
     m = run(out, list(shards), overwrite=overwrite)
     click.echo(f"wrote {out}: {m['num_images']} images from {len(shards)} shards")

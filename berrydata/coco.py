@@ -9,6 +9,10 @@ Layout of a dataset folder::
 Every file is written atomically (``berrydata.atomic``: a temporary file in the same folder, then ``os.replace``), and
 the manifest is written first with ``"complete": false`` and last with ``"complete": true``: a folder
 whose manifest is not complete is never taken for a finished dataset.
+
+The schema lives here: ``image_record``, ``annotation_record``, ``coco_info`` and ``coco_document``
+build what the COCO files hold (``render`` and ``output`` call them); ``read_split``,
+``split_problems`` and ``check_dataset`` read and check them.
 """
 
 from __future__ import annotations
@@ -16,9 +20,19 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
+import numpy as np
+
+from . import __version__
 from .atomic import atomic_write_bytes, atomic_write_json  # noqa: F401 - re-exported
 from .errors import DatasetError
+
+if TYPE_CHECKING:
+    from .annotate import BerryAnnotation
+    from .camera import Camera
+    from .plant import Berry
+    from .scene import Lighting
 
 __all__ = [
     "MANIFEST",
@@ -30,6 +44,9 @@ __all__ = [
     "annotation_path",
     "image_dir",
     "image_name",
+    "image_record",
+    "annotation_record",
+    "coco_info",
     "coco_document",
 ]
 
@@ -70,6 +87,65 @@ def is_dataset(root: str | os.PathLike) -> bool:
     except DatasetError:
         return False
     return bool(m and m.get("complete") is True)
+
+
+def image_record(plant_id: int, view_id: int, num_views: int, file_name: str, camera: Camera,
+                 lighting: Lighting) -> dict:
+    """The COCO image entry of view ``view_id`` of plant ``plant_id``, with berrydata's extra fields.
+
+    Its id is ``plant_id * num_views + view_id + 1``: unique in the dataset, whatever the split.
+    """
+    w, h = camera.size
+    lt = lighting
+    return {
+        "id": plant_id * num_views + view_id + 1,
+        "file_name": file_name,
+        "width": w,
+        "height": h,
+        "plant_id": plant_id,
+        "view_id": view_id,
+        "theta": round(camera.theta, 6),
+        "phi": round(camera.phi, 6),
+        "camera_K": np.round(camera.K, 6).tolist(),
+        "world_to_camera": np.round(camera.world_to_camera, 6).tolist(),
+        "lighting": {"direction": [round(x, 4) for x in lt.direction], "color": [round(x, 4) for x in lt.color],
+                     "ambient": round(lt.ambient, 4), "diffuse": round(lt.diffuse, 4),
+                     "specular": round(lt.specular, 4)},
+    }
+
+
+def _xywh(b) -> list[float]:
+    return [round(b[0], 3), round(b[1], 3), round(b[2] - b[0], 3), round(b[3] - b[1], 3)]
+
+
+def annotation_record(a: BerryAnnotation, berry: Berry, bbox: str = "sphere") -> dict:
+    """The COCO annotation of one berry in one view (without ``id`` and ``image_id``, which ``finalize`` numbers).
+
+    ``berry`` is the plant's berry ``a.berry_id``; ``bbox`` is the recipe's ``annotate.bbox``: "sphere"
+    (the bounding sphere's box) or "visible" (the tight box of the visible pixels, where there are any).
+    """
+    box = a.bbox_sphere if bbox == "sphere" or a.bbox_visible is None else a.bbox_visible
+    return {
+        "category_id": a.category_id,
+        "bbox": _xywh(box),
+        "area": float(a.visible_pixels),
+        "iscrowd": 0 if a.keep else 1,
+        "segmentation": a.segmentation,
+        "berry_id": a.berry_id,
+        "stage": a.stage,
+        "center_world": [round(float(x), 6) for x in berry.center],
+        "radius": round(float(berry.radius), 6),
+        "visible_fraction": round(a.visible_fraction, 4),
+        "hue_fraction": round(a.hue_fraction, 4),
+        "bbox_visible": _xywh(a.bbox_visible) if a.bbox_visible else None,
+        "bbox_sphere": _xywh(a.bbox_sphere),
+    }
+
+
+def coco_info(name: str, seed: int, split: str) -> dict:
+    """The ``info`` entry of a split's COCO file."""
+    return {"description": f"berrydata {name}", "version": __version__, "year": 2026,
+            "contributor": "berrydata (procedural, pybullet)", "seed": seed, "split": split}
 
 
 def coco_document(info: dict, images: list[dict], annotations: list[dict], categories) -> dict:

@@ -3,13 +3,16 @@
 ``BerryError`` is the root of every user-facing error in berry (berrydet's ``DetError`` and berryrl's
 ``RLError`` derive from it). ``one_line_errors`` wraps a CLI command: a ``BerryError`` or an ``OSError``
 (an unwritable folder, a full disk: the user's to fix, not a crash) becomes one line on stderr and exit
-status 2; anything else is a bug and keeps its traceback.
+status 2; anything else is a bug and keeps its traceback. ``OneLineGroup`` is the three CLIs' click
+group: click's own usage errors (an unknown option, a value out of range) are one line too.
 """
 
 from __future__ import annotations
 
 import functools
 import sys
+
+import click
 
 
 class BerryError(Exception):
@@ -44,3 +47,20 @@ def one_line_errors(fn):
             sys.exit(2)
 
     return wrapper
+
+
+class OneLineGroup(click.Group):
+    """A click group whose usage errors are one line, ``error: ...``, with click's exit status 2."""
+
+    def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
+        if not standalone_mode:
+            return super().main(args, prog_name, complete_var, standalone_mode, **extra)
+        try:
+            rv = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
+        except click.ClickException as e:
+            print(f"error: {e.format_message()}", file=sys.stderr)
+            sys.exit(e.exit_code)
+        except click.Abort:
+            print("Aborted!", file=sys.stderr)
+            sys.exit(1)
+        sys.exit(rv if isinstance(rv, int) else 0)

@@ -6,20 +6,25 @@ import os
 import shutil
 from pathlib import Path
 
-from .coco import atomic_write_bytes, dataset_splits, image_dir, read_split
+from .atomic import atomic_open, atomic_write_bytes
+from .coco import dataset_splits, image_dir, read_split
 from .errors import DatasetError
 
 __all__ = ["export_yolo"]
 
 
 def _link_or_copy(src: Path, dst: Path) -> None:
+    """Hard-link ``src`` at ``dst``, else copy it (data and metadata, as ``shutil.copy2``) atomically:
+    a killed export never leaves a part of an image under an image's name."""
     dst.parent.mkdir(parents=True, exist_ok=True)
     if dst.exists():
         dst.unlink()
     try:
         os.link(src, dst)
     except OSError:
-        shutil.copy2(src, dst)
+        with open(src, "rb") as f, atomic_open(dst, "wb") as g:
+            shutil.copyfileobj(f, g)
+        shutil.copystat(src, dst)
 
 
 def export_yolo(root, out, overwrite: bool = False) -> dict:

@@ -4,6 +4,9 @@ Every builder returns a ``trimesh.Trimesh`` in local coordinates (metres) whose
 ``visual.uv`` (N, 2) addresses a texture atlas; textures are ``(H, W, 3) uint8`` RGB arrays in
 *v-up* order (row 0 is v = 0, the OpenGL convention pybullet uses; flip before writing a PNG).
 
+(~480 lines: one builder per plant part and its texture, kept together because they share one atlas
+layout; split them only with the atlas.)
+
 Atlases:
 * the berry atlas of one stage: flesh with achenes for v in [0, 0.8], calyx green above 0.85;
 * the plant atlas: leaf top, leaf underside, stem and crown in four quadrants (``PLANT_REGIONS``).

@@ -29,6 +29,9 @@ back flipped and the image is the pixel-centre sampling of ``annotate.rasterize_
 TinyRenderer samples (col, row + 1) and is given a principal point moved by (-0.5, +0.5) pixels to
 land on the same centres (``render_tiny.TINY_PIXEL_OFFSET``); the two differ only in how pixels whose
 centre lies exactly on an edge are assigned.
+
+(~475 lines: the EGL device query, the context, the shaders and the draw belong to one backend; the
+shader sources are most of it.)
 """
 
 from __future__ import annotations
@@ -191,7 +194,7 @@ def _load_triton_first() -> None:
     if "triton" in sys.modules or importlib.util.find_spec("triton") is None:
         return
     try:
-        import triton  # noqa: F401
+        importlib.import_module("triton")
     except Exception:  # noqa: BLE001 - a broken triton is torch's concern, not the renderer's
         pass
 

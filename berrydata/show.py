@@ -12,6 +12,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from .atomic import atomic_write_bytes
 from .coco import annotation_path, image_dir, read_manifest
 from .errors import DatasetError
 
@@ -51,8 +52,6 @@ def draw_annotations(bgr: np.ndarray, annotations: list[dict], scale: float = 1.
 
 
 def _write_png(out, sheet: np.ndarray) -> Path:
-    from .coco import atomic_write_bytes
-
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     ok, buf = cv2.imencode(".png", sheet)
@@ -71,9 +70,9 @@ def compare_renderers(recipe, out: str | Path, views: int = 4, tile: int = 320) 
     from dataclasses import replace
 
     from .annotate import annotate_view
-    from .collect import plant_rng, view_rng
     from .plant import generate_plant
     from .scene import Scene
+    from .seeds import plant_rng, view_rng
 
     def coco(anns):
         return [{"bbox": [a.bbox_sphere[0], a.bbox_sphere[1], a.bbox_sphere[2] - a.bbox_sphere[0],

@@ -1,12 +1,19 @@
-"""Dataset statistics: images and boxes per split and class, boxes per image, box sizes, visibility."""
+"""Dataset statistics: images and boxes per split and class, boxes per image, box sizes, visibility
+(``dataset_stats``, of a dataset folder), and the hue filter's agreement with exact visibility
+(``filter_agreement``, which ``output.finalize`` writes into the manifest)."""
 
 from __future__ import annotations
+
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .coco import dataset_splits, read_split
 
-__all__ = ["dataset_stats", "format_stats", "SIZE_EDGES", "VISIBLE_EDGES"]
+if TYPE_CHECKING:
+    from .recipe import Recipe
+
+__all__ = ["dataset_stats", "format_stats", "filter_agreement", "SIZE_EDGES", "VISIBLE_EDGES"]
 
 SIZE_EDGES = (0, 8, 16, 32, 64, 128, 10**9)  # sqrt(box area) in pixels
 VISIBLE_EDGES = tuple(np.round(np.linspace(0.0, 1.0, 11), 2).tolist())
@@ -67,3 +74,26 @@ def format_stats(st: dict) -> str:
         for k in range(len(c)):
             lines.append(f"    {e[k]:.1f}-{e[k + 1]:.1f} {c[k]:6d} " + "#" * int(round(40 * c[k] / peak)))
     return "\n".join(lines)
+
+
+def filter_agreement(annotations: list[dict], recipe: Recipe) -> dict:
+    """How the hue heuristic's keep/reject decisions agree with exact visibility's, on every in-frame berry.
+
+    Exact visibility at ``min_visible`` is the reference: precision = of the berries the hue filter keeps,
+    the share exact visibility keeps too; recall = of the berries exact visibility keeps, the share the
+    hue filter keeps. Only meaningful with ``rejected = "ignore"`` (dropped berries are not recorded).
+    """
+    a = recipe.annotate
+    vis = np.array([x["visible_fraction"] >= a.min_visible for x in annotations], bool)
+    hue = np.array([x["hue_fraction"] >= a.min_hue for x in annotations], bool)
+    tp = int((vis & hue).sum())
+    return {
+        "in_frame_berries": len(annotations),
+        "hue_vs_visible": {
+            "min_visible": a.min_visible,
+            "min_hue": a.min_hue,
+            "precision": round(tp / max(1, int(hue.sum())), 4),
+            "recall": round(tp / max(1, int(vis.sum())), 4),
+            "agreement": round(float((vis == hue).mean()) if len(vis) else 1.0, 4),
+        },
+    }

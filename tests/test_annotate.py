@@ -9,10 +9,12 @@ import pytest
 import trimesh
 
 from berrydata import annotate
-from berrydata.annotate import AnnotateConfig, annotate_view, rasterize_triangles, sphere_boxes
+from berrydata.annotate import (AnnotateConfig, BerryVisibility, annotate_view, berry_visibility, rasterize_triangles,
+                                sphere_boxes)
 from berrydata.camera import CameraConfig
 from berrydata.plant import LeafStem, Plant, PlantConfig, generate_plant
 from berrydata.scene import Body, Scene, SceneConfig
+from berrydata.seeds import plant_rng, view_rng
 
 
 @pytest.fixture(scope="module", params=["tiny", "gl"])
@@ -157,3 +159,21 @@ def test_unoccluded_berry_of_every_stage_is_fully_visible_and_in_its_hue_range(s
     assert a.silhouette_pixels >= a.visible_pixels
     assert a.hue_fraction > 0.15
     assert a.keep
+
+
+def test_berry_visibility_is_annotate_views_exact_visibility(scene):
+    """berryrl's truth oracle and the dataset measure visibility alike: same berries, fractions, pixels, boxes."""
+    plant = generate_plant(PlantConfig(), plant_rng(0, 1), 1)
+    scene.set_plant(plant)
+    for view_id in range(3):
+        rng = view_rng(0, 1, view_id)
+        cam = CameraConfig().at(*rng.uniform((-math.pi, 0.2), (math.pi, 1.0)))
+        render = scene.render(cam, rng)
+        anns = annotate_view(plant, cam, render.rgb, render.berry_mask, scene.berry_meshes, AnnotateConfig())
+        for category in (None, 2):
+            vis = berry_visibility(plant, cam, render.berry_mask, scene.berry_meshes, category)
+            want = [BerryVisibility(a.berry_id, a.visible_fraction, a.visible_pixels, a.bbox_visible)
+                    for a in anns if category is None or a.category_id == category]
+            assert vis == want
+            assert all(isinstance(v, BerryVisibility) and v.visible_pixels >= 1 for v in vis)
+        assert anns

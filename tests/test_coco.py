@@ -11,7 +11,9 @@ from pycocotools import mask as mask_utils
 from pycocotools.coco import COCO
 from pycocotools.cocoeval import COCOeval
 
-from berrydata.coco import annotation_path, image_dir, is_dataset, read_manifest
+from berrydata.annotate import BerryAnnotation
+from berrydata.coco import annotation_path, annotation_record, image_dir, is_dataset, read_manifest
+from berrydata.plant import PlantConfig, generate_plant
 
 SPLITS = ("train", "val", "test")
 ANN_KEYS = {"id", "image_id", "category_id", "bbox", "area", "iscrowd", "segmentation", "berry_id", "stage",
@@ -93,9 +95,33 @@ def test_cocoeval_of_ground_truth_against_itself_is_perfect(tiny_dataset):
     assert total > 10
 
 
-def test_torchvision_style_reader_finds_images(tiny_dataset):
-    """CocoDetection(root=images/{split}, annFile=...) joins root and file_name: check the layout it needs."""
+def test_torchvision_coco_detection_reads_every_split(tiny_dataset):
+    """torchvision's own reader, CocoDetection(root=images/{split}, annFile=...), on every split."""
+    from torchvision.datasets import CocoDetection
+
     out, _ = tiny_dataset
-    doc = json.loads(annotation_path(out, "train").read_text())
-    for img in doc["images"]:
-        assert (image_dir(out, "train") / img["file_name"]).is_file()
+    for split in SPLITS:
+        doc = json.loads(annotation_path(out, split).read_text())
+        ds = CocoDetection(str(image_dir(out, split)), str(annotation_path(out, split)))
+        assert len(ds) == len(doc["images"]) > 0
+        for i in (0, len(ds) - 1):
+            img, target = ds[i]
+            rec = doc["images"][i] if doc["images"][i]["id"] == ds.ids[i] else next(
+                r for r in doc["images"] if r["id"] == ds.ids[i])
+            assert img.size == (rec["width"], rec["height"]) and img.mode == "RGB"
+            assert [t["id"] for t in target] == [a["id"] for a in doc["annotations"] if a["image_id"] == rec["id"]]
+            assert all(t["image_id"] == rec["id"] and len(t["bbox"]) == 4 for t in target)
+
+
+def test_annotation_record_box_is_the_sphere_s_or_the_visible_one():
+    berry = generate_plant(PlantConfig(), np.random.default_rng(0)).berries[0]
+    a = BerryAnnotation(berry_id=berry.berry_id, stage="red_1", category_id=2, bbox_sphere=(1.0, 2.0, 11.0, 12.5),
+                        bbox_visible=(3.0, 4.0, 9.0, 10.0), visible_fraction=0.71234, hue_fraction=0.5, visible_pixels=30,
+                        silhouette_pixels=42, segmentation={"size": [1, 1], "counts": "0"}, keep=False)
+    rec = annotation_record(a, berry)
+    assert rec["bbox"] == rec["bbox_sphere"] == [1.0, 2.0, 10.0, 10.5] and rec["bbox_visible"] == [3.0, 4.0, 6.0, 6.0]
+    assert rec["iscrowd"] == 1 and rec["area"] == 30.0 and rec["visible_fraction"] == 0.7123
+    assert "id" not in rec and "image_id" not in rec
+    assert annotation_record(a, berry, "visible")["bbox"] == [3.0, 4.0, 6.0, 6.0]
+    hidden = BerryAnnotation(**{**vars(a), "bbox_visible": None})
+    assert annotation_record(hidden, berry, "visible")["bbox"] == [1.0, 2.0, 10.0, 10.5]

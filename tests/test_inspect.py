@@ -94,6 +94,25 @@ def test_export_yolo(tiny_dataset, tmp_path):
     assert res.exit_code == 2 and "--overwrite" in res.output
 
 
+def test_export_copies_images_whole_where_it_cannot_link(tiny_dataset, tmp_path, monkeypatch):
+    """Across filesystems the images are copied, atomically (no partial image under an image's name)."""
+    import os
+
+    def no_link(src, dst):
+        raise OSError("cross-device link")
+
+    monkeypatch.setattr(os, "link", no_link)
+    out, _ = tiny_dataset
+    y = tmp_path / "yolo"
+    res = CliRunner().invoke(main, ["export", str(out), "--format", "yolo", "--out", str(y)])
+    assert res.exit_code == 0, res.output
+    for img in read_split(out, "train")["images"]:
+        src, dst = image_dir(out, "train") / img["file_name"], y / "images" / "train" / img["file_name"]
+        assert dst.read_bytes() == src.read_bytes() and dst.stat().st_ino != src.stat().st_ino
+        assert dst.stat().st_mtime == src.stat().st_mtime
+    assert not list(y.rglob("*.tmp"))
+
+
 @pytest.mark.parametrize("name", ["../x.jpg", "/etc/passwd", "a/../../b.jpg", "C:\\x.jpg", "..\\x.jpg", "", "a\x00b"])
 def test_file_names_that_escape_are_rejected(name):
     assert not safe_relative(name)

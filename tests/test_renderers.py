@@ -14,10 +14,11 @@ import trimesh
 
 from berrydata.annotate import AnnotateConfig, annotate_view
 from berrydata.camera import CameraConfig, Workspace
-from berrydata.collect import collect, merge, plant_rng, view_rng
+from berrydata.collect import collect, merge
 from berrydata.errors import DatasetError
 from berrydata.plant import PlantConfig, generate_plant
 from berrydata.scene import Body, Lighting, Scene, SceneConfig
+from berrydata.seeds import plant_rng, view_rng
 
 from .conftest import tiny_recipe
 
@@ -139,7 +140,7 @@ def test_gl_frames_are_the_same_in_another_process():
         scene.set_plant(plant)
         here = scene.render(cam, np.random.default_rng(5), light)
     code = ("import numpy as np, sys\nfrom berrydata.scene import Scene, SceneConfig, Lighting\n"
-            "from berrydata.camera import CameraConfig\nfrom berrydata.collect import plant_rng\n"
+            "from berrydata.camera import CameraConfig\nfrom berrydata.seeds import plant_rng\n"
             "from berrydata.plant import PlantConfig, generate_plant\n"
             "cfg = SceneConfig(renderer='gl')\ns = Scene(cfg)\n"
             "s.set_plant(generate_plant(PlantConfig(), plant_rng(0, 4), 4))\n"
@@ -276,3 +277,17 @@ def test_a_worker_whose_renderer_cannot_start_fails_its_first_task(tmp_path):
     bad = tiny_recipe(**{"scene.renderer": "gl", "scene.gl_device": 99})  # no EGL device of CUDA device 99
     with pytest.raises(RendererError, match="CUDA device 99"):
         list(pool.imap(PlantRenderer, (bad, str(tmp_path), ["train"] * 5), _render_and_store, [0, 1], 2, inline=False))
+
+
+def test_a_process_that_renders_with_gl_can_then_load_torchs_compiler():
+    """triton's bundled LLVM loaded after Mesa's libLLVM crashes the process; the renderer loads it first."""
+    import importlib.util
+    import subprocess
+    import sys
+
+    if importlib.util.find_spec("triton") is None:
+        pytest.skip("triton is not installed")
+    code = ("from berrydata.render_gl import gl_context; gl_context(); import torch, torch._dynamo; "
+            "torch.optim.Adam([torch.zeros(1, requires_grad=True)]); print('ok')")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0 and r.stdout.strip() == "ok", r.stderr[-500:]

@@ -10,8 +10,9 @@ import time
 import pytest
 
 from berrydata.coco import MANIFEST, annotation_path
-from berrydata.collect import PARTS, collect, merge
+from berrydata.collect import collect, merge
 from berrydata.errors import DatasetError
+from berrydata.output import PARTS
 
 from .conftest import tiny_recipe
 

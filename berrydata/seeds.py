@@ -1,0 +1,35 @@
+"""The seeding scheme of berrydata: every random draw of a dataset comes from one of these generators.
+
+Each generator is ``np.random.default_rng(SeedSequence([seed, stream, ...]))`` with its own stream
+number, so any plant or view can be recomputed alone, in any process, in any order:
+
+* stream 0, ``plant_rng(seed, i)``: plant i's model (``plant.generate_plant``);
+* stream 1, ``view_rng(seed, i, k)``: view k of plant i -- its pose (``camera.Workspace.sample``),
+  then its lighting and pixel noise (``scene.Scene.render``), drawn in that order;
+* stream 2, ``split_rng(seed)``: the permutation that splits the plants into train/val/test
+  (``collect.assign_splits``).
+
+``seed`` is the recipe's ``dataset.seed`` (berryrl's environment passes its ``plant_seed`` to
+``plant_rng``). Changing a stream number or the order of the draws changes every dataset.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["plant_rng", "view_rng", "split_rng"]
+
+
+def plant_rng(seed: int, plant_id: int) -> np.random.Generator:
+    """The generator of plant ``plant_id``'s model."""
+    return np.random.default_rng(np.random.SeedSequence([seed, 0, plant_id]))
+
+
+def view_rng(seed: int, plant_id: int, view_id: int) -> np.random.Generator:
+    """The generator of one view: its pose, lighting and pixel noise."""
+    return np.random.default_rng(np.random.SeedSequence([seed, 1, plant_id, view_id]))
+
+
+def split_rng(seed: int) -> np.random.Generator:
+    """The generator of the plants' split permutation."""
+    return np.random.default_rng(np.random.SeedSequence([seed, 2]))
