@@ -27,7 +27,8 @@ sys.path.insert(0, str(ROOT))
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
-from berryrl.ddpg import Agent, Replay, preset  # noqa: E402
+from berryrl.ddpg import Agent, preset  # noqa: E402
+from berryrl.replay import Replay  # noqa: E402
 from berryrl.env import ViewpointEnv  # noqa: E402
 
 

@@ -11,7 +11,7 @@ from pathlib import Path
 import click
 
 from berrydata.atomic import atomic_open, atomic_write_bytes, atomic_write_json
-from berrydata.errors import one_line_errors
+from berrydata.errors import OneLineGroup, one_line_errors
 
 from . import __version__
 from .config import ANCHOR_SOURCES, MODEL_NAMES, NUM_ANCHORS, OPTIMIZERS, TrainConfig, default_of
@@ -22,7 +22,7 @@ def _train_default(name: str):
     return default_of(TrainConfig, name)
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.group(cls=OneLineGroup, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="berrydet")
 def main():
     """A YOLOv2-style ripe/unripe strawberry detector: train, evaluate, predict.

@@ -9,9 +9,27 @@ from pathlib import Path
 import click
 
 from . import __version__
-from berrydata.errors import one_line_errors
+from berrydata.errors import OneLineGroup, one_line_errors
 
 from .errors import RLError
+
+
+def _env_default(name: str):
+    """The default of ``EnvConfig.name``: one default per setting, the library's."""
+    from dataclasses import fields
+
+    from .env import EnvConfig
+
+    return next(f.default for f in fields(EnvConfig) if f.name == name)
+
+
+def _train_default(name: str):
+    """The default of ``ddpg.train``'s keyword ``name``."""
+    import inspect
+
+    from .ddpg import train
+
+    return inspect.signature(train).parameters[name].default
 
 
 def _env_options(image_size, render_size, frame_stack, previous_pose, observe_confidence, observe_boxes,
@@ -41,16 +59,18 @@ def env_options_decorator(fn):
     for opt in reversed([
         click.option("--detector", type=click.Path(dir_okay=False), help="berrydet checkpoint: the reward oracle."),
         click.option("--oracle", type=click.Choice(["truth"]), help="Ground-truth oracle from exact visibility."),
-        click.option("--image-size", default=256, show_default=True, type=int, help="Observation side, px."),
+        click.option("--image-size", default=_env_default("image_size"), show_default=True,
+                     type=click.IntRange(16, 1024), help="Observation side, px."),
         click.option("--render-size", default=None, type=int,
                      help="Rendered side, px [default: the detector's input size; with --oracle truth the image size]."),
-        click.option("--frame-stack", default=1, show_default=True, type=int, help="Frames in the observation."),
+        click.option("--frame-stack", default=_env_default("frame_stack"), show_default=True, type=click.IntRange(1, 16),
+                     help="Frames in the observation."),
         click.option("--previous-pose", is_flag=True, help="Add the previous pose to the joints."),
         click.option("--observe-confidence", is_flag=True,
                      help="Add the oracle's ripe confidence on the current frame to the joints (what π4/π5 see)."),
-        click.option("--observe-boxes", default=0, show_default=True, type=int,
+        click.option("--observe-boxes", default=_env_default("observe_boxes"), show_default=True, type=click.IntRange(0, 8),
                      help="Add the oracle's K best ripe boxes (cx, cy, w, h, score) to the joints (what π5 steers by)."),
-        click.option("--max-steps", default=100, show_default=True, type=int,
+        click.option("--max-steps", default=_env_default("max_steps"), show_default=True, type=click.IntRange(min=1),
                      help="Training episode length (truncated, bootstrapped); validation and `berryrl eval` run "
                           "the paper's 100 steps whatever it is."),
     ]):
@@ -58,7 +78,7 @@ def env_options_decorator(fn):
     return fn
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.group(cls=OneLineGroup, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="berryrl")
 def main():
     """Viewpoint optimisation for strawberry harvesting: train a DDPG agent, evaluate it against the
@@ -68,9 +88,9 @@ def main():
 @main.command()
 @env_options_decorator
 @click.option("--preset", default="paper", show_default=True, type=click.Choice(["paper", "modern"]))
-@click.option("--steps", required=True, type=int, help="Environment steps to train for.")
+@click.option("--steps", required=True, type=click.IntRange(min=1), help="Environment steps to train for.")
 @click.option("--out", required=True, type=click.Path(file_okay=False), help="Run folder.")
-@click.option("--seed", default=0, show_default=True, type=int)
+@click.option("--seed", default=_train_default("seed"), show_default=True, type=int)
 @click.option("--warmup", default=None, type=int, help="Random warm-up steps [default: the preset's].")
 @click.option("--buffer", default=None, type=int, help="Replay capacity, transitions [default: the preset's].")
 @click.option("--batch", default=None, type=int, help="Batch size [default: the preset's].")
@@ -78,7 +98,7 @@ def main():
 @click.option("--pre-tanh-l2", default=None, type=float,
               help="Weight of the actor's pre-tanh L2 penalty (keeps it out of saturation) [default: 0, off].")
 @click.option("--updates-per-step", default=None, type=float, help="Updates per environment step [default: 1].")
-@click.option("--demos", default=0, show_default=True, type=int,
+@click.option("--demos", default=0, show_default=True, type=click.IntRange(min=0),
               help="Plan demonstrations on this many training plants first (ways to a first reward, see "
                    "--demo-planner; cached in OUT/demos.npz) and learn from them too (DDPGfD) [0: off].")
 @click.option("--demo-planner", default="nearest", show_default=True, type=click.Choice(["nearest", "path"]),
@@ -93,11 +113,13 @@ def main():
               help="Share of each batch drawn from the demonstrations [default with --demos: 0.25].")
 @click.option("--bc-weight", default=None, type=float,
               help="Weight of the Q-filtered behaviour-cloning term on them, relative to mean |Q| "
-                   "[default with --demos: 0.4, TD3+BC's].")
+                   "[default with --demos: berryrl.demos.DEMO_BC_WEIGHT, 0.4, TD3+BC's].")
 @click.option("--serial", is_flag=True, help="One process, deterministic (default: actor and learner in parallel).")
 @click.option("--max-minutes", default=None, type=float, help="Stop cleanly after this much wall time.")
-@click.option("--checkpoint-every", default=5000, show_default=True, type=int, help="Steps between checkpoints.")
-@click.option("--validate-episodes", default=5, show_default=True, type=int,
+@click.option("--checkpoint-every", default=_train_default("checkpoint_every"), show_default=True,
+              type=click.IntRange(min=1), help="Steps between checkpoints.")
+@click.option("--validate-episodes", default=_train_default("validate_episodes"), show_default=True,
+              type=click.IntRange(min=0),
               help="Validation plants run at each checkpoint; the best by mean return is kept as best.pt (0: off).")
 @click.option("--keep-checkpoints", is_flag=True, help="Also keep every checkpoint as checkpoints/agent-STEP.pt.")
 @click.option("--device", default=None, help="torch device (default: cuda when present, else cpu).")
@@ -121,12 +143,6 @@ def train(detector, oracle, image_size, render_size, frame_stack, previous_pose,
     from . import ddpg
     from .env import ViewpointEnv, evaluation_options
 
-    if steps < 1:
-        raise RLError(f"--steps must be >= 1, got {steps}")
-    if validate_episodes < 0 or checkpoint_every < 1:
-        raise RLError("--validate-episodes must be >= 0 and --checkpoint-every >= 1")
-    if demos < 0:
-        raise RLError(f"--demos must be >= 0, got {demos}")
     if not demos and (demo_share or bc_weight or demo_planner != "nearest"):
         raise RLError("--demo-planner, --demo-share and --bc-weight need --demos N")
     if demo_miss_cost is not None and demo_planner != "path":
@@ -134,8 +150,10 @@ def train(detector, oracle, image_size, render_size, frame_stack, previous_pose,
     if demo_miss_cost is not None and not (0 < demo_miss_cost < float("inf")):
         raise RLError(f"--demo-miss-cost must be a positive number, got {demo_miss_cost}")
     if demos:
-        demo_share = 0.25 if demo_share is None else demo_share
-        bc_weight = 0.4 if bc_weight is None else bc_weight
+        from .demos import DEMO_BC_WEIGHT, DEMO_SHARE
+
+        demo_share = DEMO_SHARE if demo_share is None else demo_share
+        bc_weight = DEMO_BC_WEIGHT if bc_weight is None else bc_weight
         if demo_share <= 0:
             raise RLError(f"--demo-share must be > 0 with --demos, got {demo_share}")
     src = _oracle(detector, oracle)
@@ -172,36 +190,24 @@ def train(detector, oracle, image_size, render_size, frame_stack, previous_pose,
     click.echo(json.dumps(summary, indent=2))
 
 
-def make_policies(env, agent_path=None, device="cpu"):
-    """The baselines, then the agent and the hybrid when an agent checkpoint is given (picklable for workers)."""
-    from .policies import AgentPolicy, HybridPolicy, baselines
-
-    cfg = env.unwrapped.config
-    pols = baselines(cfg.workspace, cfg.action_bound)
-    if agent_path:
-        from .ddpg import load_agent
-
-        agent, _ = load_agent(agent_path, device)
-        pols += [AgentPolicy(agent, cfg.workspace, cfg.action_bound), HybridPolicy(agent, cfg.workspace, cfg.action_bound)]
-    return pols
-
-
 @main.command("eval")
 @click.option("--agent", "agent_path", type=click.Path(dir_okay=False), help="berryrl agent checkpoint (agent.pt).")
 @click.option("--detector", type=click.Path(dir_okay=False), help="berrydet checkpoint: the reward oracle.")
 @click.option("--oracle", type=click.Choice(["truth"]), help="Ground-truth oracle from exact visibility.")
-@click.option("--episodes", default=100, show_default=True, type=int, help="Unseen plants, the same for every policy.")
+@click.option("--episodes", default=100, show_default=True, type=click.IntRange(min=1),
+              help="Unseen plants, the same for every policy.")
 @click.option("--plants", default="evaluation", show_default=True, type=click.Choice(["evaluation", "validation"]),
               help="evaluation: the unseen plants of the paper's evaluation; validation: the plants berryrl train "
                    "validates on (choose between agents there, then evaluate the one chosen).")
 @click.option("--out", required=True, type=click.Path(file_okay=False), help="Output folder.")
 @click.option("--policies", default=None, help="Comma-separated subset [default: all].")
 @click.option("--render-size", default=None, type=int, help="Rendered side, px [default: the oracle's, else the agent's].")
-@click.option("--max-steps", default=100, show_default=True, type=int,
-              help="Episode length (the paper's 100, whatever the agent was trained on).")
+@click.option("--max-steps", default=None, type=click.IntRange(min=1),
+              help="Episode length [default: the paper's 100, whatever the agent was trained on].")
 @click.option("--seed", default=0, show_default=True, type=int)
-@click.option("--workers", default=None, type=int, help="Processes [default: usable cores].")
-@click.option("--trajectories", default=4, show_default=True, type=int, help="Episodes drawn per policy.")
+@click.option("--workers", default=None, type=click.IntRange(min=1), help="Processes [default: usable cores].")
+@click.option("--trajectories", default=4, show_default=True, type=click.IntRange(min=0),
+              help="Episodes drawn per policy.")
 @click.option("--renderer", type=click.Choice(["auto", "gl", "tiny"]), default=None,
               help="berrydata's renderer: gl (OpenGL, headless EGL), tiny (pybullet TinyRenderer) or auto "
                    "(gl where a context can be made) [default: auto].")
@@ -217,68 +223,28 @@ def eval_(agent_path, detector, oracle, episodes, plants, out, policies, render_
     """
     import os
 
-    from berrydata.collect import plant_rng
-    from berrydata.plant import generate_plant
-
-    from . import evaluate as ev
-    from .env import EVAL_PLANT_BASE, VALID_PLANT_BASE, ViewpointEnv, evaluation_options
+    from . import report
+    from .evaluate import run_evaluation
 
     src = _oracle(detector, oracle)
-    if episodes < 1:
-        raise RLError(f"--episodes must be >= 1, got {episodes}")
-    if max_steps < 1:
-        raise RLError(f"--max-steps must be >= 1, got {max_steps}")
-    opts = {"image_size": 64}
-    if agent_path:
-        from .ddpg import load_agent
+    want = [p.strip() for p in policies.split(",") if p.strip()] if policies else None
+    bars = []  # made at the first finished episode, so that bad input fails before any bar is drawn
 
-        _, c = load_agent(agent_path)
-        opts = {k: v for k, v in c["env"].items() if k != "oracle"}
-        if src != "truth":
-            opts.pop("render_size", None)  # the detector's input size
-    if render_size:
-        opts["render_size"] = render_size
-    if renderer:
-        opts["renderer"] = renderer
-    opts = evaluation_options(opts, max_steps)
-    opts["split"] = "eval"
-    env = ViewpointEnv(src, device=device, **opts)
-    names = [p.name for p in make_policies(env, agent_path, device)]
-    plant_cfg = env.unwrapped.config.plant
-    plant_seed = env.unwrapped.config.plant_seed
-    env.close()
-    if policies:
-        want = [p.strip() for p in policies.split(",") if p.strip()]
-        bad = [p for p in want if p not in names]
-        if bad:
-            raise RLError(f"unknown policy {bad[0]!r} (available: {', '.join(names)})")
-        names = [n for n in names if n in want]
-    workers = workers or len(os.sched_getaffinity(0))
-    make_env = functools.partial(ViewpointEnv, src, device=device, **opts)
-    make_pols = functools.partial(make_policies, agent_path=agent_path, device=device)
-    bar = None
-    if not quiet:
-        from tqdm import tqdm
+    def progress(_episode):
+        if not bars:
+            from tqdm import tqdm
 
-        bar = tqdm(total=len(names) * episodes, unit="episode", dynamic_ncols=True)
-    results = ev.evaluate(make_env, make_pols, names, episodes, seed, workers,
-                          progress=(lambda r: bar.update(1)) if bar else None,
-                          plant_base=VALID_PLANT_BASE if plants == "validation" else EVAL_PLANT_BASE)
-    if bar:
-        bar.close()
-    rows = ev.summarize(results, names)
-    meta = {"agent": agent_path, "oracle": src, "episodes": episodes, "plants": plants, "seed": seed, "env": opts,
-            "headline": ev.headline(rows, results)}
-    ev.write_results(out, results, rows, meta)
-    ev.plot_bars(rows, out)
+            bars.append(tqdm(unit="episode", dynamic_ncols=True))
+        bars[0].update(1)
 
-    def plant_for(pid):
-        return generate_plant(plant_cfg, plant_rng(plant_seed, pid), pid)
-
-    for n in names:
-        if trajectories > 0:
-            ev.plot_trajectories(results, n, Path(out) / f"trajectories_{n}.png", plant_for, trajectories)
-    click.echo(ev.summary_table(rows))
+    try:
+        rows, meta = run_evaluation(out, src, agent_path, episodes, plants, want, render_size, max_steps, seed,
+                                    workers or len(os.sched_getaffinity(0)), trajectories, device, renderer,
+                                    progress=None if quiet else progress)
+    finally:
+        for b in bars:
+            b.close()
+    click.echo(report.summary_table(rows))
     if meta["headline"]:
         click.echo(json.dumps(meta["headline"], indent=2))
 
@@ -297,9 +263,11 @@ def compare(folders, policy, against, out):
     baselines' run separately. The paper's steps metric leaves out each policy's own episodes without
     a reward; this measures two policies on the same plants.
     """
-    from . import evaluate as ev
+    from berrydata.atomic import atomic_write_text
 
-    results = ev.merge_evals(folders)
+    from . import report, stats
+
+    results = report.merge_evals(folders)
     names = list(dict.fromkeys(r.policy for r in results))
     if policy not in names:
         raise RLError(f"no policy {policy!r} in {', '.join(folders)} (found: {', '.join(names)})")
@@ -310,13 +278,10 @@ def compare(folders, policy, against, out):
         if bad:
             raise RLError(f"cannot compare with {bad[0]!r} (found: {', '.join(others)})")
         others = want
-    rows = [ev.paired_first_reward(results, policy, o) for o in others]
-    click.echo(ev.paired_table(rows))
+    rows = [stats.paired_first_reward(results, policy, o) for o in others]
+    click.echo(report.paired_table(rows))
     if out:
-        Path(out).parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(str(out) + ".tmp")
-        tmp.write_text(json.dumps({"folders": list(folders), "policy": policy, "comparisons": rows}, indent=2))
-        tmp.replace(out)
+        atomic_write_text(out, json.dumps({"folders": list(folders), "policy": policy, "comparisons": rows}, indent=2))
 
 
 if __name__ == "__main__":  # pragma: no cover

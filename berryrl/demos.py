@@ -2,7 +2,7 @@
 DDPG learner can imitate (DDPGfD: Vecerik et al. 2017; Nair et al. 2018, "Overcoming exploration in
 reinforcement learning with demonstrations").
 
-On a training plant, ``evaluate.shortest_first_reward`` finds the nearest rewarded pose from j0 (an
+On a training plant, ``planners.shortest_first_reward`` finds the nearest rewarded pose from j0 (an
 omniscient planner over the environment's own reward oracle, on a grid of spacing
 action_bound / ``grid``). The demonstration walks the straight line there in the planner's k steps
 (action ``(pose - j0) / (k * action_bound)`` each step, inside [-1, 1] by the planner's Chebyshev
@@ -16,7 +16,7 @@ Two planners (``plan_or_load(planner=...)``, ``berryrl train --demo-planner``):
 - ``"nearest"`` (above): each plant's own shortest way. Omniscient: where it goes depends on where
   that plant's reward lies, which the observation need not show, so an actor cloning it averages
   directions it cannot tell apart.
-- ``"path"``: reward maps of the demonstration plants (``evaluate.reward_map``), then the one search
+- ``"path"``: reward maps of the demonstration plants (``planners.reward_map``), then the one search
   path that reaches their first rewards soonest on average (``search_path``), walked on every plant
   as an observable policy (``path_demonstration``: stand on a rewarded view, else the path's next
   move). What it does depends only on the pose and the confidence, so an actor can reproduce it.
@@ -25,37 +25,39 @@ Demonstration plants are training plants (ids in ``[0, EVAL_PLANT_BASE)``) drawn
 ``SeedSequence([seed, 11])``: never evaluation or validation plants.
 
 ``Demonstration``: the start observation and a list of (action, reward, next_obs, terminated,
-truncated), exactly what ``ddpg.Replay.start_episode`` / ``add`` take. ``save`` / ``load`` keep them in
+truncated), exactly what ``replay.Replay.start_episode`` / ``add`` take. ``save`` / ``load`` keep them in
 one ``.npz`` (uint8 frames), so a resumed run does not plan again.
 """
 
 from __future__ import annotations
 
-import ast
+import json
 import math
-import multiprocessing as mp
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
+from berrydata import pool
+from berrydata.atomic import atomic_open
+
 from .env import EVAL_PLANT_BASE
+from .episode import Episode
 from .errors import RLError
-from .evaluate import reward_map, shortest_first_reward
+from .planners import PATH_BEAM, PATH_MISS_COST, PATH_STEPS, reward_map, search_path, shortest_first_reward
 
 __all__ = ["Demonstration", "demonstration_plants", "plan_demonstration", "collect_demonstrations", "save", "load",
-           "plan_or_load", "planned_env_options", "saved_search_path", "search_path",
-           "path_demonstration", "collect_path_demonstrations", "PLANNERS", "DEMO_FORMAT", "PLAN_MAX_STEPS", "PLAN_GRID", "STAY_STEPS"]
+           "plan_or_load", "planned_env_options", "saved_search_path",
+           "path_demonstration", "collect_path_demonstrations", "PLANNERS", "DEMO_FORMAT", "DEMO_SHARE", "DEMO_BC_WEIGHT", "PLAN_MAX_STEPS", "PLAN_GRID", "STAY_STEPS"]
 
-DEMO_FORMAT = "berryrl-demos-1"
+DEMO_FORMAT = "berryrl-demos-2"  # 2: JSON meta, first rewards kept
 PLAN_MAX_STEPS = 8  # 584 of 600 training plants have a first reward within 8 steps (measured); farther ones cost many probes
 PLAN_GRID = 1  # probes at the action bound: 4x fewer than grid 2, the same k on all 10 plants compared
 STAY_STEPS = 2
+DEMO_SHARE = 0.25  # the share of each batch drawn from demonstrations when they are used (ddpg.demo_share)
+DEMO_BC_WEIGHT = 0.4  # the weight of their Q-filtered behaviour cloning (ddpg.bc_weight; TD3+BC's alpha)
 PATH_RADIUS = 10  # reward maps for the search path: j0 +- 10 action bounds in theta, up to +10 in phi (21 x 13 probes)
-PATH_STEPS = 16  # the search path's length
-PATH_BEAM = 64
-PATH_MISS_COST = 26.0  # a plant the path never rewards counts as found at this step (the path's length + 10)
 
 
 @dataclass
@@ -64,11 +66,15 @@ class Demonstration:
     seed: int
     start: dict  # the reset observation {"image": (H, W, 3k) uint8, "joints": (D,) float32}
     steps: list = field(default_factory=list)  # [(action (2,) float32, reward, next_obs, terminated, truncated)]
+    first_reward: int = -1  # the step (1-based) of the first rewarded step (``berryrl.episode``), -1 if none
 
-    @property
-    def first_reward(self) -> int:
-        """The step (1-based) of the first positive reward."""
-        return next(i + 1 for i, s in enumerate(self.steps) if s[1] > 0)
+    def record(self, ep: Episode, action, obs: dict, reward: float, terminated: bool, truncated: bool,
+               info: dict) -> None:
+        """Append one environment step, and follow the first reward through ``ep``."""
+        ep.step(reward, terminated, info)
+        self.first_reward = ep.first_reward
+        self.steps.append((action, float(reward), {"image": obs["image"].copy(), "joints": obs["joints"].copy()},
+                           bool(terminated), bool(truncated)))
 
 
 def demonstration_plants(seed: int, n: int) -> list[int]:
@@ -89,52 +95,16 @@ def plan_demonstration(env, plant_id: int, seed: int, max_steps: int = PLAN_MAX_
     bound = base.config.action_bound
     a = np.clip(np.array([th - info["theta"], ph - info["phi"]]) / (k * bound), -1.0, 1.0).astype(np.float32)
     demo = Demonstration(plant_id, seed, {"image": obs["image"].copy(), "joints": obs["joints"].copy()})
+    ep = Episode(trajectory=None).start(info)
     for t in range(k + stay):
         act = a if t < k else np.zeros(2, np.float32)
         obs, r, term, trunc, info = env.step(act)
-        demo.steps.append((act, float(r), {"image": obs["image"].copy(), "joints": obs["joints"].copy()},
-                           bool(term), bool(trunc)))
+        demo.record(ep, act, obs, r, term, trunc, info)
         if term or trunc:
             break
-    if not any(s[1] > 0 for s in demo.steps):  # a reward region narrower than the straight line's landing
+    if demo.first_reward < 0:  # a reward region narrower than the straight line's landing
         return None
     return demo
-
-
-def search_path(maps: np.ndarray, j_min: int, steps: int = PATH_STEPS, width: int = PATH_BEAM,
-                miss_cost: float = PATH_MISS_COST) -> list[tuple[int, int]]:
-    """The one search path, the same for every plant, that reaches the plants' first rewards soonest on
-    average: grid offsets (i, j) from j0, in action bounds, starting (0, 0), each step one king move
-    (a full-bound action per component), never revisiting a pose.
-
-    ``maps``: (plants, 2 r + 1, r - j_min + 1) reward maps (``evaluate.reward_map``). A plant's time is
-    1 when its start view is rewarded (a standing first step), else the first k whose pose is
-    rewarded, else ``miss_cost``; the path minimises the sum by beam search (``width`` partial paths
-    kept per length, those reaching the same pose with the same plants found merged)."""
-    maps = np.asarray(maps, bool)
-    r = (maps.shape[1] - 1) // 2
-    found0 = maps[:, r, -j_min].copy()
-    beams = [(0.0, [(0, 0)], found0)]
-    moves = [(a, b) for a in (-1, 0, 1) for b in (-1, 0, 1) if (a, b) != (0, 0)]
-    for k in range(1, steps + 1):
-        cand: dict = {}
-        for cost, path, found in beams:
-            i0, j0 = path[-1]
-            for a, b in moves:
-                i, j = i0 + a, j0 + b
-                if abs(i) > r or not j_min <= j <= r or (i, j) in path:
-                    continue
-                hit = maps[:, i + r, j - j_min] & ~found
-                nf = found | hit
-                c = cost + k * int(hit.sum())
-                key = ((i, j), nf.tobytes())
-                score = c + miss_cost * int((~nf).sum())
-                if key not in cand or cand[key][0] > score:
-                    cand[key] = (score, c, path + [(i, j)], nf)
-        if not cand:
-            break
-        beams = [(c, p, f) for _, c, p, f in sorted(cand.values(), key=lambda x: (x[0], x[2]))[:width]]
-    return min(beams, key=lambda b: (b[0] + miss_cost * int((~b[2]).sum()), b[1]))[1]
 
 
 def path_demonstration(env, plant_id: int, seed: int, path: list, stay: int = STAY_STEPS) -> Demonstration:
@@ -145,54 +115,41 @@ def path_demonstration(env, plant_id: int, seed: int, path: list, stay: int = ST
     base = env.unwrapped
     obs, info = env.reset(seed=seed, options={"plant_id": plant_id})
     demo = Demonstration(plant_id, seed, {"image": obs["image"].copy(), "joints": obs["joints"].copy()})
-    k, first = 0, None  # path moves made; the step of the first reward
+    ep = Episode(trajectory=None).start(info)
+    k = 0  # path moves made
     p_thresh = base.config.p_thresh
-    while (first is None or len(demo.steps) - first < stay) and (k < len(path) - 1 or info["confidence"] >= p_thresh):
+    while ((demo.first_reward < 0 or len(demo.steps) - demo.first_reward < stay)
+           and (k < len(path) - 1 or info["confidence"] >= p_thresh)):
         if info["confidence"] >= p_thresh:
             act = np.zeros(2, np.float32)
         else:
             act = np.array(path[k + 1], np.float32) - np.array(path[k], np.float32)
             k += 1
         obs, r, term, trunc, info = env.step(act)
-        demo.steps.append((act, float(r), {"image": obs["image"].copy(), "joints": obs["joints"].copy()},
-                           bool(term), bool(trunc)))
-        if r > 0 and first is None:
-            first = len(demo.steps)
+        demo.record(ep, act, obs, r, term, trunc, info)
         if term or trunc:
             break
     return demo
 
 
-def _worker(args):
-    make_env, fn, call = args
-    env = _worker.env = getattr(_worker, "env", None) or make_env()
+def _apply(env, job):
+    fn, call = job
     return fn(env, *call)
 
 
 def _run(make_env: Callable, fn: Callable, calls: list, workers: int, desc: str | None) -> list:
-    """``fn(env, *call)`` for every call, in order, in one environment per worker; a tqdm bar named
-    ``desc`` when given."""
+    """``fn(env, *call)`` for every call, in order, in one environment per worker process
+    (``berrydata.pool``: replaced after its share of plants); a tqdm bar named ``desc`` when given."""
     bar = None
     if desc:
         from tqdm import tqdm
 
         bar = tqdm(total=len(calls), unit="plant", desc=desc, dynamic_ncols=True)
     out = []
-    if workers <= 1:
-        env = make_env()
-        try:
-            for c in calls:
-                out.append(fn(env, *c))
-                if bar is not None:
-                    bar.update(1)
-        finally:
-            env.close()
-    else:
-        with mp.get_context("spawn").Pool(workers) as pool:
-            for d in pool.imap(_worker, [(make_env, fn, c) for c in calls]):
-                out.append(d)
-                if bar is not None:
-                    bar.update(1)
+    for d in pool.imap(make_env, (), _apply, [(fn, c) for c in calls], workers, ordered=True, start="spawn"):
+        out.append(d)
+        if bar is not None:
+            bar.update(1)
     if bar is not None:
         bar.close()
     return out
@@ -211,7 +168,7 @@ def collect_demonstrations(make_env: Callable, n_plants: int, seed: int = 0, max
 def collect_path_demonstrations(make_env: Callable, n_plants: int, seed: int = 0, workers: int = 1,
                                 progress: bool = False, miss_cost: float = PATH_MISS_COST
                                 ) -> tuple[list[Demonstration], list[tuple[int, int]]]:
-    """The "path" planner: reward maps (``evaluate.reward_map``, radius PATH_RADIUS) of ``n_plants``
+    """The "path" planner: reward maps (``planners.reward_map``, radius PATH_RADIUS) of ``n_plants``
     training plants (``demonstration_plants(seed, n_plants)``, reset with seed ``seed + i``), the one
     search path that is best on them on average (``search_path`` with ``miss_cost``: lower favours
     the plants rewarded near the start over reaching more plants), and that path walked on each of
@@ -227,8 +184,8 @@ def collect_path_demonstrations(make_env: Callable, n_plants: int, seed: int = 0
 
 def save(path, demos: list[Demonstration], meta: dict | None = None, search: list | None = None) -> None:
     """One ``.npz``: frames (N, H, W, C) uint8 and joints of every observation, per step its action,
-    reward, flags (and the "path" planner's ``search`` path); written to a temporary name first, so a
-    partial file is never taken for a whole one."""
+    reward, flags, each demonstration's first reward (and the "path" planner's ``search`` path); ``meta``
+    as JSON. Written atomically (``berrydata.atomic``): a partial file is never taken for a whole one."""
     path = Path(path)
     images, joints, starts, acts, rews, terms, truncs, plant, seeds = [], [], [], [], [], [], [], [], []
     for d in demos:
@@ -245,15 +202,19 @@ def save(path, demos: list[Demonstration], meta: dict | None = None, search: lis
         plant.append(d.plant_id)
         seeds.append(d.seed)
     lengths = [len(d.steps) for d in demos]
-    tmp = path.with_name(path.name + ".part.npz")
-    np.savez_compressed(tmp, format=np.array(DEMO_FORMAT), meta=np.array(repr(sorted((meta or {}).items()))),
-                        images=np.asarray(images, np.uint8), joints=np.asarray(joints, np.float32),
-                        starts=np.asarray(starts, np.int64), lengths=np.asarray(lengths, np.int64),
-                        actions=np.asarray(acts, np.float32).reshape(-1, 2), rewards=np.asarray(rews, np.float64),
-                        terminated=np.asarray(terms, bool), truncated=np.asarray(truncs, bool),
-                        plant_id=np.asarray(plant, np.int64), seed=np.asarray(seeds, np.int64),
-                        search_path=np.asarray(search or [], np.int64).reshape(-1, 2))
-    tmp.replace(path)
+    with atomic_open(path) as f:
+        np.savez_compressed(f, format=np.array(DEMO_FORMAT), meta=np.array(_meta_json(meta)),
+                            images=np.asarray(images, np.uint8), joints=np.asarray(joints, np.float32),
+                            starts=np.asarray(starts, np.int64), lengths=np.asarray(lengths, np.int64),
+                            actions=np.asarray(acts, np.float32).reshape(-1, 2), rewards=np.asarray(rews, np.float64),
+                            terminated=np.asarray(terms, bool), truncated=np.asarray(truncs, bool),
+                            plant_id=np.asarray(plant, np.int64), seed=np.asarray(seeds, np.int64),
+                            first_reward=np.asarray([d.first_reward for d in demos], np.int64),
+                            search_path=np.asarray(search or [], np.int64).reshape(-1, 2))
+
+
+def _meta_json(meta: dict | None) -> str:
+    return json.dumps(meta or {}, sort_keys=True)
 
 
 def _read(path, keys=None) -> dict:
@@ -274,13 +235,13 @@ def _read(path, keys=None) -> dict:
 def load(path, meta: dict | None = None) -> list[Demonstration]:
     """Demonstrations saved by ``save``; with ``meta``, RLError unless they were saved with the same."""
     z = _read(path)  # every array once: each access of an NpzFile would decompress again
-    if meta is not None and str(z["meta"]) != repr(sorted(meta.items())):
+    if meta is not None and str(z["meta"]) != _meta_json(meta):
         raise RLError(f"{path} was planned with other settings ({z['meta']}); delete it to plan again")
     images, joints = z["images"], z["joints"]
     demos, s = [], 0
-    for start, n, p, sd in zip(z["starts"], z["lengths"], z["plant_id"], z["seed"]):
+    for start, n, p, sd, fr in zip(z["starts"], z["lengths"], z["plant_id"], z["seed"], z["first_reward"]):
         obs = lambda i: {"image": images[i], "joints": joints[i]}  # noqa: E731
-        d = Demonstration(int(p), int(sd), obs(start))
+        d = Demonstration(int(p), int(sd), obs(start), first_reward=int(fr))
         for i in range(int(n)):
             d.steps.append((z["actions"][s + i], float(z["rewards"][s + i]), obs(start + 1 + i),
                             bool(z["terminated"][s + i]), bool(z["truncated"][s + i])))
@@ -303,7 +264,7 @@ def _meta(n_plants: int, seed: int, env_options: dict, planner: str = "nearest",
 
 def planned_env_options(path) -> dict:
     """The environment options (oracle included) a ``plan_or_load`` file was planned in."""
-    meta = dict(ast.literal_eval(str(_read(path, ["meta"])["meta"])))  # save writes repr(sorted(items))
+    meta = json.loads(str(_read(path, ["meta"])["meta"]))
     return {k[4:]: v for k, v in meta.items() if k.startswith("env.")}
 
 

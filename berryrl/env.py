@@ -20,12 +20,13 @@ Start state        j0 = (θ = -π/4, φ = 0.1) over a new plant from berrydata's
                    sampled once per episode from the scene config, pixel noise per frame.
 Termination        a move out of the workspace J (berrydata's ``Workspace``).
 Truncation         after ``max_steps`` = 100 steps (never reported as termination).
-Info               theta, phi (rad), confidence, detected (bool), ripe_boxes (K, 4) xyxy in [0, 1]
+Info               theta, phi (rad), confidence, detected (bool), rewarded (bool: this step earned
+                   R_detect, the one rule of a first reward, see ``berryrl.episode``), ripe_boxes (K, 4) xyxy in [0, 1]
                    image units and ripe_scores (K,) from the oracle, visible_ripe (ground truth: ripe
                    berries with visible_fraction >= 0.5 and >= 4 visible pixels), invalid (bool), plant_id, step.
 =================  ============================================================================
 
-Plants: episode plants come from ``berrydata.collect.plant_rng(plant_seed, plant_id)``. Training
+Plants: episode plants come from ``berrydata.seeds.plant_rng(plant_seed, plant_id)``. Training
 plants (``split="train"``) draw ``plant_id`` in ``[0, EVAL_PLANT_BASE)`` from the environment's
 generator; evaluation plants (``split="eval"``) are ``EVAL_PLANT_BASE + k``, k = 0, 1, ... in order
 (or ``reset(options={"plant_id": ...})``), so evaluation plants are never trained on and every policy
@@ -54,15 +55,16 @@ from gymnasium import spaces
 
 from berrydata.annotate import berry_visibility
 from berrydata.camera import Camera, CameraConfig, Workspace
-from berrydata.collect import plant_rng
+from berrydata.seeds import plant_rng
 from berrydata.plant import PlantConfig, generate_plant
 from berrydata.scene import RENDERERS, Lighting, Render, Scene, SceneConfig
 
+from .episode import Episode
 from .errors import RLError
 
 __all__ = ["EnvConfig", "PAPER_EPISODE_STEPS", "evaluation_options", "ViewpointEnv", "Verdict", "Oracle",
            "TruthOracle", "DetectorOracle", "make_oracle",
-           "EVAL_PLANT_BASE", "VALID_PLANT_BASE", "RIPE", "box_features", "Rollout", "rollout", "encode_joints", "wrap_angle"]
+           "EVAL_PLANT_BASE", "VALID_PLANT_BASE", "RIPE", "box_features", "rollout", "encode_joints", "wrap_angle"]
 
 PAPER_EPISODE_STEPS = 100  # the paper's episode; evaluation runs it whatever length an agent was trained on
 EVAL_PLANT_BASE = 1 << 30  # plant ids at or above this are evaluation plants ("previously unseen")
@@ -180,12 +182,12 @@ class TruthOracle:
 
     def __call__(self, render: Render, camera: Camera, scene: Scene) -> Verdict:
         vis = [v for v in berry_visibility(scene.plant, camera, render.berry_mask, scene.berry_meshes, RIPE)
-               if v[2] >= self.min_pixels]
+               if v.visible_pixels >= self.min_pixels]
         if not vis:
             return _empty_verdict()
         w, h = camera.size
-        boxes = np.array([v[3] for v in vis], np.float32) / np.array([w, h, w, h], np.float32)
-        scores = np.array([v[1] for v in vis], np.float32)
+        boxes = np.array([v.bbox_visible for v in vis], np.float32) / np.array([w, h, w, h], np.float32)
+        scores = np.array([v.visible_fraction for v in vis], np.float32)
         return Verdict(float(scores.max()), boxes, scores)
 
 
@@ -215,42 +217,26 @@ class DetectorOracle:
         return Verdict(float(scores.max()), boxes, scores)
 
 
-@dataclass
-class Rollout:
-    """One episode: return, length, the step (1-based) of the first +R_detect (-1 if none), whether it
-    terminated, and the trajectory [(theta, phi, reward)], the start pose first with reward 0."""
-
-    ret: float
-    length: int
-    first_reward: int
-    terminated: bool
-    trajectory: list
-
-
 def evaluation_options(options: dict, max_steps: int = PAPER_EPISODE_STEPS) -> dict:
     """An agent's environment options as evaluated: its observation and reward, the evaluation's
     episode length (training episodes may be shorter: ``berryrl train --max-steps``)."""
     return {**options, "max_steps": max_steps}
 
 
-def rollout(env, act, seed: int | None, plant_id: int, until_first_reward: bool = False) -> Rollout:
+def rollout(env, act, seed: int | None, plant_id: int, until_first_reward: bool = False,
+            trajectory: bool = True) -> Episode:
     """Run ``act(obs, info) -> action`` for one episode on plant ``plant_id``, reset with ``seed``.
 
-    ``until_first_reward`` stops the episode at its first +R_detect (neither terminated nor truncated):
-    ``first_reward`` is the same as the full episode's, ``ret`` and ``length`` are only the prefix's."""
-    r_detect = env.unwrapped.config.r_detect
+    ``until_first_reward`` stops the episode at its first rewarded step (neither terminated nor
+    truncated): ``first_reward`` is the same as the full episode's, ``ret`` and ``length`` are only the
+    prefix's. ``trajectory`` False keeps no trajectory."""
     obs, info = env.reset(seed=seed, options={"plant_id": plant_id})
-    traj = [(info["theta"], info["phi"], 0.0)]
-    ret, first, t = 0.0, -1, 0
+    ep = Episode(trajectory=[] if trajectory else None).start(info)
     while True:
         obs, r, term, trunc, info = env.step(act(obs, info))
-        t += 1
-        ret += r
-        traj.append((info["theta"], info["phi"], float(r)))
-        if first < 0 and r == r_detect and not info["invalid"]:
-            first = t
-        if term or trunc or (until_first_reward and first > 0):
-            return Rollout(float(ret), t, first, bool(term), traj)
+        ep.step(r, term, info)
+        if term or trunc or (until_first_reward and ep.first_reward > 0):
+            return ep
 
 
 def make_oracle(oracle, device=None) -> Oracle:
@@ -351,7 +337,7 @@ class ViewpointEnv(gym.Env):
         truth = verdict if isinstance(self.oracle, TruthOracle) else None
         if truth is None:
             vis = berry_visibility(self.plant, cam, r.berry_mask, self.scene.berry_meshes, RIPE)
-            n_vis = sum(1 for v in vis if v[1] >= 0.5 and v[2] >= MIN_PICK_PIXELS)
+            n_vis = sum(1 for v in vis if v.visible_fraction >= 0.5 and v.visible_pixels >= MIN_PICK_PIXELS)
         else:
             n_vis = int((truth.scores >= 0.5).sum())
         frame = r.rgb
@@ -378,6 +364,7 @@ class ViewpointEnv(gym.Env):
         return {
             "theta": self.theta, "phi": self.phi, "confidence": verdict.confidence,
             "detected": verdict.confidence >= self.config.p_thresh,
+            "rewarded": (not invalid) and self.t > 0 and verdict.confidence >= self.config.p_thresh,
             "ripe_boxes": verdict.boxes, "ripe_scores": verdict.scores, "visible_ripe": n_vis,
             "invalid": invalid, "plant_id": self.plant_id, "step": self.t,
         }

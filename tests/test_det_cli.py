@@ -67,8 +67,8 @@ def test_anchors_option_defaults_are_what_train_fits():
 def test_out_of_range_options_are_usage_errors(tmp_path, args, name):
     res = CliRunner().invoke(main, ["train", str(tmp_path), "--out", str(tmp_path / "r"), *args])
     assert res.exit_code == 2, res.output
-    errors = [line for line in res.output.splitlines() if line.startswith("Error:")]
-    assert len(errors) == 1 and name in errors[0] and "Traceback" not in res.output
+    line = res.output.strip()  # one line, like every user error
+    assert line.startswith("error: ") and "\n" not in line and name in line and "Traceback" not in line
     assert not (tmp_path / "r").exists()
 
 

@@ -12,7 +12,8 @@ import torch
 from click.testing import CliRunner
 
 from berryrl.cli import main
-from berryrl.evaluate import EpisodeResult, fixation, mean_ci95, paired_first_reward, summarize
+from berryrl.episode import Episode
+from berryrl.stats import fixation, mean_ci95, paired_first_reward, summarize
 
 TINY = ["--image-size", "24", "--render-size", "48", "--max-steps", "8"]
 
@@ -38,7 +39,7 @@ def test_train_writes_a_run_folder(trained):
     assert [int(v["step"]) for v in val] == [20, 40]
     kept = sorted(p.name for p in (trained / "checkpoints").iterdir())
     assert kept == ["agent-0000020.pt", "agent-0000040.pt"]
-    from berryrl.ddpg import load_agent
+    from berryrl.checkpoint import load_agent
 
     (last, c_last), (final, c_final) = load_agent(trained / "checkpoints" / kept[-1]), load_agent(trained / "agent.pt")
     assert c_last["extra"]["steps"] == c_final["extra"]["steps"] == 40
@@ -107,7 +108,8 @@ def test_eval_runs_the_papers_episode_whatever_the_training_length(trained, tmp_
 
 
 def test_eval_on_the_validation_plants_is_train_s_validation(trained, tmp_path):
-    from berryrl.ddpg import load_agent, validate
+    from berryrl.checkpoint import load_agent
+    from berryrl.ddpg import validate
     from berryrl.env import VALID_PLANT_BASE, ViewpointEnv
 
     args = ["--oracle", "truth", "--episodes", 2, "--workers", 1, "--quiet", "--trajectories", 0, "--max-steps", 8]
@@ -138,7 +140,7 @@ def test_eval_on_the_validation_plants_is_train_s_validation(trained, tmp_path):
     (["train", "--steps", 10, "--out", "X"], "oracle"),
     (["train", "--detector", "nope.pt", "--steps", 10, "--out", "X"], "does not exist"),
     (["train", "--oracle", "truth", "--steps", 0, "--out", "X"], "--steps"),
-    (["train", "--oracle", "truth", "--steps", 5, "--image-size", 4, "--out", "X"], "image_size"),
+    (["train", "--oracle", "truth", "--steps", 5, "--image-size", 4, "--out", "X"], "--image-size"),
     (["train", "--oracle", "truth", "--steps", 5, "--gamma", 1.5, "--out", "X"], "ddpg.gamma"),
     (["train", "--oracle", "truth", "--steps", 5, "--bc-weight", 1, "--out", "X"], "need --demos"),
     (["train", "--oracle", "truth", "--steps", 5, "--demos", -1, "--out", "X"], "--demos"),
@@ -179,6 +181,7 @@ def test_train_with_demonstrations_plans_once_and_resumes(tmp_path):
 
 def test_train_with_path_demonstrations_keeps_the_search_path(tmp_path):
     from berryrl import demos as D
+    from berryrl.planners import PATH_STEPS
 
     out = tmp_path / "path-run"
     args = ["train", "--oracle", "truth", *TINY, "--preset", "modern", "--warmup", 8, "--batch", 8, "--serial", "--quiet",
@@ -186,7 +189,7 @@ def test_train_with_path_demonstrations_keeps_the_search_path(tmp_path):
     r = run(*args, "--steps", 12)
     assert r.exit_code == 0, r.output
     path = D.saved_search_path(out / "demos.npz")
-    assert path[0] == (0, 0) and len(path) == D.PATH_STEPS + 1
+    assert path[0] == (0, 0) and len(path) == PATH_STEPS + 1
     assert json.loads(r.output[r.output.index("{"):])["demonstration_transitions"] > 0
     r = CliRunner().invoke(main, [str(a) for a in args[:-8] + ["--demos", 2, "--validate-episodes", 0, "--out", out,
                                                                 "--steps", 20, "--resume"]])
@@ -203,13 +206,14 @@ def test_train_refuses_a_non_empty_run_folder(trained):
 
 
 def _ep(traj, policy="p", k=0):
-    ret = sum(r for _, _, r in traj)
-    return EpisodeResult(policy, k, k, ret, len(traj) - 1, -1, False, traj)
+    """An episode of (theta, phi, reward) poses, rewarded where the reward is R_detect = 1."""
+    traj = [(th, ph, r, r == 1.0) for th, ph, r in traj]
+    return Episode(policy, k, k, sum(r for _, _, r, _ in traj), len(traj) - 1, -1, False, traj)
 
 
 def test_paired_first_reward_measures_both_on_the_plants_both_reward():
     firsts = {"a": [1, 3, -1, 5, 2, -1], "b": [1, 4, 2, -1, 5, -1]}
-    res = [EpisodeResult(p, k, 100 + k, 0.0, 10, f, False) for p, fs in firsts.items() for k, f in enumerate(fs)]
+    res = [Episode(p, k, 100 + k, 0.0, 10, f, False) for p, fs in firsts.items() for k, f in enumerate(fs)]
     r = paired_first_reward(res, "a", "b")
     assert r["plants"] == 6 and r["plants_both_reward"] == 3  # plants 100, 101, 104
     assert r["a_mean_steps"] == pytest.approx(2.0) and r["b_mean_steps"] == pytest.approx(10 / 3)
@@ -252,7 +256,7 @@ def test_fixation_rule():
 
 
 def test_summary_statistics():
-    eps = [EpisodeResult("a", k, k, float(k), 10, k if k else -1, False, [(0, 0, 0)] * 11) for k in range(5)]
+    eps = [Episode("a", k, k, float(k), 10, k if k else -1, False, [(0, 0, 0, False)] * 11) for k in range(5)]
     row = summarize(eps)[0]
     m, ci = mean_ci95([0, 1, 2, 3, 4])
     assert row["mean_return"] == 2.0 and row["return_ci95"] == pytest.approx(ci)
@@ -262,33 +266,31 @@ def test_summary_statistics():
 
 
 def test_bench_first_moves_reports_each_checkpoint(trained, capsys):
-    import importlib.util
-    from pathlib import Path
+    from berryrl.experiments import first_moves as fm
 
-    path = Path(__file__).resolve().parent.parent / "bench" / "first_moves.py"
-    spec = importlib.util.spec_from_file_location("first_moves", path)
-    fm = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(fm)
+    from berryrl.checkpoint import load_agent
+    from berryrl.env import VALID_PLANT_BASE, ViewpointEnv, evaluation_options
+
     r = fm.first_moves(str(trained / "agent.pt"), 3)
-    assert r["steps"] == 40 and 0 <= r["rewarded_starts"] <= 3
-    assert len(r["stay_max_abs"]) == r["rewarded_starts"] and np.all(r["stay_max_abs"] <= 1.0)
+    agent, c = load_agent(trained / "agent.pt")  # recomputed here: the start views the truth oracle rewards
+    env = ViewpointEnv("truth", **evaluation_options({k: v for k, v in c["env"].items() if k != "oracle"}))
+    starts = [env.reset(seed=k, options={"plant_id": VALID_PLANT_BASE + k}) for k in range(3)]
+    env.close()
+    hit = [o for o, info in starts if info["detected"]]
+    assert r["steps"] == 40 and r["rewarded_starts"] == len(hit)
+    assert np.allclose(r["stay_max_abs"], [np.abs(agent.act(o)).max() for o in hit])
     assert fm.main([str(trained / "agent.pt"), "--episodes", "2"]) == 0
     assert str(trained / "agent.pt") in capsys.readouterr().out
     assert fm.main([str(trained / "missing.pt")]) == 2
 
 
 def test_bench_select_snapshot_steps_rule_stops_episodes_at_the_first_reward(trained, tmp_path, capsys):
-    import importlib.util
     from pathlib import Path
 
-    from berryrl.cli import make_policies
     from berryrl.env import VALID_PLANT_BASE, ViewpointEnv, evaluation_options
-    from berryrl.evaluate import run_episode
+    from berryrl.evaluate import make_policies, run_episode
+    from berryrl.experiments import select_snapshot as mod
 
-    spec = importlib.util.spec_from_file_location("select_snapshot", Path(__file__).resolve().parent.parent / "bench"
-                                                  / "select_snapshot.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
     snaps = sorted(str(p) for p in (trained / "checkpoints").iterdir())
     cache = tmp_path / "cache.json"
     mod.main([*snaps, "--rule", "steps", "--episodes", "2", "--workers", "1", "--cache", str(cache)])
@@ -310,11 +312,11 @@ def test_bench_select_snapshot_steps_rule_stops_episodes_at_the_first_reward(tra
 
 
 def test_headline_skips_a_baseline_never_rewarded():
-    from berryrl.evaluate import headline
+    from berryrl.stats import headline
 
     firsts = {"random": [-1, -1, -1], "downward": [4, 6, -1], "frozen_detector": [2, -1, -1], "agent": [3, 3, 3],
               "hybrid": [2, 2, 2]}
-    res = [EpisodeResult(p, k, 100 + k, float(10 - max(f, 0)), 10, f, False) for p, fs in firsts.items()
+    res = [Episode(p, k, 100 + k, float(10 - max(f, 0)), 10, f, False) for p, fs in firsts.items()
            for k, f in enumerate(fs)]
     h = headline(summarize(res), res)
     assert h["best_baseline_steps"] == {"policy": "frozen_detector", "steps": 2.0}  # random, never rewarded, skipped
@@ -323,7 +325,7 @@ def test_headline_skips_a_baseline_never_rewarded():
     res = [r for r in res if r.policy != "frozen_detector"]
     h = headline(summarize(res), res)
     assert h["best_baseline_steps"]["policy"] == "downward" and h["agent_beats_every_baseline_on_steps"] is True
-    res = [r for r in res if r.policy != "agent"] + [EpisodeResult("agent", k, 100 + k, -1.0, 10, -1, False)
+    res = [r for r in res if r.policy != "agent"] + [Episode("agent", k, 100 + k, -1.0, 10, -1, False)
                                                      for k in range(3)]
     assert headline(summarize(res))["agent_beats_every_baseline_on_steps"] is False  # never rewarded: beats none
 
@@ -332,15 +334,13 @@ def test_headline_skips_a_baseline_never_rewarded():
 def test_bench_first_reward_bound_is_the_planners_and_resumes(tmp_path):
     import subprocess
     import sys
-    from pathlib import Path
 
     from berryrl.env import EVAL_PLANT_BASE, ViewpointEnv
-    from berryrl.evaluate import shortest_first_reward
+    from berryrl.planners import shortest_first_reward
 
-    script = Path(__file__).resolve().parent.parent / "bench" / "first_reward_bound.py"
-
-    def bench(*args):  # as a user runs it: its pool pickles the script's own functions
-        return subprocess.run([sys.executable, str(script), *map(str, args)], capture_output=True, text=True)
+    def bench(*args):  # as a user runs it: python -m, its pool pickles the module's own functions
+        return subprocess.run([sys.executable, "-m", "berryrl.experiments.first_reward_bound", *map(str, args)],
+                              capture_output=True, text=True)
 
     out = tmp_path / "bound.csv"
     args = ["--image-size", 32, "--render-size", 48, "--episodes", 2, "--max-steps", 3, "--workers", 1, "--out", out]

@@ -6,19 +6,11 @@ import numpy as np
 import pytest
 import torch
 
-from berryrl.ddpg import (
-    Agent,
-    CheckpointError,
-    DDPGConfig,
-    GaussianNoise,
-    OUNoise,
-    Replay,
-    load_agent,
-    preset,
-    random_shift,
-    save_agent,
-    train,
-)
+from berryrl.checkpoint import CheckpointError, load_agent, save_agent
+from berryrl.actors import GaussianNoise, OUNoise
+from berryrl.ddpg import Agent, DDPGConfig, preset, train
+from berryrl.networks import random_shift
+from berryrl.replay import Replay
 from berryrl.env import ViewpointEnv
 from berryrl.errors import RLError
 

@@ -7,10 +7,11 @@ import pytest
 import torch
 
 from berryrl import demos as D
-from berryrl.ddpg import Agent, Replay, preset, train
+from berryrl.ddpg import Agent, preset, train
+from berryrl.replay import Replay
 from berryrl.env import EVAL_PLANT_BASE, ViewpointEnv
 from berryrl.errors import RLError
-from berryrl.evaluate import reward_map, shortest_first_reward
+from berryrl.planners import reward_map, search_path, shortest_first_reward
 
 
 def _env(**kw):
@@ -32,10 +33,12 @@ def test_a_demonstration_walks_the_planners_line_then_stays(planned):
     assert planned, "no demonstration found on 6 plants"
     env = _env()
     for d in planned:
-        k, *_ = shortest_first_reward(env, d.plant_id, 4, D.PLAN_GRID, d.seed)
+        k, th, ph, _ = shortest_first_reward(env, d.plant_id, 4, D.PLAN_GRID, d.seed)
         assert d.first_reward == k  # the reward where the planner found it, stepped for real
         acts = np.array([s[0] for s in d.steps])
-        assert np.all(np.abs(acts) <= 1.0)
+        _, info = env.reset(seed=d.seed, options={"plant_id": d.plant_id})
+        line = np.array([th - info["theta"], ph - info["phi"]]) / (k * env.config.action_bound)
+        assert np.allclose(acts[0], line, atol=1e-6)  # k equal steps from j0 land on the planner's pose
         assert np.allclose(acts[:k], acts[0])  # one straight line
         assert np.all(acts[k:] == 0) and len(d.steps) == k + D.STAY_STEPS
         assert all(s[1] == env.config.r_detect for s in d.steps[k - 1:])  # the rewarded view, kept
@@ -100,12 +103,8 @@ def test_training_draws_its_share_of_each_batch_from_the_demonstrations(planned,
 
 
 def test_bench_imitate_reads_a_run_folders_demonstrations(planned, tmp_path, capsys):
-    import importlib.util
-    from pathlib import Path
+    from berryrl.experiments import imitate as mod
 
-    spec = importlib.util.spec_from_file_location("imitate", Path(__file__).resolve().parent.parent / "bench" / "imitate.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
     env_opts = {"env.image_size": 24, "env.render_size": 48, "env.observe_confidence": True, "env.max_steps": 15}
     D.save(tmp_path / "demos.npz", planned, {"plants": 6, **env_opts})
     mod.main([str(tmp_path / "demos.npz"), "--updates", "3", "--holdout", "2", "--episodes", "1"])
@@ -145,7 +144,7 @@ def test_search_path_is_the_best_path_on_small_maps():
     rng = np.random.default_rng(0)
     maps = rng.random((40, 5, 4)) < 0.08  # radius 2, j_min -1
     maps[:12, 4, 3] = True  # many plants rewarded at the far corner (2, 2)
-    p = D.search_path(maps, -1, steps=3, width=64, miss_cost=10.0)
+    p = search_path(maps, -1, steps=3, width=64, miss_cost=10.0)
     assert p[0] == (0, 0) and len(p) == 4 and len(set(p)) == 4
     assert all(max(abs(a[0] - b[0]), abs(a[1] - b[1])) == 1 for a, b in zip(p, p[1:]))  # king moves
     assert all(abs(i) <= 2 and -1 <= j <= 2 for i, j in p)
@@ -191,14 +190,9 @@ def test_a_path_demonstration_follows_the_path_and_stands_on_rewards():
 
 
 def test_bench_path_teacher_follows_the_kept_path(planned, tmp_path, capsys):
-    import importlib.util
-    from pathlib import Path
-
     from berrydata.camera import Workspace
+    from berryrl.experiments import path_teacher as mod
 
-    spec = importlib.util.spec_from_file_location("path_teacher", Path(__file__).resolve().parent.parent / "bench" / "path_teacher.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
     path = [(0, 0), (1, 1), (1, 2)]
     pol = mod.PathPolicy(path, (-0.785398, 0.1), 0.05, 0.6, Workspace())
     at = lambda i, j, c: {"theta": -0.785398 + 0.05 * i, "phi": 0.1 + 0.05 * j, "confidence": c}  # noqa: E731

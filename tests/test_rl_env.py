@@ -47,8 +47,12 @@ def test_gymnasium_env_checker():
 def test_stable_baselines3_env_checker(opts):
     from stable_baselines3.common.env_checker import check_env
 
+    import warnings
+
     env = ViewpointEnv("truth", render_size=64, max_steps=12, **opts)
-    check_env(env, warn=True)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a warning of the checker fails the test
+        check_env(env, warn=True)
     env.close()
 
 
@@ -283,7 +287,7 @@ def test_probe_answers_as_a_step_there_would_and_leaves_the_episode_alone():
 
 
 def test_shortest_first_reward_is_reachable_and_nothing_nearer_rewards():
-    from berryrl.evaluate import shortest_first_reward
+    from berryrl.planners import shortest_first_reward
 
     env = ViewpointEnv("truth", image_size=32, render_size=64, split="eval")
     b = env.config.action_bound
@@ -334,7 +338,7 @@ def test_box_features_take_the_best_first():
 
 
 def test_shortest_first_reward_does_not_jump_the_gap_of_a_partial_theta_range():
-    from berryrl.evaluate import shortest_first_reward
+    from berryrl.planners import shortest_first_reward
 
     th0 = -math.pi / 4
     # theta in [th0 - 0.01, th0 - 0.19 + 2 pi]: a 0.18 rad gap just below the start. th0 - 0.2 lies in J

@@ -1,13 +1,14 @@
-"""The "path" planner's search path as a scripted policy on the 100 evaluation plants (not a test):
-the teacher of a ``berryrl train --demos N --demo-planner path`` run, scored like ``berryrl eval``.
+"""The "path" planner's search path as a scripted policy on the 100 evaluation plants (a measurement,
+not a test): the teacher of a ``berryrl train --demos N --demo-planner path`` run, scored like ``berryrl eval``.
 
-    python bench/path_teacher.py runs/x/demos.npz [--episodes 100] [--workers 2] [--seed 0]
+    python -m berryrl.experiments.path_teacher runs/x/demos.npz [--episodes 100] [--workers 2] [--seed 0]
 
 The policy is what the demonstrations did: stand while the view is rewarded (the oracle's confidence
 >= P_thresh), else, when the pose is a vertex of the path (rounded to the action bound's grid around
 j0), the path's next move; off the path or past its end, π2 (random in bounds). It knows nothing of a
 plant but what it sees at the pose, so it is a fair reference for the learned agent: how much of the
-agent's score its teacher already had.
+agent's score its teacher already had. Its episodes run through ``berryrl.evaluate.evaluate`` (the
+evaluation's plants, seeds and worker processes) and are summarised by ``berryrl.stats.summarize``.
 """
 
 from __future__ import annotations
@@ -15,12 +16,8 @@ from __future__ import annotations
 import argparse
 import functools
 import sys
-from pathlib import Path
 
 import numpy as np
-
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
 
 
 class PathPolicy:
@@ -54,7 +51,8 @@ def _policies(env, path):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m berryrl.experiments.path_teacher",
+                                 description=__doc__.split("\n")[0])
     ap.add_argument("demos")
     ap.add_argument("--episodes", type=int, default=100)
     ap.add_argument("--workers", type=int, default=2)
@@ -63,7 +61,8 @@ def main(argv=None):
     from berryrl import demos as D
     from berryrl.env import ViewpointEnv, evaluation_options
     from berryrl.errors import RLError
-    from berryrl.evaluate import evaluate, summarize
+    from berryrl.evaluate import evaluate
+    from berryrl.stats import summarize
 
     try:
         path = D.saved_search_path(a.demos)
@@ -83,7 +82,7 @@ def main(argv=None):
           f"steps to first reward {row['mean_steps_to_reward']:.2f} ± {row['steps_ci95']:.2f}, "
           f"without one {row['share_without_reward']:.0%}; long episodes high / low / none "
           f"{row['fixation_high']} / {row['fixation_low']} / {row['fixation_none']} of {row['long_episodes']}")
-    firsts = np.array([e.first_reward for e in res])
+    firsts = np.array([e.first_reward for e in res])  # Episode.first_reward: -1 without a rewarded step
     print(f"rewarded at step 1: {int((firsts == 1).sum())}; within the path ({len(path) - 1} steps): "
           f"{int(((firsts > 0) & (firsts <= len(path) - 1)).sum())}")
 

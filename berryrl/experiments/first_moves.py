@@ -1,10 +1,11 @@
-"""Where does an agent go first? Its first action at j0 on the validation plants (not a test).
+"""Where does an agent go first? Its first action at j0 on the validation plants (a measurement, not a test).
 
-    python bench/first_moves.py runs/x/best.pt [runs/x/checkpoints/agent-0010000.pt ...] [--episodes 20]
+    python -m berryrl.experiments.first_moves runs/x/best.pt [runs/x/checkpoints/agent-0010000.pt ...] [--episodes 20]
 
 For each checkpoint, the deterministic actor's first action (in units of the action bound) on
 validation plants ``VALID_PLANT_BASE + k`` (the plants ``berryrl train`` validates on, with its seeds),
-split by whether the start view is already rewarded (the oracle's confidence at j0 >= P_thresh):
+split by whether the start view is already rewarded (a standing first step there would earn R_detect:
+the oracle's confidence at j0 >= P_thresh):
 - on rewarded start views the fastest policy stays: the first step is then rewarded too
   (``max |a|`` near 0);
 - on the others, the spread of the first action across plants shows how much it depends on what the
@@ -19,12 +20,12 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
-
 
 def first_moves(path: str, episodes: int) -> dict:
-    from berryrl.ddpg import load_agent
+    """The first actions of checkpoint ``path`` on ``episodes`` validation plants: its training steps,
+    the number of rewarded start views, ``max |a|`` on each of those, and the mean and spread of the
+    first action on the other starts."""
+    from berryrl.checkpoint import load_agent
     from berryrl.env import VALID_PLANT_BASE, ViewpointEnv, evaluation_options
 
     agent, c = load_agent(path)
@@ -44,7 +45,8 @@ def first_moves(path: str, episodes: int) -> dict:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m berryrl.experiments.first_moves",
+                                 description=__doc__.splitlines()[0])
     ap.add_argument("checkpoints", nargs="+")
     ap.add_argument("--episodes", type=int, default=20)
     a = ap.parse_args(argv)

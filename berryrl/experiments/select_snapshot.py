@@ -1,7 +1,7 @@
-"""Pick the best of a run's saved agent snapshots on the validation plants (not a test).
+"""Pick the best of a run's saved agent snapshots on the validation plants (a measurement, not a test).
 
-    python bench/select_snapshot.py SNAPSHOT.pt ... [--episodes 20] [--rule return|targets|steps] [--out best.pt]
-                                    [--cache results.json]
+    python -m berryrl.experiments.select_snapshot SNAPSHOT.pt ... [--episodes 20] [--rule return|targets|steps]
+                                                  [--workers 2] [--out best.pt] [--cache results.json]
 
 Validation plants are VALID_PLANT_BASE + k, disjoint from the training and the evaluation plants, with
 the seeds ``ddpg.validate`` uses (so ``--rule return`` reproduces ``berryrl train``'s validation.csv).
@@ -19,10 +19,13 @@ the seeds ``ddpg.validate`` uses (so ``--rule return`` reproduces ``berryrl trai
   first reward wins (episodes without a reward excluded, as ``berryrl eval`` does; their share is
   printed, and a tie goes to the smaller share). It does not look at the hybrid's return.
 
-``--cache FILE`` keeps every (policy, snapshot) result as it finishes, so a later call with more
-snapshots (e.g. while training still writes them) runs only what is new. A baseline's result is keyed
-by the environment options and the number of plants (it does not depend on the snapshot), an agent's
-or hybrid's by the snapshot's path, size and modification time as well.
+The first reward is ``berryrl.episode``'s (the first step that earned R_detect). Each (snapshot,
+policy) job runs in a ``berrydata.pool`` worker process (``--workers``; one torch thread each).
+
+``--cache FILE`` keeps every (policy, snapshot) result as it finishes (written atomically), so a later
+call with more snapshots (e.g. while training still writes them) runs only what is new. A baseline's
+result is keyed by the environment options and the number of plants (it does not depend on the
+snapshot), an agent's or hybrid's by the snapshot's path, size and modification time as well.
 
 Prints one line per snapshot.
 """
@@ -30,55 +33,53 @@ Prints one line per snapshot.
 from __future__ import annotations
 
 import argparse
-import contextlib
-import functools
 import json
 import multiprocessing as mp
 import os
 import shutil
-import sys
 from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
+
+class _Worker:
+    """A worker process's settings; in a worker (not inline) one torch thread, the workers side by side
+    on the cores."""
+
+    def __init__(self, episodes: int, until_first_reward: bool):
+        if mp.parent_process() is not None:
+            import torch
+
+            torch.set_num_threads(1)
+        self.episodes, self.until_first_reward = episodes, until_first_reward
 
 
-def _one_thread():
-    """A pool worker's initializer: one torch thread a worker, the workers side by side on the cores."""
-    import torch
-
-    torch.set_num_threads(1)
-
-
-def _job(job, episodes, until_first_reward=False):
+def _job(w: _Worker, job):
     """(snapshot, policy name) -> (snapshot, name, steps, mean return, mean steps to first reward, share without)."""
-    from berryrl.cli import make_policies
-    from berryrl.ddpg import load_agent
+    from berryrl.checkpoint import load_agent
     from berryrl.env import VALID_PLANT_BASE, ViewpointEnv, evaluation_options
-    from berryrl.evaluate import run_episode
+    from berryrl.evaluate import make_policies, run_episode
 
     path, name = job
     _, c = load_agent(path)
     env = ViewpointEnv(c["env"].get("oracle", "truth"),
                        **evaluation_options({k: v for k, v in c["env"].items() if k != "oracle"}))
     pol = next(p for p in make_policies(env, path) if p.name == name)
-    eps = [run_episode(env, pol, k, 0, VALID_PLANT_BASE, until_first_reward) for k in range(episodes)]
+    eps = [run_episode(env, pol, k, 0, VALID_PLANT_BASE, w.until_first_reward) for k in range(w.episodes)]
     env.close()
-    got = [e.first_reward for e in eps if e.first_reward > 0]
+    got = [e.first_reward for e in eps if e.first_reward > 0]  # Episode.first_reward: -1 without a rewarded step
     return (path, name, c["extra"].get("steps"), float(np.mean([e.ret for e in eps])),
-            float(np.mean(got)) if got else float("nan"), 1.0 - len(got) / episodes)
+            float(np.mean(got)) if got else float("nan"), 1.0 - len(got) / w.episodes)
 
 
 def _key(job, episodes, baselines, until_first_reward=False):
     """The cache key of a job: baselines by environment options, snapshots by file identity."""
     import torch
 
-    path, name = job
     from berryrl.env import evaluation_options
 
-    env = evaluation_options(torch.load(path, map_location="cpu", weights_only=False)["env"])
+    path, name = job
+    env = evaluation_options(torch.load(path, map_location="cpu", weights_only=True)["env"])
     env = {k: (str(v) if k == "oracle" else v) for k, v in env.items()}
     key = {"policy": name, "episodes": episodes, "env": env}
     if until_first_reward:  # absent otherwise, so caches written before this option still match
@@ -90,9 +91,12 @@ def _key(job, episodes, baselines, until_first_reward=False):
 
 
 def main(argv=None):
-    from berryrl.evaluate import BASELINES
+    from berrydata import pool
+    from berrydata.atomic import atomic_write_json
+    from berryrl.stats import BASELINES
 
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(prog="python -m berryrl.experiments.select_snapshot", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("snapshots", nargs="+")
     ap.add_argument("--episodes", type=int, default=20)
     ap.add_argument("--workers", type=int, default=2)
@@ -112,20 +116,14 @@ def main(argv=None):
     cache = json.loads(Path(a.cache).read_text()) if a.cache and Path(a.cache).exists() else {}
     by = {job: (job[0], job[1], *cache[keys[job]]) for job in jobs if keys[job] in cache}
     todo = [job for job in jobs if job not in by]
-    run = functools.partial(_job, episodes=a.episodes, until_first_reward=short)
-    with contextlib.ExitStack() as stack:
-        if a.workers > 1 and len(todo) > 1:
-            pool = stack.enter_context(mp.get_context("spawn").Pool(a.workers, _one_thread, maxtasksperchild=2))
-            results = pool.imap_unordered(run, todo, chunksize=1)
-        else:  # in this process (no pickling of this script's functions)
-            results = map(run, todo)
-        for r in results:
-            by[(r[0], r[1])] = r
-            if a.cache:
-                cache[keys[(r[0], r[1])]] = list(r[2:])
-                tmp = Path(a.cache + ".tmp")
-                tmp.write_text(json.dumps(cache, indent=1))
-                tmp.replace(a.cache)
+    # a job is a.episodes plants: a process is replaced after its share of pool.PLANTS_PER_PROCESS plants
+    per_process = max(1, pool.PLANTS_PER_PROCESS // a.episodes)
+    for r in pool.imap(_Worker, (a.episodes, short), _job, todo, a.workers if len(todo) > 1 else 1,
+                       start="spawn", tasks_per_process=per_process):
+        by[(r[0], r[1])] = r
+        if a.cache:
+            cache[keys[(r[0], r[1])]] = list(r[2:])
+            atomic_write_json(a.cache, cache, indent=1)
     # with --rule steps the returns are only the prefixes' up to the first reward (see above)
     fmt = "{:>22} {:>8} return {:7.2f}  steps to first reward {:5.2f}  without {:.2f}"
     score = {}

@@ -1,15 +1,16 @@
 """Can an actor aim its first move from the observation alone? Behaviour cloning on planner
-demonstrations, judged on plants it never saw (not a test).
+demonstrations, judged on plants it never saw (a measurement, not a test).
 
-    python bench/imitate.py runs/x/demos.npz [--updates 4000] [--holdout 10] [--episodes 20]
+    python -m berryrl.experiments.imitate runs/x/demos.npz [--updates 4000] [--holdout 10] [--episodes 20] [--seed 0]
 
 Reads the demonstrations ``berryrl train --demos N`` planned (``OUT/demos.npz``), holds out every
 ``--holdout``-th plant, and fits the paper's actor (its own encoder, random-shift augmentation) to the
 demonstrated actions by mean squared error. Prints, on the held-out plants' first moves that are not
 "stay": the mean cosine between the cloned and the planner's move, beside that of the best constant
 move (the mean demonstrated move); then the cloned actor's episodes on ``--episodes`` validation plants
-(truth oracle; return, steps to the first reward). A cosine no better than the constant's means the observation
-does not tell the actor where the nearest reward lies, at this amount of data.
+(truth oracle; return, steps to the first reward, ``berryrl.episode``). A cosine no better than the
+constant's means the observation does not tell the actor where the nearest reward lies, at this amount
+of data.
 """
 
 from __future__ import annotations
@@ -17,16 +18,12 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
-
 
 def main(argv=None) -> None:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="python -m berryrl.experiments.imitate", description=__doc__.split("\n\n")[0])
     p.add_argument("demos")
     p.add_argument("--updates", type=int, default=4000)
     p.add_argument("--holdout", type=int, default=10)
@@ -38,9 +35,9 @@ def main(argv=None) -> None:
     import torch.nn.functional as F
 
     from berryrl import demos as D
-    from berryrl.ddpg import Actor, _to_tensor_images, random_shift
     from berryrl.env import VALID_PLANT_BASE, ViewpointEnv, rollout
     from berryrl.errors import RLError
+    from berryrl.networks import Actor, random_shift, to_tensor_images
 
     try:
         demos = D.load(a.demos)
@@ -71,7 +68,7 @@ def main(argv=None) -> None:
     t0 = time.perf_counter()
     for _ in range(a.updates):
         i = rng.choice(tr, 64)
-        img = random_shift(_to_tensor_images(X[i], "cpu"), max(1, s // 32), gen)
+        img = random_shift(to_tensor_images(X[i], "cpu"), max(1, s // 32), gen)
         loss = F.mse_loss(actor(img, torch.from_numpy(J[i])), torch.from_numpy(A[i]))
         opt.zero_grad()
         loss.backward()
@@ -82,7 +79,7 @@ def main(argv=None) -> None:
         return (u * v).sum(1) / (np.linalg.norm(u, axis=1) * np.linalg.norm(v, axis=1) + 1e-9)
 
     with torch.no_grad():
-        cloned = actor(_to_tensor_images(X[probe], "cpu"), torch.from_numpy(J[probe])).numpy()
+        cloned = actor(to_tensor_images(X[probe], "cpu"), torch.from_numpy(J[probe])).numpy()
     mean_move = A[tr][np.abs(A[tr]).sum(1) > 0].mean(0)
     print(f"fit: {a.updates} updates in {time.perf_counter() - t0:.0f} s, final batch loss {float(loss.detach()):.4f}")
     print(f"held-out first moves: cos(cloned, planner) {cos(cloned, A[probe]).mean():.3f}; "
@@ -92,10 +89,10 @@ def main(argv=None) -> None:
 
     def act(obs, info):
         with torch.no_grad():
-            return actor(_to_tensor_images(obs["image"][None], "cpu"), torch.from_numpy(obs["joints"][None]))[0].numpy()
+            return actor(to_tensor_images(obs["image"][None], "cpu"), torch.from_numpy(obs["joints"][None]))[0].numpy()
 
-    eps = [rollout(env, act, k, VALID_PLANT_BASE + k) for k in range(a.episodes)]
-    got = [e.first_reward for e in eps if e.first_reward > 0]
+    eps = [rollout(env, act, k, VALID_PLANT_BASE + k, trajectory=False) for k in range(a.episodes)]
+    got = [e.first_reward for e in eps if e.first_reward > 0]  # Episode.first_reward: -1 without a rewarded step
     print(f"cloned actor on {a.episodes} validation plants: return {np.mean([e.ret for e in eps]):.2f}, "
           f"steps to first reward {np.mean(got) if got else float('nan'):.2f}, without one {1 - len(got) / a.episodes:.0%}")
     env.close()
