@@ -16,11 +16,11 @@ from .errors import RLError
 
 def _env_default(name: str):
     """The default of ``EnvConfig.name``: one default per setting, the library's."""
-    from dataclasses import fields
+    from berrydet.config import default_of
 
     from .env import EnvConfig
 
-    return next(f.default for f in fields(EnvConfig) if f.name == name)
+    return default_of(EnvConfig, name)
 
 
 def _train_default(name: str):

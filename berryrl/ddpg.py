@@ -325,9 +325,10 @@ def train(make_env: Callable, cfg: DDPGConfig, steps: int, out, seed: int = 0, p
     if demos and not n_demo:
         raise RLError(f"{len(demos)} demonstrations were given but ddpg.demo_share is {cfg.demo_share}: "
                       "no batch would draw from them")
-    agent = Agent(cfg, img_shape, joints_dim, device, seed)
     step0, episode0, warmup, log_state = 0, 0, cfg.warmup, None
-    if resume:
+    if not resume:
+        agent = Agent(cfg, img_shape, joints_dim, device, seed)
+    else:
         if not (out / "agent.pt").exists():
             raise CheckpointError(f"nothing to resume: {out / 'agent.pt'} does not exist")
         agent, c = load_agent(out / "agent.pt", device)

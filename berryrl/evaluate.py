@@ -43,12 +43,14 @@ def run_episode(env, policy, k: int, seed: int, plant_base: int = EVAL_PLANT_BAS
 
 
 class _Worker:
-    """A worker's environment and policies, built once per process."""
+    """A worker's environment and policies, built once per process; ``one_thread`` in worker processes
+    (side by side on the cores), never in the calling process."""
 
-    def __init__(self, make_env: Callable, make_policies: Callable):
-        import torch
+    def __init__(self, make_env: Callable, make_policies: Callable, one_thread: bool):
+        if one_thread:
+            import torch
 
-        torch.set_num_threads(1)  # the workers side by side on the cores
+            torch.set_num_threads(1)
         self.env = make_env()
         self.policies = {p.name: p for p in make_policies(self.env)}
 
@@ -69,7 +71,7 @@ def evaluate(make_env: Callable, make_policies: Callable, names: list[str], epis
     the same for any number of workers."""
     tasks = [(n, k, seed, plant_base) for n in names for k in range(episodes)]
     out = []
-    for r in pool.imap(_Worker, (make_env, make_policies), _run_task, tasks, workers, start="spawn"):
+    for r in pool.imap(_Worker, (make_env, make_policies, workers > 1), _run_task, tasks, workers, start="spawn"):
         out.append(r)
         if progress:
             progress(r)
