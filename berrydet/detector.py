@@ -32,15 +32,20 @@ class Detector:
         self.device = pick_device(device)
         self.model = model.to(self.device).eval()
         self.img_size, self.class_names = int(img_size), list(class_names)
+        stride = int(getattr(model, "stride", 1))
+        if self.img_size < stride or self.img_size % stride:
+            raise DetError(f"the input size must be a positive multiple of the model's stride {stride}, got {img_size}")
         self.category_ids = None if category_ids is None else [int(c) for c in category_ids]
         if self.category_ids is not None and len(self.category_ids) != len(self.class_names):
             raise DetError(f"{len(self.category_ids)} category ids for {len(self.class_names)} classes")
         self.conf_thresh, self.nms_iou = conf_thresh, nms_iou
 
     @classmethod
-    def load(cls, ckpt, device=None, **kw) -> "Detector":
+    def load(cls, ckpt, device=None, img_size: int | None = None, **kw) -> "Detector":
+        """The detector of a berrydet checkpoint, at its training input size or at ``img_size`` (a
+        multiple of the model's stride: the model is fully convolutional)."""
         c = load_checkpoint(ckpt)
-        return cls(model_from_checkpoint(c), c["img_size"], c["class_names"], device,
+        return cls(model_from_checkpoint(c), img_size or c["img_size"], c["class_names"], device,
                    category_ids=c["category_ids"], **kw)
 
     def _batch(self, images):

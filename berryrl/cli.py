@@ -114,7 +114,12 @@ def main():
 @click.option("--bc-weight", default=None, type=float,
               help="Weight of the Q-filtered behaviour-cloning term on them, relative to mean |Q| "
                    "[default with --demos: berryrl.demos.DEMO_BC_WEIGHT, 0.4, TD3+BC's].")
-@click.option("--serial", is_flag=True, help="One process, deterministic (default: actor and learner in parallel).")
+@click.option("--serial", is_flag=True,
+              help="One process, deterministic: the learner steps the --actors environments itself, together, "
+                   "one batched oracle call for all (default: actor processes and learner in parallel).")
+@click.option("--actors", default=_train_default("actors"), show_default=True, type=click.IntRange(min=1),
+              help="Environments feeding the one learner, each in its own actor process (with --serial: "
+                   "stepped together in this one); the update ratio stays exact. A bigger machine: cores - 1.")
 @click.option("--max-minutes", default=None, type=float, help="Stop cleanly after this much wall time.")
 @click.option("--checkpoint-every", default=_train_default("checkpoint_every"), show_default=True,
               type=click.IntRange(min=1), help="Steps between checkpoints.")
@@ -122,7 +127,12 @@ def main():
               type=click.IntRange(min=0),
               help="Validation plants run at each checkpoint; the best by mean return is kept as best.pt (0: off).")
 @click.option("--keep-checkpoints", is_flag=True, help="Also keep every checkpoint as checkpoints/agent-STEP.pt.")
-@click.option("--device", default=None, help="torch device (default: cuda when present, else cpu).")
+@click.option("--device", default=None, help="torch device of the learner (default: cuda when present, else cpu).")
+@click.option("--oracle-device", default=None,
+              help="torch device of the detector oracle in the actors (default: --device's).")
+@click.option("--oracle-size", default=None, type=click.IntRange(min=32),
+              help="Run the detector oracle at this input side, px, a multiple of its stride (the frame is "
+                   "rendered at it) [default: the detector's training size].")
 @click.option("--renderer", type=click.Choice(["auto", "gl", "tiny"]), default=None,
               help="berrydata's renderer: gl (OpenGL, headless EGL), tiny (pybullet TinyRenderer) or auto "
                    "(gl where a context can be made) [default: auto].")
@@ -131,8 +141,9 @@ def main():
 @one_line_errors
 def train(detector, oracle, image_size, render_size, frame_stack, previous_pose, observe_confidence, observe_boxes,
           max_steps, preset, steps, out, seed, warmup, buffer, batch, gamma, pre_tanh_l2, updates_per_step, demos,
-          demo_planner, demo_miss_cost, demo_share, bc_weight, serial, max_minutes,
-          checkpoint_every, validate_episodes, keep_checkpoints, device, renderer, resume, quiet):
+          demo_planner, demo_miss_cost, demo_share, bc_weight, serial, actors, max_minutes,
+          checkpoint_every, validate_episodes, keep_checkpoints, device, oracle_device, oracle_size, renderer, resume,
+          quiet):
     """Train a DDPG agent; OUT gets progress.csv, returns.png, agent.pt (latest), best.pt (best on the
     validation plants), validation.csv and config.json (and demos.npz with --demos)."""
     import os
@@ -157,19 +168,24 @@ def train(detector, oracle, image_size, render_size, frame_stack, previous_pose,
         if demo_share <= 0:
             raise RLError(f"--demo-share must be > 0 with --demos, got {demo_share}")
     src = _oracle(detector, oracle)
+    if src == "truth" and (oracle_size or oracle_device):
+        raise RLError("--oracle-size and --oracle-device are a detector oracle's: give --detector CKPT")
     dev = str(pick_device(device))
+    odev = str(pick_device(oracle_device)) if oracle_device else dev
     opts = _env_options(image_size, render_size, frame_stack, previous_pose, observe_confidence, observe_boxes,
                         max_steps)
+    if oracle_size:
+        opts["oracle_size"] = oracle_size
     if renderer:
         opts["renderer"] = renderer
     cfg = ddpg.preset(preset, warmup=warmup, buffer=buffer, batch=batch, gamma=gamma, pre_tanh_l2=pre_tanh_l2,
                       updates_per_step=updates_per_step, demo_share=demo_share, bc_weight=bc_weight)
-    ViewpointEnv(src, device=dev, **opts).close()  # bad options fail here, in one line
+    ViewpointEnv(src, device=odev, **opts).close()  # bad options fail here, in one line
     out_p = Path(out)
     if out_p.exists() and any(out_p.iterdir()) and not resume:
         raise RLError(f"{out} is not empty: use --resume to continue it or choose another --out")
-    make_env = functools.partial(ViewpointEnv, src, device=dev, **opts)
-    make_validation_env = functools.partial(ViewpointEnv, src, device=dev, **evaluation_options(opts))
+    make_env = functools.partial(ViewpointEnv, src, device=odev, **opts)
+    make_validation_env = functools.partial(ViewpointEnv, src, device=odev, **evaluation_options(opts))
     demo_list = None
     if demos:
         from . import demos as demos_mod
@@ -186,7 +202,8 @@ def train(detector, oracle, image_size, render_size, frame_stack, previous_pose,
     summary = ddpg.train(make_env, cfg, steps, out, seed=seed, parallel=not serial, device=dev, resume=resume,
                          checkpoint_every=checkpoint_every, env_options={"oracle": src, **opts},
                          progress=not quiet, max_minutes=max_minutes, validate_episodes=validate_episodes,
-                         keep_checkpoints=keep_checkpoints, make_validation_env=make_validation_env, demos=demo_list)
+                         keep_checkpoints=keep_checkpoints, make_validation_env=make_validation_env, demos=demo_list,
+                         actors=actors)
     click.echo(json.dumps(summary, indent=2))
 
 
@@ -212,10 +229,12 @@ def train(detector, oracle, image_size, render_size, frame_stack, previous_pose,
               help="berrydata's renderer: gl (OpenGL, headless EGL), tiny (pybullet TinyRenderer) or auto "
                    "(gl where a context can be made) [default: auto].")
 @click.option("--device", default="cpu", show_default=True, help="torch device of the agent and detector.")
+@click.option("--oracle-size", default=None, type=click.IntRange(min=32),
+              help="Run the detector oracle at this input side, px [default: the detector's training size].")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @one_line_errors
 def eval_(agent_path, detector, oracle, episodes, plants, out, policies, render_size, max_steps, seed, workers,
-          trajectories, device, renderer, quiet):
+          trajectories, device, oracle_size, renderer, quiet):
     """Evaluate the baselines (and an agent and the hybrid) on the same unseen plants.
 
     OUT gets results.csv, results.json, episodes.csv, trajectories.json, avg_return.png,
@@ -227,6 +246,8 @@ def eval_(agent_path, detector, oracle, episodes, plants, out, policies, render_
     from .evaluate import run_evaluation
 
     src = _oracle(detector, oracle)
+    if src == "truth" and oracle_size:
+        raise RLError("--oracle-size is a detector oracle's: give --detector CKPT")
     want = [p.strip() for p in policies.split(",") if p.strip()] if policies else None
     bars = []  # made at the first finished episode, so that bad input fails before any bar is drawn
 
@@ -240,7 +261,7 @@ def eval_(agent_path, detector, oracle, episodes, plants, out, policies, render_
     try:
         rows, meta = run_evaluation(out, src, agent_path, episodes, plants, want, render_size, max_steps, seed,
                                     workers or len(os.sched_getaffinity(0)), trajectories, device, renderer,
-                                    progress=None if quiet else progress)
+                                    progress=None if quiet else progress, oracle_size=oracle_size)
     finally:
         for b in bars:
             b.close()
@@ -282,6 +303,36 @@ def compare(folders, policy, against, out):
     click.echo(report.paired_table(rows))
     if out:
         atomic_write_text(out, json.dumps({"folders": list(folders), "policy": policy, "comparisons": rows}, indent=2))
+
+
+@main.command()
+@click.option("--out", required=True, type=click.Path(file_okay=False), help="Output folder of the whole run.")
+@click.option("--scale", default="smoke", show_default=True, type=click.Choice(["smoke", "cpu", "full"]),
+              help="smoke: every stage at toy sizes, minutes; cpu: the paper's dataset and detector, agents and "
+                   "evaluations for about 3 h on 2 cores; full: the paper's scale, for a GPU machine.")
+@click.option("--stage", "stages", multiple=True, type=click.Choice(["dataset", "detector", "agents", "evaluations",
+                                                                     "report"]),
+              help="Run only this stage (repeatable) [default: every stage not finished yet].")
+@click.option("--dry-run", is_flag=True, help="Print the commands of every stage and stop.")
+@one_line_errors
+def reproduce(out, scale, stages, dry_run):
+    """Reproduce the paper end to end: collect its dataset, train and evaluate the detector, train the
+    agents, evaluate every policy, and write OUT/REPORT.md (the paper's figures beside ours, each row
+    naming its command and files).
+
+    Each stage is marked finished in OUT/stages/; rerunning the command skips finished stages and
+    continues a killed one. The stages' commands and their output are in OUT/logs/.
+    """
+    from . import reproduce as rp
+
+    if dry_run:
+        for stage, cmds in rp.plan(rp.SCALES[scale]).items():
+            click.echo(f"# {stage}")
+            for c in cmds:
+                click.echo(rp.command_line(c))
+        return
+    path = rp.reproduce(out, scale, list(stages) or None, progress=lambda line: click.echo(line, err=True))
+    click.echo(f"wrote {path}")
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -48,7 +48,7 @@ import torch.nn.functional as F
 
 from berrydata.atomic import atomic_write_json
 
-from .actors import ActorProcess, make_noise, serial_rollouts
+from .actors import ActorProcess, actor_seeds, make_noise, serial_rollouts
 from .checkpoint import CheckpointError, check_resumable, load_agent, save_agent
 from .errors import RLError
 from .networks import Actor, Critic, random_shift, to_tensor_images
@@ -297,7 +297,7 @@ def train(make_env: Callable, cfg: DDPGConfig, steps: int, out, seed: int = 0, p
           device="cpu", resume: bool = False, checkpoint_every: int = 5000, env_options: dict | None = None,
           episodes_per_process: int | None = None, progress: bool = True, max_minutes: float | None = None,
           validate_episodes: int = 5, keep_checkpoints: bool = False,
-          make_validation_env: Callable | None = None, demos: list | None = None) -> dict:
+          make_validation_env: Callable | None = None, demos: list | None = None, actors: int = 1) -> dict:
     """Train for ``steps`` environment steps; the run folder ``out`` gets progress.csv, returns.png and
     validation.csv (``RunLog``), agent.pt (latest, every ``checkpoint_every`` steps and at the end) and
     config.json; with ``validate_episodes`` > 0 each checkpoint is also run on that many validation
@@ -307,13 +307,17 @@ def train(make_env: Callable, cfg: DDPGConfig, steps: int, out, seed: int = 0, p
     100-step episodes when training episodes are shorter). ``demos`` (``berryrl.demos.Demonstration``
     list) fill the fixed demonstration replay that ``cfg.demo_share`` of every batch is drawn from.
 
-    ``make_env`` is a picklable zero-argument callable returning the environment. ``parallel`` runs it
-    in an actor process (``ActorProcess``, replaced every ``episodes_per_process`` episodes). ``resume``
+    ``make_env`` is a picklable zero-argument callable returning the environment. ``actors`` environments
+    feed the one learner; ``parallel`` runs each in its own actor process (``ActorProcess``, replaced
+    every ``episodes_per_process`` episodes), else this process steps them together, one batched
+    oracle call for all (deterministic). ``resume``
     continues from ``out/agent.pt`` (networks, optimisers, counters and the log; the replay, which is not
     saved, is refilled without updates by ``min(warmup, 2 batch)`` steps of uniform random actions, then
     learning resumes). ``max_minutes`` stops earlier, cleanly (checkpoint and logs written), after that
     much wall time. Returns a summary dict."""
     deadline = math.inf if max_minutes is None else time.monotonic() + 60.0 * max_minutes
+    if not (isinstance(actors, int) and actors >= 1):
+        raise RLError(f"actors must be an integer >= 1, got {actors!r}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     env = make_env()
@@ -336,7 +340,7 @@ def train(make_env: Callable, cfg: DDPGConfig, steps: int, out, seed: int = 0, p
         step0, episode0, log_state = int(c["extra"]["steps"]), int(c["extra"]["episodes"]), c["extra"]["log"]
         warmup = step0 + min(cfg.warmup, 2 * cfg.batch)  # refill the replay (random actions), then learn
     atomic_write_json(out / "config.json", {"ddpg": asdict(cfg), "env": env_options or {}, "steps": steps,
-                                            "seed": seed, "parallel": parallel}, indent=2)
+                                            "seed": seed, "parallel": parallel, "actors": actors}, indent=2)
     replay = Replay(min(cfg.buffer, max(steps, 1)), (img_shape[0], img_shape[1], 3), joints_dim, img_shape[2] // 3, seed)
     demo_replay = _demo_replay(demos, img_shape, joints_dim, seed) if n_demo else None
     if steps <= step0:
@@ -383,22 +387,26 @@ def train(make_env: Callable, cfg: DDPGConfig, steps: int, out, seed: int = 0, p
 
     env_seed = seed + 1000 * (episode0 + 1)
     threads = torch.get_num_threads()
+    envs = []
     if parallel:
-        source = ActorProcess(make_env, cfg, agent, steps, warmup, env_seed, seed, deadline, episodes_per_process)
+        source = ActorProcess(make_env, cfg, agent, steps, warmup, env_seed, seed, deadline, episodes_per_process,
+                              actors)
         events, stepped = source.events(step0), source.stepped
-        torch.set_num_threads(max(1, threads - 1))  # the actor process has the other core
+        torch.set_num_threads(max(1, threads - actors))  # the actor processes have the other cores
     else:
-        env = make_env()
-        rng = np.random.default_rng(np.random.SeedSequence([seed, 7]))
-        events = serial_rollouts(env, agent.act, make_noise(cfg, rng), rng, step0, warmup, env_seed,
-                                 go=lambda s: s < steps and time.monotonic() < deadline)
+        envs = [make_env() for _ in range(actors)]
+        seeds, rngs = zip(*[actor_seeds(seed, env_seed, i) for i in range(actors)])
+        rngs = [np.random.default_rng(r) for r in rngs]
+        counter = iter(range(step0, steps))
+        events = serial_rollouts(envs, agent.act, [make_noise(cfg, r) for r in rngs], rngs, step0, warmup, seeds,
+                                 claim=lambda: next(counter, None) if time.monotonic() < deadline else None)
         stepped = None
     try:
-        for kind, payload in events:
+        for kind, payload, stream in events:
             if kind == "start":
-                replay.start_episode(payload)
+                replay.start_episode(payload, stream)
             elif kind == "step":
-                replay.add(*payload)
+                replay.add(*payload, stream=stream)
                 step += 1
                 if bar is not None:
                     bar.update(1)
@@ -419,7 +427,7 @@ def train(make_env: Callable, cfg: DDPGConfig, steps: int, out, seed: int = 0, p
     finally:
         events.close()  # an actor process still running is stopped
         torch.set_num_threads(threads)
-        if not parallel:
+        for env in envs:
             env.close()
         if venv is not None:
             venv.close()

@@ -23,7 +23,9 @@ Truncation         after ``max_steps`` = 100 steps (never reported as terminatio
 Info               theta, phi (rad), confidence, detected (bool), rewarded (bool: this step earned
                    R_detect, the one rule of a first reward, see ``berryrl.episode``), ripe_boxes (K, 4) xyxy in [0, 1]
                    image units and ripe_scores (K,) from the oracle, visible_ripe (ground truth: ripe
-                   berries with visible_fraction >= 0.5 and >= 4 visible pixels), invalid (bool), plant_id, step.
+                   berries with visible_fraction >= 0.5 and >= 4 visible pixels), truth_confidence and
+                   truth_detected (the truth oracle's confidence on the same frame and whether it
+                   reaches P_thresh: what a detector oracle should have said), invalid (bool), plant_id, step.
 =================  ============================================================================
 
 Plants: episode plants come from ``berrydata.seeds.plant_rng(plant_seed, plant_id)``. Training
@@ -63,7 +65,7 @@ from .episode import Episode
 from .errors import RLError
 
 __all__ = ["EnvConfig", "PAPER_EPISODE_STEPS", "evaluation_options", "ViewpointEnv", "Verdict", "Oracle",
-           "TruthOracle", "DetectorOracle", "make_oracle",
+           "TruthOracle", "DetectorOracle", "make_oracle", "step_many",
            "EVAL_PLANT_BASE", "VALID_PLANT_BASE", "RIPE", "box_features", "rollout", "encode_joints", "wrap_angle"]
 
 PAPER_EPISODE_STEPS = 100  # the paper's episode; evaluation runs it whatever length an agent was trained on
@@ -179,6 +181,7 @@ class TruthOracle:
 
     def __init__(self, min_pixels: int = MIN_PICK_PIXELS):
         self.min_pixels = int(min_pixels)
+        self.key = ("truth", self.min_pixels)
 
     def __call__(self, render: Render, camera: Camera, scene: Scene) -> Verdict:
         vis = [v for v in berry_visibility(scene.plant, camera, render.berry_mask, scene.berry_meshes, RIPE)
@@ -190,31 +193,73 @@ class TruthOracle:
         scores = np.array([v.visible_fraction for v in vis], np.float32)
         return Verdict(float(scores.max()), boxes, scores)
 
+    def batch(self, looks: list) -> list[Verdict]:
+        """Verdicts for several (render, camera, scene) at once (one by one: nothing to batch)."""
+        return [self(*look) for look in looks]
+
 
 class DetectorOracle:
     """The paper's oracle: a berrydet detector's ripe confidences (objectness x class probability,
     after class-wise NMS) on the frame rendered at the detector's input size. One forward pass a
-    frame; confidences below ``conf_thresh`` are not kept (the confidence is then reported as 0)."""
+    frame, or one for several frames (``batch``); confidences below ``conf_thresh`` are not kept (the
+    confidence is then reported as 0). ``input_size`` runs the detector at another input side than it
+    was trained at (a multiple of its stride; the frame is then rendered at that size)."""
 
-    def __init__(self, detector, category: str = "ripe", conf_thresh: float = 0.01, device=None):
+    def __init__(self, detector, category: str = "ripe", conf_thresh: float = 0.01, device=None,
+                 input_size: int | None = None):
         from berrydet import Detector
 
-        self.detector = detector if isinstance(detector, Detector) else Detector.load(detector, device=device)
+        if isinstance(detector, Detector):
+            self.detector = detector
+            if input_size is not None:
+                self.detector = Detector(detector.model, input_size, detector.class_names, detector.device,
+                                         category_ids=detector.category_ids)
+        else:
+            self.detector = Detector.load(detector, device=device, img_size=input_size)
         if category not in self.detector.class_names:
             raise RLError(f"the detector has no class {category!r} (it has {', '.join(self.detector.class_names)})")
         self.category = self.detector.class_names.index(category)
         self.conf_thresh = conf_thresh
         self.render_size = self.detector.img_size
+        self.key = ("detector", str(detector) if not isinstance(detector, Detector) else id(detector),
+                    self.render_size, self.category, conf_thresh, str(self.detector.device))
 
     def __call__(self, render: Render, camera: Camera, scene: Scene) -> Verdict:
-        d = self.detector.detect(render.rgb, conf_thresh=self.conf_thresh)[0]
-        keep = d.classes == self.category
-        if not bool(keep.any()):
-            return _empty_verdict()
-        h, w = render.rgb.shape[:2]
-        boxes = (d.boxes[keep].numpy() / np.array([w, h, w, h], np.float32)).clip(0, 1).astype(np.float32)
-        scores = d.scores[keep].numpy().astype(np.float32)
-        return Verdict(float(scores.max()), boxes, scores)
+        return self.batch([(render, camera, scene)])[0]
+
+    def batch(self, looks: list) -> list[Verdict]:
+        """Verdicts for several (render, camera, scene) in one forward pass."""
+        dets = self.detector.detect([r.rgb for r, _, _ in looks], conf_thresh=self.conf_thresh)
+        out = []
+        for (r, _, _), d in zip(looks, dets):
+            keep = d.classes == self.category
+            if not bool(keep.any()):
+                out.append(_empty_verdict())
+                continue
+            h, w = r.rgb.shape[:2]
+            boxes = (d.boxes[keep].numpy() / np.array([w, h, w, h], np.float32)).clip(0, 1).astype(np.float32)
+            scores = d.scores[keep].numpy().astype(np.float32)
+            out.append(Verdict(float(scores.max()), boxes, scores))
+        return out
+
+
+def step_many(envs: list, actions) -> list[tuple]:
+    """``env.step(action)`` for several environments, with one oracle call for all the frames whose
+    oracles are alike (the same ``key``: one batched detector pass instead of one a frame). Returns
+    each environment's (obs, reward, terminated, truncated, info)."""
+    looks = [env._move(a) for env, a in zip(envs, actions)]
+    results: list = [env._left_workspace if look is None else None for env, look in zip(envs, looks)]
+    groups: dict = {}
+    for i, (env, look) in enumerate(zip(envs, looks)):
+        if look is not None:
+            groups.setdefault(getattr(env.oracle, "key", ("own", i)), []).append(i)
+    for idx in groups.values():
+        oracle = envs[idx[0]].oracle
+        items = [(*looks[i], envs[i].scene) for i in idx]
+        verdicts = oracle.batch(items) if hasattr(oracle, "batch") else [oracle(*it) for it in items]
+        for i, v in zip(idx, verdicts):
+            results[i] = envs[i]._finish(*looks[i], v)
+    return results
 
 
 def evaluation_options(options: dict, max_steps: int = PAPER_EPISODE_STEPS) -> dict:
@@ -239,15 +284,20 @@ def rollout(env, act, seed: int | None, plant_id: int, until_first_reward: bool 
             return ep
 
 
-def make_oracle(oracle, device=None) -> Oracle:
-    """``"truth"``, a checkpoint path, a ``berrydet.Detector`` or an object with ``__call__`` and ``render_size``."""
+def make_oracle(oracle, device=None, input_size: int | None = None) -> Oracle:
+    """``"truth"``, a checkpoint path, a ``berrydet.Detector`` or an object with ``__call__`` and
+    ``render_size``. ``device`` and ``input_size`` are a detector's (``DetectorOracle``)."""
     if isinstance(oracle, str):
-        return TruthOracle() if oracle == "truth" else DetectorOracle(oracle, device=device)
+        if oracle == "truth":
+            if input_size is not None:
+                raise RLError("an oracle input size is a detector's: the truth oracle has none")
+            return TruthOracle()
+        return DetectorOracle(oracle, device=device, input_size=input_size)
     try:
         from berrydet import Detector
 
         if isinstance(oracle, Detector):
-            return DetectorOracle(oracle)
+            return DetectorOracle(oracle, device=device, input_size=input_size)
     except ImportError:  # pragma: no cover
         pass
     if callable(oracle) and hasattr(oracle, "render_size"):
@@ -261,7 +311,7 @@ class ViewpointEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 
     def __init__(self, oracle: Any = "truth", config: EnvConfig | None = None, render_mode: str | None = None,
-                 device=None, renderer: str | None = None, **overrides):
+                 device=None, renderer: str | None = None, oracle_size: int | None = None, **overrides):
         config = config or EnvConfig()
         if renderer is not None:  # "auto", "gl" or "tiny": berrydata's scene.renderer
             if renderer not in RENDERERS:
@@ -276,7 +326,7 @@ class ViewpointEnv(gym.Env):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise RLError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.render_mode = render_mode
-        self.oracle = make_oracle(oracle, device=device)
+        self.oracle = make_oracle(oracle, device=device, input_size=oracle_size)
         size = cfg.render_size or self.oracle.render_size or cfg.image_size
         self.camera_config = replace(cfg.camera, image_size=int(size))
         self.workspace = cfg.workspace
@@ -303,6 +353,8 @@ class ViewpointEnv(gym.Env):
         self._frames: list[np.ndarray] = []
         self._last_rgb = None
         self._last_verdict = _empty_verdict()
+        self._last_truth = 0.0
+        self._left_workspace = None
 
     # -- helpers -------------------------------------------------------------------------------
     @property
@@ -329,23 +381,34 @@ class ViewpointEnv(gym.Env):
             pass
         return sc
 
-    def _look(self):
-        """Render the current pose, ask the oracle; returns (frame at image_size, verdict, visible_ripe)."""
+    def _render(self):
+        """Render the current pose: (render, camera)."""
         cam = self.camera_config.at(self.theta, self.phi)
-        r = self.scene.render(cam, self.np_random, self._lighting)
-        verdict = self.oracle(r, cam, self.scene)
-        truth = verdict if isinstance(self.oracle, TruthOracle) else None
-        if truth is None:
-            vis = berry_visibility(self.plant, cam, r.berry_mask, self.scene.berry_meshes, RIPE)
-            n_vis = sum(1 for v in vis if v.visible_fraction >= 0.5 and v.visible_pixels >= MIN_PICK_PIXELS)
+        return self.scene.render(cam, self.np_random, self._lighting), cam
+
+    def _judge(self, r, cam, verdict: Verdict):
+        """Given the oracle's verdict on render ``r``: (frame at image_size, verdict, visible_ripe), and
+        the truth oracle's confidence on the same render (the reward the truth would have given)."""
+        if isinstance(self.oracle, TruthOracle):
+            n_vis = int((verdict.scores >= 0.5).sum())
+            truth_conf = verdict.confidence
         else:
-            n_vis = int((truth.scores >= 0.5).sum())
+            vis = [v for v in berry_visibility(self.plant, cam, r.berry_mask, self.scene.berry_meshes, RIPE)
+                   if v.visible_pixels >= MIN_PICK_PIXELS]
+            n_vis = sum(1 for v in vis if v.visible_fraction >= 0.5)
+            truth_conf = max((v.visible_fraction for v in vis), default=0.0)
         frame = r.rgb
         s = self.config.image_size
         if frame.shape[0] != s:
             frame = cv2.resize(frame, (s, s), interpolation=cv2.INTER_AREA)
         self._last_rgb, self._last_verdict, self._last_nvis = r.rgb, verdict, n_vis
+        self._last_truth = float(truth_conf)
         return frame, verdict, n_vis
+
+    def _look(self):
+        """Render the current pose, ask the oracle; returns (frame at image_size, verdict, visible_ripe)."""
+        r, cam = self._render()
+        return self._judge(r, cam, self.oracle(r, cam, self.scene))
 
     def _obs(self):
         k = self.config.frame_stack
@@ -366,6 +429,7 @@ class ViewpointEnv(gym.Env):
             "detected": verdict.confidence >= self.config.p_thresh,
             "rewarded": (not invalid) and self.t > 0 and verdict.confidence >= self.config.p_thresh,
             "ripe_boxes": verdict.boxes, "ripe_scores": verdict.scores, "visible_ripe": n_vis,
+            "truth_confidence": self._last_truth, "truth_detected": self._last_truth >= self.config.p_thresh,
             "invalid": invalid, "plant_id": self.plant_id, "step": self.t,
         }
 
@@ -394,6 +458,15 @@ class ViewpointEnv(gym.Env):
         return self._obs(), self._info(verdict, n_vis)
 
     def step(self, action):
+        look = self._move(action)
+        if look is None:
+            return self._left_workspace
+        r, cam = look
+        return self._finish(r, cam, self.oracle(r, cam, self.scene))
+
+    def _move(self, action):
+        """The first half of ``step``: move and render. Returns (render, camera) for the oracle, then
+        ``_finish``; or None for a move out of J, whose result is then in ``_left_workspace``."""
         if self.plant is None:
             raise RuntimeError("call reset() before step()")
         cfg = self.config
@@ -402,20 +475,25 @@ class ViewpointEnv(gym.Env):
         if self.workspace.full_circle:
             theta = wrap_angle(theta)
         self.t += 1
-        truncated = self.t >= cfg.max_steps
         if not self.workspace.contains(theta, phi):
             # the camera stays where it was and the episode ends
             self._prev = (self.theta, self.phi)
             self._frames.append(self._frames[-1])
             v = self._last_verdict
-            return self._obs(), cfg.r_invalid, True, False, self._info(v, self._last_nvis, invalid=True)
+            self._left_workspace = (self._obs(), cfg.r_invalid, True, False, self._info(v, self._last_nvis, invalid=True))
+            return None
         self._prev = (self.theta, self.phi)
         self.theta, self.phi = theta, phi
-        frame, verdict, n_vis = self._look()
+        return self._render()
+
+    def _finish(self, r, cam, verdict: Verdict):
+        """The second half of ``step``, given the oracle's verdict on the render."""
+        cfg = self.config
+        frame, verdict, n_vis = self._judge(r, cam, verdict)
         self._frames.append(frame)
         self._frames = self._frames[-cfg.frame_stack:]
         reward = cfg.r_detect if verdict.confidence >= cfg.p_thresh else cfg.r_exist
-        return self._obs(), reward, False, truncated, self._info(verdict, n_vis)
+        return self._obs(), reward, False, self.t >= cfg.max_steps, self._info(verdict, n_vis)
 
     def probe(self, theta: float, phi: float) -> Verdict:
         """The oracle's verdict at pose (theta, phi) rad in J on the current plant, without moving the

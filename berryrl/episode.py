@@ -6,6 +6,11 @@ that stayed in J. The environment says so in ``info["rewarded"]``; nothing else 
 the 1-based step of its first rewarded step, -1 if none: the paper's "timesteps until the first
 reward". Rollouts (``env.rollout``), the training log (``runlog``), demonstrations and the evaluation
 all build their ``Episode`` with ``start`` and ``step``.
+
+``views`` counts the oracle's verdicts against the truth's on every view the episode visits (the start
+view and each move that stayed in J): (both reward, only the oracle, only the truth, neither), from
+``info["detected"]`` and ``info["truth_detected"]``. With a detector as the oracle this is its reward
+operating point where the policy actually looks: false rewards and missed rewards.
 """
 
 from __future__ import annotations
@@ -31,10 +36,18 @@ class Episode:
     terminated: bool = False  # left J (a time-limit truncation is not termination)
     # [(theta, phi, reward, rewarded)] per pose, the start pose first with (reward 0, False); None: not kept
     trajectory: list | None = field(default_factory=list)
+    # views visited: [oracle and truth reward, only the oracle (false reward), only the truth (missed), neither]
+    views: list = field(default_factory=lambda: [0, 0, 0, 0])
+
+    def _view(self, info: dict) -> None:
+        if "truth_detected" in info and not info.get("invalid", False):
+            o, t = bool(info["detected"]), bool(info["truth_detected"])
+            self.views[(0 if t else 1) if o else (2 if t else 3)] += 1
 
     def start(self, info: dict) -> "Episode":
         """Record the start pose from ``reset``'s info."""
         self.plant_id = int(info["plant_id"])
+        self._view(info)
         if self.trajectory is not None:
             self.trajectory.append((float(info["theta"]), float(info["phi"]), 0.0, False))
         return self
@@ -47,5 +60,6 @@ class Episode:
         if hit and self.first_reward < 0:
             self.first_reward = self.length
         self.terminated = self.terminated or bool(terminated)
+        self._view(info)
         if self.trajectory is not None:
             self.trajectory.append((float(info["theta"]), float(info["phi"]), float(reward), hit))

@@ -96,12 +96,13 @@ def make_policies(env, agent_path=None, device="cpu"):
 def run_evaluation(out, oracle: str, agent_path=None, episodes: int = 100, plants: str = "evaluation",
                    policies: list[str] | None = None, render_size: int | None = None, max_steps: int | None = None,
                    seed: int = 0, workers: int = 1, trajectories: int = 4, device="cpu", renderer: str | None = None,
-                   progress: Callable | None = None) -> tuple[list[dict], dict]:
+                   progress: Callable | None = None, oracle_size: int | None = None) -> tuple[list[dict], dict]:
     """``berryrl eval``: the baselines (and the agent and the hybrid of ``agent_path``) on ``episodes``
     plants (``plants``: "evaluation" or "validation"), written to ``out`` (``report.write_results``, the
     bar charts, ``trajectories`` trajectory pictures per policy). The environment is the agent's
     (without its oracle; with a detector, the detector's input size) in the paper's ``max_steps``-step
-    episodes (default ``env.PAPER_EPISODE_STEPS``). Returns (per-policy rows, meta)."""
+    episodes (default ``env.PAPER_EPISODE_STEPS``); ``oracle_size`` runs a detector oracle at that input
+    side (default: its training size, whatever the agent was trained with). Returns (per-policy rows, meta)."""
     from berrydata.plant import generate_plant
     from berrydata.seeds import plant_rng
 
@@ -116,11 +117,13 @@ def run_evaluation(out, oracle: str, agent_path=None, episodes: int = 100, plant
     opts = {"image_size": BASELINE_IMAGE_SIZE}
     if agent_path:
         _, c = load_agent(agent_path)
-        opts = {k: v for k, v in c["env"].items() if k != "oracle"}
+        opts = {k: v for k, v in c["env"].items() if k not in ("oracle", "oracle_size")}
         if oracle != "truth":
             opts.pop("render_size", None)  # the detector's input size
     if render_size:
         opts["render_size"] = render_size
+    if oracle_size:
+        opts["oracle_size"] = oracle_size
     if renderer:
         opts["renderer"] = renderer
     opts = evaluation_options(opts, PAPER_EPISODE_STEPS if max_steps is None else max_steps)

@@ -3,7 +3,8 @@
 ``OUT/results.csv`` (one row per policy, ``stats.summarize``), ``results.json`` (its meta: agent,
 oracle, plants, seed, environment options and the headline comparisons; the rows; the paper's
 figures), ``episodes.csv`` (one row per episode: policy, episode, plant_id, return, length,
-first_reward, terminated, fixation), ``trajectories.json`` (per episode the (theta, phi, reward,
+first_reward, terminated, fixation, and the oracle's verdicts against the truth's on the views it
+visited: ``Episode.views``), ``trajectories.json`` (per episode the (theta, phi, reward,
 rewarded) of every pose), the paper's two bar charts ``avg_return.png`` and
 ``timesteps_to_reward.png``, and ``trajectories_<policy>.png``. Every file is written atomically,
 ``results.json`` last. ``merge_evals`` joins folders that ran the same episodes, for ``berryrl compare``.
@@ -43,11 +44,12 @@ def write_results(out, results: list[Episode], rows: list[dict], meta: dict) -> 
         w.writerows(rows)
     with atomic_open(out / "episodes.csv", "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["policy", "episode", "plant_id", "return", "length", "first_reward", "terminated", "fixation"])
+        w.writerow(["policy", "episode", "plant_id", "return", "length", "first_reward", "terminated", "fixation",
+                    *VIEW_COLUMNS])
         for r in results:
             fx = fixation(r)
             w.writerow([r.policy, r.episode, r.plant_id, f"{r.ret:.4f}", r.length, r.first_reward, r.terminated,
-                        fx or ""])
+                        fx or "", *r.views])
     atomic_write_text(out / "trajectories.json", json.dumps(
         [{"policy": r.policy, "episode": r.episode, "plant_id": r.plant_id,
           "trajectory": [[round(a, 5), round(b, 5), c, bool(h)] for a, b, c, h in r.trajectory]} for r in results]))
@@ -59,12 +61,16 @@ def write_results(out, results: list[Episode], rows: list[dict], meta: dict) -> 
 OBSERVATION_OPTIONS = ("image_size", "frame_stack", "previous_pose", "observe_confidence", "observe_boxes")
 
 
+VIEW_COLUMNS = ("views_both_reward", "views_false_reward", "views_missed_reward", "views_neither")  # Episode.views
+
+
 def read_episodes(path) -> list[Episode]:
     """The episodes of an ``episodes.csv`` written by ``write_results`` (without trajectories, so not
     for ``fixation``: the file has each one's)."""
     with open(path, newline="") as f:
         return [Episode(r["policy"], int(r["episode"]), int(r["plant_id"]), float(r["return"]),
-                        int(r["length"]), int(r["first_reward"]), r["terminated"] == "True", None)
+                        int(r["length"]), int(r["first_reward"]), r["terminated"] == "True", None,
+                        [int(r.get(c) or 0) for c in VIEW_COLUMNS])
                 for r in csv.DictReader(f)]
 
 
@@ -194,12 +200,18 @@ def plot_trajectories(results: list[Episode], policy: str, path, plant_for: Call
 
 def summary_table(rows: list[dict]) -> str:
     """A Markdown table of the per-policy figures."""
-    lines = ["| policy | mean return (95 %) | steps to first reward (95 %) | no reward | long eps: high / low / no fixation |",
-             "|---|---|---|---|---|"]
+    lines = ["| policy | mean return (95 %) | steps to first reward (95 %) | no reward | long eps: high / low / no fixation "
+             "| oracle vs truth on visited views: false / missed rewards |",
+             "|---|---|---|---|---|---|"]
+
+    def pct(x):
+        return "–" if x is None or not math.isfinite(float(x)) else f"{100 * float(x):.1f} %"
+
     for r in rows:
         lines.append(f"| {r['policy']} | {r['mean_return']:.2f} ± {r['return_ci95']:.2f} | "
                      f"{r['mean_steps_to_reward']:.1f} ± {r['steps_ci95']:.1f} | {100 * r['share_without_reward']:.0f} % | "
-                     f"{r['fixation_high']} / {r['fixation_low']} / {r['fixation_none']} of {r['long_episodes']} |")
+                     f"{r['fixation_high']} / {r['fixation_low']} / {r['fixation_none']} of {r['long_episodes']} | "
+                     f"{pct(r.get('false_reward_rate'))} / {pct(r.get('missed_reward_rate'))} of {r.get('views', 0)} |")
     return "\n".join(lines)
 
 

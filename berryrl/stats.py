@@ -17,7 +17,7 @@ import numpy as np
 
 from .episode import Episode
 
-__all__ = ["FIX_MIN_LENGTH", "FIX_WINDOW", "FIX_RADIUS", "BASELINES", "PAPER", "fixation", "mean_ci95", "summarize",
+__all__ = ["FIX_MIN_LENGTH", "FIX_WINDOW", "FIX_RADIUS", "BASELINES", "PAPER", "fixation", "mean_ci95", "summarize", "oracle_agreement",
            "paired_first_reward", "headline"]
 
 FIX_MIN_LENGTH = 50
@@ -82,8 +82,19 @@ def summarize(results: list[Episode], order: list[str] | None = None) -> list[di
             "share_terminated": float(np.mean([e.terminated for e in eps])),
             "long_episodes": sum(f is not None for f in fx), "fixation_high": fx.count("high"),
             "fixation_low": fx.count("low"), "fixation_none": fx.count("none"),
+            **oracle_agreement(eps),
         })
     return rows
+
+
+def oracle_agreement(eps: list[Episode]) -> dict:
+    """The oracle's verdicts against the truth's over every view the episodes visited (``Episode.views``):
+    views, the counts, the false-reward rate (rewarded views the truth would not reward: 1 - precision)
+    and the missed-reward rate (views the truth rewards that the oracle does not: 1 - recall)."""
+    tp, fp, fn, tn = (int(sum(e.views[i] for e in eps)) for i in range(4))
+    return {"views": tp + fp + fn + tn, "views_both_reward": tp, "views_false_reward": fp,
+            "views_missed_reward": fn, "false_reward_rate": fp / (tp + fp) if tp + fp else float("nan"),
+            "missed_reward_rate": fn / (tp + fn) if tp + fn else float("nan")}
 
 
 def paired_first_reward(results: list[Episode], a: str, b: str) -> dict:
