@@ -31,7 +31,8 @@ def main():
 
 @main.command()
 @click.option("--recipe", "recipe_path", type=click.Path(dir_okay=False), default=None,
-              help="TOML recipe (default: the embedded demo recipe, as datasets/demo.toml).")
+              help="TOML recipe file, or the name of a recipe shipped with berrydata (paper: the paper's 7000 "
+                   "images, as datasets/paper.toml) [default: the embedded demo recipe, as datasets/demo.toml].")
 @click.option("--out", required=True, type=click.Path(file_okay=False), help="Output folder of the dataset.")
 @click.option("--plants", type=int, default=None, help="Override dataset.num_plants.")
 @click.option("--views", type=int, default=None, help="Override dataset.num_views (images per plant).")

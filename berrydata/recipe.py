@@ -170,9 +170,20 @@ def recipe_from_dict(data: dict) -> Recipe:
     return Recipe(**kwargs)
 
 
+EMBEDDED = Path(__file__).with_name("recipes")  # recipes shipped with berrydata, by name: "paper"
+
+
+def embedded_recipes() -> list[str]:
+    """The names of the recipes shipped with berrydata (``load_recipe(name)``)."""
+    return sorted(p.stem for p in EMBEDDED.glob("*.toml"))
+
+
 def load_recipe(path: str | Path) -> Recipe:
-    """Read a TOML recipe; missing tables and keys take the defaults."""
+    """Read a TOML recipe; missing tables and keys take the defaults. A name without a file of that name
+    is one of the embedded recipes (``embedded_recipes()``: "paper", the paper's 7000 images)."""
     path = Path(path)
+    if not path.exists() and path.suffix == "" and (EMBEDDED / f"{path.name}.toml").is_file() and path.name == str(path):
+        path = EMBEDDED / f"{path.name}.toml"
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:

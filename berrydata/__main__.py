@@ -1,0 +1,5 @@
+"""``python -m berrydata``: the berrydata command line."""
+
+from .cli import main
+
+main()

@@ -1,0 +1,5 @@
+"""``python -m berrydet``: the berrydet command line."""
+
+from .cli import main
+
+main()

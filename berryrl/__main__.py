@@ -1,0 +1,5 @@
+"""``python -m berryrl``: the berryrl command line."""
+
+from .cli import main
+
+main()

@@ -1,0 +1,534 @@
+"""``berryrl reproduce``: the paper's loop end to end, in resumable stages, and its report.
+
+Stages, each a list of the real commands (``python -m berrydata|berrydet|berryrl ...``, run as
+subprocesses, their output in ``OUT/logs/``), each finished stage marked in ``OUT/stages/NAME.json``
+with the settings it ran with:
+
+1. ``dataset``: ``berrydata collect`` of the paper's recipe (Algorithm 1; the embedded recipe "paper").
+2. ``detector``: ``berrydet train`` on it, ``berrydet eval`` on its test split (the PR curves).
+3. ``agents``: ``berryrl train`` of every agent of the scale (the paper's agent: image and pose only,
+   rewarded by the detector; our recipe, rewarded by the detector, over several seeds; the same
+   recipe rewarded by the truth oracle, for the cost of the detector's errors).
+4. ``evaluations``: ``berryrl eval`` of the baselines and of every agent (with its hybrid) on the same
+   evaluation plants, with the detector as the oracle, and with the truth oracle for the cost table.
+5. ``report``: ``OUT/REPORT.md``, its figures in ``OUT/figures/``, and ``OUT/report.json``.
+
+Rerunning skips the stages marked finished (and writes the report afresh); a stage that was killed restarts: collection and training
+continue from what they wrote (``collect``'s resume, ``train --resume``), evaluations run again. A
+folder made at another scale or with other settings is refused, in one line.
+
+Scales (``SCALES``): ``smoke`` (minutes: every stage and every row of the report, at toy sizes),
+``cpu`` (the paper's dataset and detector, agents and evaluations sized to about three hours on two
+cores) and ``full`` (the paper's scale: 10 000 episodes of training, 800 px observations; a GPU).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shlex
+import shutil
+import subprocess
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Callable
+
+from berrydata.atomic import atomic_write_json, atomic_write_text
+
+from .errors import RLError
+
+__all__ = ["AgentSpec", "Scale", "SCALES", "STAGES", "reproduce", "plan", "REPORT_FORMAT"]
+
+STAGES = ("dataset", "detector", "agents", "evaluations", "report")
+REPORT_FORMAT = "berryrl-reproduce-1"
+
+
+@dataclass(frozen=True)
+class AgentSpec:
+    """One agent of a scale: trained with ``oracle`` ("detector" or "truth") and ``berryrl train`` options
+    ``args``, once per seed; ``role`` says what the report does with it: "paper" (the paper's agent),
+    "headline" (our recipe with the detector reward, over the seeds), "truth" (the same recipe with the
+    truth oracle, for the cost table)."""
+
+    name: str
+    role: str
+    oracle: str
+    args: tuple[str, ...]
+    seeds: tuple[int, ...] = (0,)
+    label: str = ""
+
+
+@dataclass(frozen=True)
+class Scale:
+    name: str
+    collect: tuple[str, ...]  # berrydata collect options (with the recipe "paper")
+    detector: tuple[str, ...]  # berrydet train options
+    oracle_size: int | None  # the detector's input side inside the environment (None: its training size)
+    agents: tuple[AgentSpec, ...]
+    episodes: int  # evaluation plants, the same for every policy
+    eval_args: tuple[str, ...] = ()  # more berryrl eval options (the smoke scale shortens its episodes)
+    workers: int | None = None  # evaluation processes (None: the usable cores)
+    budget: str = ""  # what it is sized for, in words
+    notes: tuple[str, ...] = field(default_factory=tuple)
+
+
+def _recipe(obs: int) -> tuple[str, ...]:
+    """Our recipe's options: the modern preset, the oracle's confidence in the observation."""
+    return ("--preset", "modern", "--image-size", str(obs), "--observe-confidence")
+
+
+_SMOKE_TRAIN = ("--steps", "32", "--warmup", "16", "--batch", "8", "--max-steps", "8", "--checkpoint-every", "32",
+                "--validate-episodes", "1", "--serial")
+_CPU_TRAIN = ("--steps", "400000", "--validate-episodes", "10", "--checkpoint-every", "5000")
+
+SCALES: dict[str, Scale] = {
+    "smoke": Scale(
+        name="smoke",
+        collect=("--plants", "6", "--views", "4", "--image-size", "128"),
+        detector=("--model", "yolov2-tiny", "--width", "0.25", "--img", "64", "--epochs", "1", "--batch", "8",
+                  "--workers", "0"),
+        oracle_size=None,
+        agents=(
+            AgentSpec("paper", "paper", "detector", ("--preset", "paper", "--image-size", "24") + _SMOKE_TRAIN,
+                      label="the paper's agent (image + pose)"),
+            AgentSpec("ours", "headline", "detector", _recipe(24) + _SMOKE_TRAIN, (0, 1, 2),
+                      label="our recipe (modern + confidence)"),
+            AgentSpec("ours-truth", "truth", "truth", _recipe(24) + _SMOKE_TRAIN,
+                      label="our recipe, trained with the truth oracle"),
+        ),
+        episodes=2, eval_args=("--max-steps", "6", "--trajectories", "1"), workers=1,
+        budget="every stage and every row of the report in a few minutes on 2 cores (the numbers mean nothing)"),
+    "cpu": Scale(
+        name="cpu",
+        collect=(),
+        detector=("--model", "yolov2-tiny", "--width", "0.5", "--img", "416", "--epochs", "6"),
+        oracle_size=256,
+        agents=(
+            AgentSpec("paper", "paper", "detector", ("--preset", "paper", "--image-size", "64") + _CPU_TRAIN
+                      + ("--max-minutes", "15"), label="the paper's agent (image + pose, paper preset)"),
+            AgentSpec("ours", "headline", "detector", _recipe(64) + _CPU_TRAIN + ("--max-minutes", "15"),
+                      (0, 1, 2), label="our recipe (modern + confidence)"),
+            AgentSpec("ours-truth", "truth", "truth", _recipe(64) + _CPU_TRAIN + ("--max-minutes", "15"),
+                      label="our recipe, trained with the truth oracle"),
+        ),
+        episodes=100,
+        budget="about three hours on 2 CPU cores: the paper's dataset and detector, five 15-minute agents, "
+               "every evaluation on 100 plants"),
+    "full": Scale(
+        name="full",
+        collect=(),
+        detector=("--model", "yolov2", "--img", "416", "--epochs", "30"),
+        oracle_size=None,
+        agents=(
+            AgentSpec("paper", "paper", "detector", ("--preset", "paper", "--image-size", "800", "--steps", "1000000",
+                                                     "--validate-episodes", "20", "--checkpoint-every", "20000"),
+                      label="the paper's agent (800 px image + pose, 10 000 episodes)"),
+            AgentSpec("ours", "headline", "detector", _recipe(128) + ("--steps", "1000000", "--validate-episodes",
+                                                                          "20", "--checkpoint-every", "20000"),
+                      (0, 1, 2), label="our recipe (modern + confidence)"),
+            AgentSpec("ours-truth", "truth", "truth", _recipe(128) + ("--steps", "1000000", "--validate-episodes",
+                                                                           "20", "--checkpoint-every", "20000"),
+                      label="our recipe, trained with the truth oracle"),
+        ),
+        episodes=100,
+        budget="the paper's scale (10 000 training episodes, 800 px observations): a GPU machine, days"),
+}
+
+# The paper's figures (Sather & Zhang), each beside ours in the report.
+PAPER_FIGURES = {
+    "agent_return_over_random": 8.7,
+    "hybrid_return_over_agent": 2.5,
+    "agent_faster_than_best_baseline": 0.088,
+    "fixation": {"high": 82, "low": 64, "none": 67, "long_episodes": 213},
+}
+
+
+# ---------------------------------------------------------------------------------------------------
+# the plan: every command of every stage
+# ---------------------------------------------------------------------------------------------------
+def _cmd(tool: str, *args) -> list[str]:
+    return [tool, *[str(a) for a in args]]
+
+
+def _agent_dir(spec: AgentSpec, seed: int) -> str:
+    return f"agents/{spec.name}-s{seed}"
+
+
+def _eval_dir(what: str, oracle: str) -> str:
+    return f"eval/{what}-{oracle}"
+
+
+def _render_size(scale: Scale) -> int:
+    """Every evaluation renders at the detector's input size in the environment, truth ones too, so the
+    two oracles judge the same frames."""
+    if scale.oracle_size:
+        return scale.oracle_size
+    args = list(scale.detector)
+    return int(args[args.index("--img") + 1]) if "--img" in args else 416
+
+
+def plan(scale: Scale) -> dict[str, list[list[str]]]:
+    """The commands of every stage, paths relative to the output folder (``berrydata``, ``berrydet`` and
+    ``berryrl`` are each ``python -m`` that package)."""
+    det = "detector/best.pt"
+    osz = ("--oracle-size", scale.oracle_size) if scale.oracle_size else ()
+    size = _render_size(scale)
+    stages = {
+        "dataset": [_cmd("berrydata", "collect", "--recipe", "paper", "--out", "dataset", *scale.collect, "--quiet")],
+        "detector": [_cmd("berrydet", "train", "dataset", "--out", "detector", *scale.detector, "--quiet"),
+                     _cmd("berrydet", "eval", det, "dataset", "--split", "test", "--out", "detector/eval")],
+        "agents": [],
+        "evaluations": [],
+    }
+    workers = ("--workers", scale.workers) if scale.workers else ()
+    common = ("--episodes", scale.episodes, "--render-size", size, *scale.eval_args, *workers, "--quiet")
+    stages["evaluations"] += [
+        _cmd("berryrl", "eval", "--detector", det, *osz, *common, "--out", _eval_dir("baselines", "detector")),
+        _cmd("berryrl", "eval", "--oracle", "truth", *common, "--out", _eval_dir("baselines", "truth"))]
+    for spec in scale.agents:
+        oracle = ("--detector", det, *osz) if spec.oracle == "detector" else ("--oracle", "truth", "--render-size", size)
+        for seed in spec.seeds:
+            run = _agent_dir(spec, seed)
+            stages["agents"].append(_cmd("berryrl", "train", *oracle, *spec.args, "--seed", seed, "--out", run, "--quiet"))
+            agent = ("--agent", f"{run}/best.pt", "--policies", "agent,hybrid")
+            stages["evaluations"].append(_cmd("berryrl", "eval", *agent, "--detector", det, *osz, *common,
+                                              "--out", _eval_dir(Path(run).name, "detector")))
+            if seed == spec.seeds[0] and spec.role in ("headline", "truth"):  # the cost table's four cells
+                stages["evaluations"].append(_cmd("berryrl", "eval", *agent, "--oracle", "truth", *common,
+                                                  "--out", _eval_dir(Path(run).name, "truth")))
+    return stages
+
+
+def command_line(cmd: list[str]) -> str:
+    """A stage command as a user types it in the output folder."""
+    return shlex.join(cmd)
+
+
+# ---------------------------------------------------------------------------------------------------
+# running the stages
+# ---------------------------------------------------------------------------------------------------
+def _settings(scale: Scale) -> dict:
+    """What a run folder was made with, as its reproduce.json holds it (JSON: tuples become lists)."""
+    return json.loads(json.dumps({"format": REPORT_FORMAT, "scale": asdict(scale)}))
+
+
+def _run(cmd: list[str], out: Path, log, env: dict) -> None:
+    argv = [sys.executable, "-m", cmd[0], *cmd[1:]]
+    log.write(f"$ {command_line(cmd)}\n")
+    log.flush()
+    t0 = time.monotonic()
+    p = subprocess.run(argv, cwd=out, stdout=log, stderr=subprocess.STDOUT, env=env)
+    log.write(f"# exit {p.returncode} after {time.monotonic() - t0:.1f} s\n")
+    log.flush()
+    if p.returncode != 0:
+        raise RLError(f"`{command_line(cmd)}` failed (exit {p.returncode}); its output: "
+                      f"{out / 'logs'}/{log.name.rsplit('/', 1)[-1]}")
+
+
+def _resumable(cmd: list[str], out: Path) -> list[str]:
+    """A stage command continued from what a killed run of it wrote."""
+    args = cmd[1:]
+    where = out / args[args.index("--out") + 1] if "--out" in args else None
+    if cmd[0] == "berryrl" and args[0] == "train" and where is not None and (where / "agent.pt").exists():
+        return cmd + ["--resume"]
+    if cmd[0] == "berrydet" and args[0] == "train" and where is not None and (where / "last.pt").exists():
+        return cmd + ["--resume"]
+    if cmd[0] == "berryrl" and args[0] == "train" and where is not None and where.exists():
+        shutil.rmtree(where)  # killed before its first checkpoint: nothing to continue from
+    if cmd[0] == "berrydet" and args[0] == "train" and where is not None and where.exists():
+        shutil.rmtree(where)
+    return cmd
+
+
+def _finished_command(cmd: list[str], out: Path) -> bool:
+    """Whether a stage command's output is already complete (a stage killed between two commands)."""
+    args = cmd[1:]
+    where = out / args[args.index("--out") + 1] if "--out" in args else None
+    if where is None:
+        return False
+    if cmd[0] == "berrydata":
+        try:
+            return json.loads((where / "dataset.json").read_text()).get("complete") is True
+        except (OSError, ValueError):
+            return False
+    if cmd[0] == "berryrl" and args[0] == "eval" or cmd[0] == "berrydet" and args[0] == "eval":
+        name = "results.json" if cmd[0] == "berryrl" else "metrics.json"
+        return (where / name).exists()  # written last
+    return False
+
+
+def reproduce(out, scale: str = "smoke", stages: list[str] | None = None, progress: Callable[[str], None] | None = None,
+              threads: int | None = None) -> Path:
+    """Run the stages of ``scale`` (``SCALES``) in ``out`` that are not finished yet (``stages``: only
+    these), and return the path of REPORT.md. ``progress(line)`` hears each command as it starts."""
+    if scale not in SCALES:
+        raise RLError(f"unknown scale {scale!r} (known: {', '.join(SCALES)})")
+    if stages is not None:
+        bad = [s for s in stages if s not in STAGES]
+        if bad:
+            raise RLError(f"unknown stage {bad[0]!r} (stages: {', '.join(STAGES)})")
+    sc = SCALES[scale]
+    out = Path(out).resolve()
+    settings = _settings(sc)
+    marker = out / "reproduce.json"
+    if marker.exists():
+        try:
+            have = json.loads(marker.read_text())
+        except (OSError, ValueError) as e:
+            raise RLError(f"{marker} is unreadable ({e}); choose another --out") from None
+        if have != settings:
+            was = have.get("scale", {}).get("name", "?") if isinstance(have, dict) else "?"
+            raise RLError(f"{out} was made by `berryrl reproduce --scale {was}` with other settings; "
+                          "choose another --out (or rerun it with its own scale)")
+    elif out.exists() and any(out.iterdir()):
+        raise RLError(f"{out} is not empty and holds no reproduce run; choose another --out")
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(marker, settings, indent=2)
+    (out / "logs").mkdir(exist_ok=True)
+    (out / "stages").mkdir(exist_ok=True)
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    if threads:
+        env["OMP_NUM_THREADS"] = str(threads)
+    commands = plan(sc)
+    for stage in STAGES:
+        if stages is not None and stage not in stages:
+            continue
+        done = out / "stages" / f"{stage}.json"
+        if done.exists() and stage != "report":  # the report is always written afresh from the files
+            continue
+        t0 = time.monotonic()
+        if stage == "report":
+            if progress:
+                progress("report: REPORT.md")
+            write_report(out, sc)
+            ran = []
+        else:
+            ran = []
+            with open(out / "logs" / f"{stage}.log", "a") as log:
+                for cmd in commands[stage]:
+                    if _finished_command(cmd, out):
+                        continue
+                    cmd = _resumable(cmd, out)
+                    if progress:
+                        progress(f"{stage}: {command_line(cmd)}")
+                    _run(cmd, out, log, env)
+                    ran.append(command_line(cmd))
+        atomic_write_json(done, {"stage": stage, "commands": [command_line(c) for c in commands.get(stage, [])],
+                                 "ran_now": ran, "minutes": (time.monotonic() - t0) / 60.0}, indent=2)
+    return out / "REPORT.md"
+
+
+# ---------------------------------------------------------------------------------------------------
+# the report
+# ---------------------------------------------------------------------------------------------------
+def _read_json(path: Path) -> dict:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError) as e:
+        raise RLError(f"the report needs {path}, which is missing or unreadable ({e}): run the earlier stages") from None
+
+
+def _rows(folder: Path) -> dict[str, dict]:
+    return {r["policy"]: r for r in _read_json(folder / "results.json")["policies"]}
+
+
+def _fmt(x, nd=2, pct=False) -> str:
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "–"
+    return f"{100 * x:.1f} %" if pct else f"{x:.{nd}f}"
+
+
+def _pm(r: dict, key: str, ci: str, nd=2) -> str:
+    return f"{_fmt(r[key], nd)} ± {_fmt(r[ci], nd)}" if r else "–"
+
+
+def _minutes(out: Path, stage: str) -> float | None:
+    p = out / "stages" / f"{stage}.json"
+    return json.loads(p.read_text())["minutes"] if p.exists() else None
+
+
+def write_report(out: Path, scale: Scale) -> dict:
+    """REPORT.md, figures/ and report.json from the stages' files in ``out``; every number read from a
+    file the stages wrote, each table row naming its command and files."""
+    import numpy as np
+
+    from . import report as rep
+    from . import stats
+
+    out = Path(out)
+    cmds = plan(scale)
+    numbered = [c for st in STAGES[:-1] for c in cmds[st]]
+    cid = {c[c.index("--out") + 1]: i + 1 for i, c in enumerate(numbered) if "--out" in c}
+    made = {c[c.index("--out") + 1]: ("metrics.json" if c[:2] == ["berrydet", "eval"] else "results.json")
+            for c in numbered if "--out" in c}
+    det_m = _read_json(out / "detector/eval/metrics.json")
+    figs = out / "figures"
+    figs.mkdir(exist_ok=True)
+    shutil.copyfile(out / "detector/eval/pr_curve.png", figs / "pr_curve_ripe.png")
+
+    def src(*folders: str) -> str:
+        """The files a row is read from, each with the number of the command that wrote it (listed at the end)."""
+        return ", ".join(f"`{f}/{made[f]}` ([{cid[f]}](#every-command))" for f in folders)
+
+    base_det, base_truth = _eval_dir("baselines", "detector"), _eval_dir("baselines", "truth")
+    bdet, btruth = _rows(out / base_det), _rows(out / base_truth)
+    specs = {s.role: s for s in scale.agents}
+    head, paper, truth = specs["headline"], specs["paper"], specs["truth"]
+
+    def agent_eval(spec, seed, oracle):
+        return _eval_dir(Path(_agent_dir(spec, seed)).name, oracle)
+
+    # the paper's evaluation, detector oracle: baselines, the paper's agent, our agent (seed 0) and hybrids
+    pe, he = agent_eval(paper, paper.seeds[0], "detector"), agent_eval(head, head.seeds[0], "detector")
+    prow, hrow = _rows(out / pe), _rows(out / he)
+    table = [dict(bdet[n], policy=n) for n in bdet]
+    table += [dict(prow["agent"], policy="agent (paper)"), dict(prow["hybrid"], policy="hybrid (paper)"),
+              dict(hrow["agent"], policy="agent"), dict(hrow["hybrid"], policy="hybrid")]
+    # the bar charts: baselines, our agent and its hybrid (the names the charts colour)
+    rep.plot_bars([bdet[n] for n in bdet] + [hrow["agent"], hrow["hybrid"]], figs)
+    for p in ("trajectories_agent.png", "trajectories_hybrid.png"):
+        if (out / he / p).exists():
+            shutil.copyfile(out / he / p, figs / p)
+    # headline comparisons against the baselines, on the same plants
+    res = rep.merge_evals([out / base_det, out / he])
+    heads = stats.headline([bdet[n] for n in bdet] + [hrow["agent"], hrow["hybrid"]], res)
+    pres = [e for e in rep.merge_evals([out / base_det, out / pe])]
+    pheads = stats.headline([bdet[n] for n in bdet] + [prow["agent"], prow["hybrid"]], pres)
+
+    # seeds of the headline agent
+    seeds = []
+    for s in head.seeds:
+        r = _rows(out / agent_eval(head, s, "detector"))
+        seeds.append({"seed": s, "agent_return": r["agent"]["mean_return"],
+                      "agent_steps": r["agent"]["mean_steps_to_reward"],
+                      "hybrid_return": r["hybrid"]["mean_return"], "hybrid_steps": r["hybrid"]["mean_steps_to_reward"],
+                      "folder": agent_eval(head, s, "detector")})
+
+    def spread(key):
+        v = np.array([x[key] for x in seeds], float)
+        v = v[np.isfinite(v)]
+        return (float(v.mean()), float(v.std(ddof=1)) if v.size > 1 else float("nan")) if v.size else (float("nan"),) * 2
+
+    # the cost table: trained with truth / with the detector x evaluated with truth / with the detector
+    cost = []
+    for spec, trained in ((head, "detector"), (truth, "truth")):
+        for oracle in ("truth", "detector"):
+            f = agent_eval(spec, spec.seeds[0], oracle)
+            r = _rows(out / f)
+            for pol in ("agent", "hybrid"):
+                cost.append({"policy": pol, "trained": trained, "evaluated": oracle, **{
+                    k: r[pol][k] for k in ("mean_return", "return_ci95", "mean_steps_to_reward", "steps_ci95",
+                                           "share_without_reward", "false_reward_rate", "missed_reward_rate", "views")},
+                    "folder": f})
+
+    def cell(trained, oracle, pol="agent"):
+        return next(c for c in cost if c["trained"] == trained and c["evaluated"] == oracle and c["policy"] == pol)
+
+    t_t, t_d = cell("truth", "truth"), cell("truth", "detector")
+    # a share of a positive return only (a negative one has nothing to lose)
+    loss = 1.0 - t_d["mean_return"] / t_t["mean_return"] if t_t["mean_return"] > 0 else float("nan")
+
+    # the paper's figures beside ours
+    op = det_m["operating_point"]
+    ripe = det_m.get("per_class", {}).get("ripe", {})
+    best_ret = heads.get("best_baseline_return", {})
+    paper_rows = [
+        ("detector: ripe precision / recall at confidence 0.6, IoU 0.5", "0.9 / < 0.2 (PR figure)",
+         f"{_fmt(op['precision'], 3)} / {_fmt(op['recall'], 3)}", src("detector/eval")),
+        ("detector: AP50 ripe / all, AP", "–", f"{_fmt(ripe.get('AP50'), 3)} / {_fmt(det_m['AP50'], 3)}, "
+         f"{_fmt(det_m['AP'], 3)}", src("detector/eval")),
+        ("agent return / random's (the paper's agent)", f"{PAPER_FIGURES['agent_return_over_random']}x",
+         f"{_fmt(pheads.get('agent_return_over_random'), 1)}x", src(base_det, pe)),
+        ("agent return / random's (our agent)", f"{PAPER_FIGURES['agent_return_over_random']}x",
+         f"{_fmt(heads.get('agent_return_over_random'), 1)}x", src(base_det, he)),
+        ("the paper's agent vs the best baseline on return", "on par",
+         f"{_fmt(prow['agent']['mean_return'])} vs {best_ret.get('policy', '–')} {_fmt(best_ret.get('return'))}",
+         src(base_det, pe)),
+        ("hybrid return / agent's (the paper's agent)", f"{PAPER_FIGURES['hybrid_return_over_agent']}x",
+         f"{_fmt(prow['hybrid']['mean_return'] / prow['agent']['mean_return'] if prow['agent']['mean_return'] else float('nan'), 2)}x",
+         src(pe)),
+        ("the paper's agent faster to the first reward than the best baseline",
+         f"{100 * PAPER_FIGURES['agent_faster_than_best_baseline']:.1f} %",
+         f"{_fmt(pheads.get('agent_faster_than_best_baseline'), pct=True)} "
+         f"(vs {pheads.get('best_baseline_steps', {}).get('policy', '–')})", src(base_det, pe)),
+        ("our agent faster to the first reward than the best baseline",
+         f"{100 * PAPER_FIGURES['agent_faster_than_best_baseline']:.1f} %",
+         f"{_fmt(heads.get('agent_faster_than_best_baseline'), pct=True)} "
+         f"(vs {heads.get('best_baseline_steps', {}).get('policy', '–')})", src(base_det, he)),
+        ("hybrid above every baseline on return", "yes (by far)",
+         "yes" if heads.get("hybrid_beats_every_baseline_on_return") else "no", src(base_det, he)),
+        ("fixation of the paper's agent, long episodes: high / low / none",
+         "{high} / {low} / {none} of {long_episodes}".format(**PAPER_FIGURES["fixation"]),
+         f"{prow['agent']['fixation_high']} / {prow['agent']['fixation_low']} / {prow['agent']['fixation_none']} "
+         f"of {prow['agent']['long_episodes']}", src(pe)),
+        ("fixation of our agent, long episodes: high / low / none",
+         "{high} / {low} / {none} of {long_episodes}".format(**PAPER_FIGURES["fixation"]),
+         f"{hrow['agent']['fixation_high']} / {hrow['agent']['fixation_low']} / {hrow['agent']['fixation_none']} "
+         f"of {hrow['agent']['long_episodes']}", src(he)),
+        ("truth-trained agent's return lost when the detector rewards it", "–", _fmt(loss, pct=True),
+         src(agent_eval(truth, truth.seeds[0], "truth"), agent_eval(truth, truth.seeds[0], "detector"))),
+    ]
+
+    L = [f"# berry reproduces Sather & Zhang: `berryrl reproduce --scale {scale.name}`", "",
+         f"Scale **{scale.name}**: {scale.budget}. Every number below is read from a file in this folder; each "
+         "row names the command (run in this folder; `berrydata`, `berrydet` and `berryrl` are the three CLIs) "
+         "and the folder it came from. Stage times:",
+         ", ".join(f"{s} {_fmt(_minutes(out, s), 1)} min" for s in STAGES[:-1]) + ".", "",
+         "## The paper's figures beside ours", "",
+         "| figure | the paper | ours | from |", "|---|---|---|---|"]
+    L += [f"| {a} | {b} | {c} | {d} |" for a, b, c, d in paper_rows]
+    L += ["", "## The detector", "", f"![ripe PR curves](figures/pr_curve_ripe.png)", "",
+          f"{det_m['images']} test images: AP {_fmt(det_m['AP'], 3)}, AP50 {_fmt(det_m['AP50'], 3)}, AP75 "
+          f"{_fmt(det_m['AP75'], 3)}; ripe AP50 {_fmt(ripe.get('AP50'), 3)}; at the reward's operating point "
+          f"(confidence 0.6, IoU 0.5) ripe precision {_fmt(op['precision'], 3)}, recall {_fmt(op['recall'], 3)}. "
+          f"From {src('detector/eval')}.", ""]
+    L += ["## The paper's evaluation (detector oracle)", "",
+          f"{scale.episodes} evaluation plants, the same for every policy. From {src(base_det, pe, he)}.", "",
+          rep.summary_table(table), "",
+          "![mean return](figures/avg_return.png) ![timesteps to the first reward](figures/timesteps_to_reward.png)", ""]
+    if (figs / "trajectories_agent.png").exists():
+        L += ["![our agent's trajectories](figures/trajectories_agent.png)", ""]
+    L += [f"## Seeds of our agent ({head.label})", "",
+          "| seed | agent return | agent steps to first reward | hybrid return | hybrid steps | from |",
+          "|---|---|---|---|---|---|"]
+    L += [f"| {x['seed']} | {_fmt(x['agent_return'])} | {_fmt(x['agent_steps'])} | {_fmt(x['hybrid_return'])} | "
+          f"{_fmt(x['hybrid_steps'])} | {src(x['folder'])} |" for x in seeds]
+    for key, what in (("agent_return", "agent return"), ("agent_steps", "agent steps"),
+                      ("hybrid_return", "hybrid return")):
+        m, sd = spread(key)
+        L.append(f"| mean ± sd over {len(seeds)} seeds: {what} | {_fmt(m)} ± {_fmt(sd)} | | | | |")
+    L += ["", "## What the detector's errors cost the agent", "",
+          "Our recipe trained with the truth oracle or with the detector, each evaluated with either (seed "
+          f"{head.seeds[0]}, the same {scale.episodes} plants); beside it, the detector's verdicts against the "
+          "truth's on every view those evaluations visited: false rewards (rewarded views the truth would "
+          "not reward, 1 − precision) and missed rewards (views the truth rewards that the detector does not, "
+          "1 − recall).", "",
+          "| policy | trained with | evaluated with | mean return (95 %) | steps to first reward (95 %) | no reward "
+          "| false / missed rewards on visited views | from |", "|---|---|---|---|---|---|---|---|"]
+    for c in cost:
+        orc = (f"{_fmt(c['false_reward_rate'], pct=True)} / {_fmt(c['missed_reward_rate'], pct=True)} of {c['views']}"
+               if c["evaluated"] == "detector" else "–")
+        L.append(f"| {c['policy']} | {c['trained']} | {c['evaluated']} | {_pm(c, 'mean_return', 'return_ci95')} | "
+                 f"{_pm(c, 'mean_steps_to_reward', 'steps_ci95')} | {_fmt(c['share_without_reward'], pct=True)} | "
+                 f"{orc} | {src(c['folder'])} |")
+    L += ["", f"The truth-trained agent loses {_fmt(loss, pct=True)} of its truth-evaluated return when the "
+          "detector rewards it.", ""]
+    L += ["## Every command", "", "Run in this folder, in this order, by stage (`OUT/logs/STAGE.log` has their output):", ""]
+    k = 0
+    for st in STAGES[:-1]:
+        L += [f"**{st}**", ""]
+        for c in cmds[st]:
+            k += 1
+            L.append(f"{k}. `{command_line(c)}`")
+        L.append("")
+    text = "\n".join(L)
+    atomic_write_text(out / "REPORT.md", text)
+    data = {"format": REPORT_FORMAT, "scale": scale.name, "paper_rows": paper_rows, "detector": {
+        k: det_m[k] for k in ("AP", "AP50", "AP75", "per_class", "operating_point")}, "evaluation": table,
+        "headline": heads, "paper_agent_headline": pheads, "seeds": seeds, "cost": cost,
+        "truth_agent_return_lost_with_detector": loss}
+    atomic_write_json(out / "report.json", data, indent=2)
+    return data

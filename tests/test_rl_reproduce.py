@@ -1,0 +1,101 @@
+"""``berryrl reproduce --scale smoke``: every stage for real at toy sizes, resumable, and a report whose
+every row is read from the files the stages wrote."""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+
+import pytest
+from click.testing import CliRunner
+
+from berryrl.cli import main
+from berryrl.reproduce import SCALES, STAGES, plan
+
+
+def run(*args):
+    return CliRunner().invoke(main, [str(a) for a in args], catch_exceptions=False)
+
+
+@pytest.fixture(scope="module")
+def smoke(tmp_path_factory):
+    out = tmp_path_factory.mktemp("repro") / "paper"
+    r = run("reproduce", "--out", out, "--scale", "smoke")
+    assert r.exit_code == 0, r.output
+    return out
+
+
+def test_every_stage_ran_and_is_marked(smoke):
+    for stage in STAGES:
+        mark = json.loads((smoke / "stages" / f"{stage}.json").read_text())
+        assert mark["stage"] == stage
+    assert json.loads((smoke / "dataset" / "dataset.json").read_text())["complete"] is True
+    assert (smoke / "detector" / "best.pt").exists() and (smoke / "detector" / "eval" / "pr_curve.png").exists()
+    for spec in SCALES["smoke"].agents:
+        for seed in spec.seeds:
+            assert (smoke / "agents" / f"{spec.name}-s{seed}" / "best.pt").exists()
+    for name in ("pr_curve_ripe.png", "avg_return.png", "timesteps_to_reward.png", "trajectories_agent.png"):
+        assert (smoke / "figures" / name).stat().st_size > 1000
+
+
+def test_report_rows_come_from_the_files(smoke):
+    text = (smoke / "REPORT.md").read_text()
+    data = json.loads((smoke / "report.json").read_text())
+    # every file a row names exists, and its command is the one that wrote that folder
+    cmds = [c for st in STAGES[:-1] for c in plan(SCALES["smoke"])[st]]
+    for m in re.finditer(r"`([\w./-]+/(results|metrics)\.json)` \(\[(\d+)\]", text):
+        path, _, k = m.groups()
+        assert (smoke / path).exists(), path
+        c = cmds[int(k) - 1]
+        assert c[c.index("--out") + 1] == path.rsplit("/", 1)[0]
+    assert len(data["paper_rows"]) >= 10 and all(row[2] and row[3] for row in data["paper_rows"])
+    # the detector's figures are metrics.json's
+    m = json.loads((smoke / "detector" / "eval" / "metrics.json").read_text())
+    assert data["detector"]["AP50"] == m["AP50"]
+    assert data["detector"]["operating_point"] == m["operating_point"]
+    # the evaluation table is the evaluations' results.json, row for row
+    base = {r["policy"]: r for r in json.loads((smoke / "eval/baselines-detector/results.json").read_text())["policies"]}
+    ours = {r["policy"]: r for r in json.loads((smoke / "eval/ours-s0-detector/results.json").read_text())["policies"]}
+    rows = {r["policy"]: r for r in data["evaluation"]}
+    assert rows["downward"]["mean_return"] == base["downward"]["mean_return"]
+    assert rows["agent"]["mean_return"] == ours["agent"]["mean_return"]
+    # the cost table's four cells per policy, each from its own evaluation
+    cells = {(c["policy"], c["trained"], c["evaluated"]): c for c in data["cost"]}
+    assert len(cells) == 8 and len({c["folder"] for c in data["cost"]}) == 4
+    truth_eval = json.loads((smoke / "eval/ours-truth-s0-truth/results.json").read_text())["policies"][0]
+    assert cells[("agent", "truth", "truth")]["mean_return"] == truth_eval["mean_return"]
+    assert all(c["views"] > 0 for c in data["cost"])
+    assert [s["seed"] for s in data["seeds"]] == [0, 1, 2]
+    for section in ("The paper's figures beside ours", "What the detector's errors cost the agent", "Seeds of our agent",
+                    "Every command"):
+        assert f"## {section}" in text
+
+
+def test_rerun_skips_finished_stages_and_redoes_a_killed_one(smoke, tmp_path):
+    out = tmp_path / "copy"
+    shutil.copytree(smoke, out)
+    # the evaluations stage killed before its end: its marker and its last evaluation not written
+    (out / "stages" / "evaluations.json").unlink()
+    (out / "eval" / "ours-truth-s0-truth" / "results.json").unlink()
+    r = run("reproduce", "--out", out, "--scale", "smoke")
+    assert r.exit_code == 0, r.output
+    mark = json.loads((out / "stages" / "evaluations.json").read_text())
+    assert len(mark["ran_now"]) == 1 and mark["ran_now"][0].endswith("--out eval/ours-truth-s0-truth")
+    assert "dataset:" not in r.output and "agents:" not in r.output  # finished stages skipped
+    # another scale in the same folder, or a folder that is not a reproduce run: one line, exit 2
+    r = run("reproduce", "--out", out, "--scale", "cpu")
+    assert r.exit_code == 2 and "--scale smoke" in r.output and len(r.output.strip().splitlines()) == 1
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "x.txt").write_text("mine")
+    r = run("reproduce", "--out", other)
+    assert r.exit_code == 2 and "not empty" in r.output and (other / "x.txt").read_text() == "mine"
+
+
+def test_dry_run_lists_every_stage():
+    r = run("reproduce", "--out", "unused", "--scale", "cpu", "--dry-run")
+    assert r.exit_code == 0
+    for stage in STAGES[:-1]:
+        assert f"# {stage}" in r.output
+    assert "berrydet train dataset --out detector --model yolov2-tiny --width 0.5 --img 416 --epochs 6" in r.output
