@@ -9,17 +9,20 @@ with the settings it ran with:
 3. ``agents``: ``berryrl train`` of every agent of the scale (the paper's agent: image and pose only,
    rewarded by the detector; our recipe, rewarded by the detector, over several seeds; the same
    recipe rewarded by the truth oracle, for the cost of the detector's errors).
-4. ``evaluations``: ``berryrl eval`` of the baselines and of every agent (with its hybrid) on the same
-   evaluation plants, with the detector as the oracle, and with the truth oracle for the cost table.
+4. ``evaluations``: ``berryrl eval`` of the baselines and of every agent (with its hybrid; the agent
+   alone for the headline's other seeds) on the same evaluation plants with the detector as the oracle,
+   and of our recipe's two agents with the truth oracle too (the cost table).
 5. ``report``: ``OUT/REPORT.md``, its figures in ``OUT/figures/``, and ``OUT/report.json``.
 
-Rerunning skips the stages marked finished (and writes the report afresh); a stage that was killed restarts: collection and training
-continue from what they wrote (``collect``'s resume, ``train --resume``), evaluations run again. A
-folder made at another scale or with other settings is refused, in one line.
+Rerunning skips the stages marked finished (and writes the report afresh). In a stage that was killed,
+the commands that had finished (``OUT/stages/NAME.partial.json``) are skipped and the one that was
+killed continues from what it wrote: collection resumes, training runs ``--resume`` from its last
+checkpoint, an evaluation runs again. A folder made at another scale or with other settings is
+refused, in one line.
 
 Scales (``SCALES``): ``smoke`` (minutes: every stage and every row of the report, at toy sizes),
-``cpu`` (the paper's dataset and detector, agents and evaluations sized to about three hours on two
-cores) and ``full`` (the paper's scale: 10 000 episodes of training, 800 px observations; a GPU).
+``cpu`` (the paper's dataset and detector, five 8-minute agents and every evaluation on 100 plants,
+on two cores) and ``full`` (the paper's scale: 10 000 episodes of training, 800 px observations; a GPU).
 """
 
 from __future__ import annotations
@@ -82,7 +85,9 @@ def _recipe(obs: int) -> tuple[str, ...]:
 
 _SMOKE_TRAIN = ("--steps", "32", "--warmup", "16", "--batch", "8", "--max-steps", "8", "--checkpoint-every", "32",
                 "--validate-episodes", "1", "--serial")
-_CPU_TRAIN = ("--steps", "400000", "--validate-episodes", "10", "--checkpoint-every", "5000")
+# the paper preset's 10k random warm-up steps would fill an 8-minute budget: 2k, as the modern preset's
+_CPU_TRAIN = ("--steps", "400000", "--warmup", "2000", "--validate-episodes", "6", "--checkpoint-every", "2500",
+              "--max-minutes", "8")
 
 SCALES: dict[str, Scale] = {
     "smoke": Scale(
@@ -105,17 +110,17 @@ SCALES: dict[str, Scale] = {
         name="cpu",
         collect=(),
         detector=("--model", "yolov2-tiny", "--width", "0.5", "--img", "416", "--epochs", "6"),
-        oracle_size=256,
+        oracle_size=320,
         agents=(
-            AgentSpec("paper", "paper", "detector", ("--preset", "paper", "--image-size", "64") + _CPU_TRAIN
-                      + ("--max-minutes", "15"), label="the paper's agent (image + pose, paper preset)"),
-            AgentSpec("ours", "headline", "detector", _recipe(64) + _CPU_TRAIN + ("--max-minutes", "15"),
-                      (0, 1, 2), label="our recipe (modern + confidence)"),
-            AgentSpec("ours-truth", "truth", "truth", _recipe(64) + _CPU_TRAIN + ("--max-minutes", "15"),
+            AgentSpec("paper", "paper", "detector", ("--preset", "paper", "--image-size", "64") + _CPU_TRAIN,
+                      label="the paper's agent (64 px image + pose, paper preset)"),
+            AgentSpec("ours", "headline", "detector", _recipe(64) + _CPU_TRAIN, (0, 1, 2),
+                      label="our recipe (modern + confidence)"),
+            AgentSpec("ours-truth", "truth", "truth", _recipe(64) + _CPU_TRAIN,
                       label="our recipe, trained with the truth oracle"),
         ),
         episodes=100,
-        budget="about three hours on 2 CPU cores: the paper's dataset and detector, five 15-minute agents, "
+        budget="2 CPU cores: the paper's dataset and detector, five 8-minute agents, "
                "every evaluation on 100 plants"),
     "full": Scale(
         name="full",
@@ -185,15 +190,15 @@ def plan(scale: Scale) -> dict[str, list[list[str]]]:
     }
     workers = ("--workers", scale.workers) if scale.workers else ()
     common = ("--episodes", scale.episodes, "--render-size", size, *scale.eval_args, *workers, "--quiet")
-    stages["evaluations"] += [
-        _cmd("berryrl", "eval", "--detector", det, *osz, *common, "--out", _eval_dir("baselines", "detector")),
-        _cmd("berryrl", "eval", "--oracle", "truth", *common, "--out", _eval_dir("baselines", "truth"))]
+    stages["evaluations"].append(
+        _cmd("berryrl", "eval", "--detector", det, *osz, *common, "--out", _eval_dir("baselines", "detector")))
     for spec in scale.agents:
         oracle = ("--detector", det, *osz) if spec.oracle == "detector" else ("--oracle", "truth", "--render-size", size)
         for seed in spec.seeds:
             run = _agent_dir(spec, seed)
             stages["agents"].append(_cmd("berryrl", "train", *oracle, *spec.args, "--seed", seed, "--out", run, "--quiet"))
-            agent = ("--agent", f"{run}/best.pt", "--policies", "agent,hybrid")
+            # the hybrid of the first seed only: the other seeds' evaluations are the agent's
+            agent = ("--agent", f"{run}/best.pt", "--policies", "agent,hybrid" if seed == spec.seeds[0] else "agent")
             stages["evaluations"].append(_cmd("berryrl", "eval", *agent, "--detector", det, *osz, *common,
                                               "--out", _eval_dir(Path(run).name, "detector")))
             if seed == spec.seeds[0] and spec.role in ("headline", "truth"):  # the cost table's four cells
@@ -213,6 +218,13 @@ def command_line(cmd: list[str]) -> str:
 def _settings(scale: Scale) -> dict:
     """What a run folder was made with, as its reproduce.json holds it (JSON: tuples become lists)."""
     return json.loads(json.dumps({"format": REPORT_FORMAT, "scale": asdict(scale)}))
+
+
+def _comparable(settings) -> dict:
+    """Settings as compared on a rerun: the scale's words (budget, notes) left out."""
+    if not isinstance(settings, dict) or not isinstance(settings.get("scale"), dict):
+        return {"unreadable": settings}
+    return {**settings, "scale": {k: v for k, v in settings["scale"].items() if k not in ("budget", "notes")}}
 
 
 def _run(cmd: list[str], out: Path, log, env: dict) -> None:
@@ -279,7 +291,7 @@ def reproduce(out, scale: str = "smoke", stages: list[str] | None = None, progre
             have = json.loads(marker.read_text())
         except (OSError, ValueError) as e:
             raise RLError(f"{marker} is unreadable ({e}); choose another --out") from None
-        if have != settings:
+        if _comparable(have) != _comparable(settings):
             was = have.get("scale", {}).get("name", "?") if isinstance(have, dict) else "?"
             raise RLError(f"{out} was made by `berryrl reproduce --scale {was}` with other settings; "
                           "choose another --out (or rerun it with its own scale)")
@@ -307,17 +319,25 @@ def reproduce(out, scale: str = "smoke", stages: list[str] | None = None, progre
             ran = []
         else:
             ran = []
+            partial = out / "stages" / f"{stage}.partial.json"  # the commands of a stage in progress that finished
+            state = json.loads(partial.read_text()) if partial.exists() else {"done": [], "minutes": 0.0}
+            finished, t0 = state["done"], t0 - 60.0 * state["minutes"]  # a resumed stage's minutes add up
             with open(out / "logs" / f"{stage}.log", "a") as log:
                 for cmd in commands[stage]:
-                    if _finished_command(cmd, out):
+                    line = command_line(cmd)
+                    if line in finished or _finished_command(cmd, out):
                         continue
                     cmd = _resumable(cmd, out)
                     if progress:
                         progress(f"{stage}: {command_line(cmd)}")
                     _run(cmd, out, log, env)
                     ran.append(command_line(cmd))
+                    finished.append(line)
+                    atomic_write_json(partial, {"stage": stage, "done": finished,
+                                                "minutes": (time.monotonic() - t0) / 60.0}, indent=2)
         atomic_write_json(done, {"stage": stage, "commands": [command_line(c) for c in commands.get(stage, [])],
                                  "ran_now": ran, "minutes": (time.monotonic() - t0) / 60.0}, indent=2)
+        (out / "stages" / f"{stage}.partial.json").unlink(missing_ok=True)
     return out / "REPORT.md"
 
 
@@ -373,8 +393,8 @@ def write_report(out: Path, scale: Scale) -> dict:
         """The files a row is read from, each with the number of the command that wrote it (listed at the end)."""
         return ", ".join(f"`{f}/{made[f]}` ([{cid[f]}](#every-command))" for f in folders)
 
-    base_det, base_truth = _eval_dir("baselines", "detector"), _eval_dir("baselines", "truth")
-    bdet, btruth = _rows(out / base_det), _rows(out / base_truth)
+    base_det = _eval_dir("baselines", "detector")
+    bdet = _rows(out / base_det)
     specs = {s.role: s for s in scale.agents}
     head, paper, truth = specs["headline"], specs["paper"], specs["truth"]
 
@@ -402,9 +422,12 @@ def write_report(out: Path, scale: Scale) -> dict:
     seeds = []
     for s in head.seeds:
         r = _rows(out / agent_eval(head, s, "detector"))
+        hy = r.get("hybrid", {})
         seeds.append({"seed": s, "agent_return": r["agent"]["mean_return"],
                       "agent_steps": r["agent"]["mean_steps_to_reward"],
-                      "hybrid_return": r["hybrid"]["mean_return"], "hybrid_steps": r["hybrid"]["mean_steps_to_reward"],
+                      "agent_no_reward": r["agent"]["share_without_reward"],
+                      "hybrid_return": hy.get("mean_return", float("nan")),
+                      "hybrid_steps": hy.get("mean_steps_to_reward", float("nan")),
                       "folder": agent_eval(head, s, "detector")})
 
     def spread(key):
@@ -496,8 +519,7 @@ def write_report(out: Path, scale: Scale) -> dict:
           "|---|---|---|---|---|---|"]
     L += [f"| {x['seed']} | {_fmt(x['agent_return'])} | {_fmt(x['agent_steps'])} | {_fmt(x['hybrid_return'])} | "
           f"{_fmt(x['hybrid_steps'])} | {src(x['folder'])} |" for x in seeds]
-    for key, what in (("agent_return", "agent return"), ("agent_steps", "agent steps"),
-                      ("hybrid_return", "hybrid return")):
+    for key, what in (("agent_return", "agent return"), ("agent_steps", "agent steps")):
         m, sd = spread(key)
         L.append(f"| mean ± sd over {len(seeds)} seeds: {what} | {_fmt(m)} ± {_fmt(sd)} | | | | |")
     L += ["", "## What the detector's errors cost the agent", "",

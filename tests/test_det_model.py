@@ -98,3 +98,28 @@ def test_a_loss_step_lowers_the_loss_on_a_fixed_batch():
         loss.backward()
         opt.step()
     assert float(loss.detach()) < 0.6 * first
+
+
+def test_detector_on_cpu_runs_channels_last_with_the_same_outputs():
+    """The oracle converts the model to NHWC on a CPU (faster convolutions); its raw outputs stay the
+    plain model's within 1e-4, and an input size that is not a multiple of the stride is refused."""
+    import copy
+
+    import numpy as np
+    import torch
+
+    from berrydet import Detector
+    from berrydet.errors import DetError
+    from berrydet.model import YOLO
+
+    torch.manual_seed(0)
+    model = YOLO("yolov2-tiny", 2, width=0.25).eval()
+    plain = copy.deepcopy(model)
+    det = Detector(model, 96, ["unripe", "ripe"], device="cpu")
+    assert det.memory_format == torch.channels_last
+    imgs = [np.random.default_rng(i).integers(0, 255, (80, 120, 3), dtype=np.uint8) for i in range(3)]
+    x, _ = det._batch(imgs)
+    with torch.no_grad():
+        assert torch.allclose(det.model(x), plain(x.contiguous()), atol=1e-4)
+    with pytest.raises(DetError, match="multiple of the model's stride"):
+        Detector(plain, 100, ["unripe", "ripe"], device="cpu")

@@ -75,13 +75,17 @@ def test_report_rows_come_from_the_files(smoke):
 def test_rerun_skips_finished_stages_and_redoes_a_killed_one(smoke, tmp_path):
     out = tmp_path / "copy"
     shutil.copytree(smoke, out)
-    # the evaluations stage killed before its end: its marker and its last evaluation not written
+    # the evaluations stage killed in its last command: the others marked done, the last one half written
+    mark = json.loads((out / "stages" / "evaluations.json").read_text())
     (out / "stages" / "evaluations.json").unlink()
+    (out / "stages" / "evaluations.partial.json").write_text(json.dumps({"done": mark["commands"][:-1], "minutes": 1.0}))
     (out / "eval" / "ours-truth-s0-truth" / "results.json").unlink()
     r = run("reproduce", "--out", out, "--scale", "smoke")
     assert r.exit_code == 0, r.output
     mark = json.loads((out / "stages" / "evaluations.json").read_text())
     assert len(mark["ran_now"]) == 1 and mark["ran_now"][0].endswith("--out eval/ours-truth-s0-truth")
+    assert mark["minutes"] > 1.0 and not (out / "stages" / "evaluations.partial.json").exists()
+    assert (out / "eval" / "ours-truth-s0-truth" / "results.json").exists()
     assert "dataset:" not in r.output and "agents:" not in r.output  # finished stages skipped
     # another scale in the same folder, or a folder that is not a reproduce run: one line, exit 2
     r = run("reproduce", "--out", out, "--scale", "cpu")
