@@ -192,6 +192,7 @@ def plan(scale: Scale) -> dict[str, list[list[str]]]:
     common = ("--episodes", scale.episodes, "--render-size", size, *scale.eval_args, *workers, "--quiet")
     stages["evaluations"].append(
         _cmd("berryrl", "eval", "--detector", det, *osz, *common, "--out", _eval_dir("baselines", "detector")))
+    first, more = [], []  # evaluations in the order the report needs them most: first seeds, then the others
     for spec in scale.agents:
         oracle = ("--detector", det, *osz) if spec.oracle == "detector" else ("--oracle", "truth", "--render-size", size)
         for seed in spec.seeds:
@@ -199,11 +200,12 @@ def plan(scale: Scale) -> dict[str, list[list[str]]]:
             stages["agents"].append(_cmd("berryrl", "train", *oracle, *spec.args, "--seed", seed, "--out", run, "--quiet"))
             # the hybrid of the first seed only: the other seeds' evaluations are the agent's
             agent = ("--agent", f"{run}/best.pt", "--policies", "agent,hybrid" if seed == spec.seeds[0] else "agent")
-            stages["evaluations"].append(_cmd("berryrl", "eval", *agent, "--detector", det, *osz, *common,
-                                              "--out", _eval_dir(Path(run).name, "detector")))
+            (first if seed == spec.seeds[0] else more).append(
+                _cmd("berryrl", "eval", *agent, "--detector", det, *osz, *common, "--out", _eval_dir(Path(run).name, "detector")))
             if seed == spec.seeds[0] and spec.role in ("headline", "truth"):  # the cost table's four cells
-                stages["evaluations"].append(_cmd("berryrl", "eval", *agent, "--oracle", "truth", *common,
-                                                  "--out", _eval_dir(Path(run).name, "truth")))
+                first.append(_cmd("berryrl", "eval", *agent, "--oracle", "truth", *common,
+                                  "--out", _eval_dir(Path(run).name, "truth")))
+    stages["evaluations"] += first + more
     return stages
 
 
@@ -351,7 +353,18 @@ def _read_json(path: Path) -> dict:
         raise RLError(f"the report needs {path}, which is missing or unreadable ({e}): run the earlier stages") from None
 
 
-def _rows(folder: Path) -> dict[str, dict]:
+_ROW_KEYS = ("episodes", "mean_return", "return_ci95", "mean_steps_to_reward", "steps_ci95", "episodes_without_reward",
+             "share_without_reward", "mean_length", "share_terminated", "long_episodes", "fixation_high",
+             "fixation_low", "fixation_none", "views", "views_both_reward", "views_false_reward", "views_missed_reward",
+             "false_reward_rate", "missed_reward_rate")
+
+
+def _rows(folder: Path, want=("agent", "hybrid"), missing: list | None = None) -> dict[str, dict]:
+    """The per-policy rows of an evaluation folder; one not evaluated yet (no results.json) gives rows of
+    NaN for ``want`` and is listed in ``missing`` (the report of a run still in progress says so)."""
+    if missing is not None and not (folder / "results.json").exists():
+        missing.append(folder.relative_to(folder.parent.parent).as_posix())
+        return {p: {"policy": p, **{k: float("nan") for k in _ROW_KEYS}} for p in want}
     return {r["policy"]: r for r in _read_json(folder / "results.json")["policies"]}
 
 
@@ -368,6 +381,19 @@ def _pm(r: dict, key: str, ci: str, nd=2) -> str:
 def _minutes(out: Path, stage: str) -> float | None:
     p = out / "stages" / f"{stage}.json"
     return json.loads(p.read_text())["minutes"] if p.exists() else None
+
+
+def _fix(r: dict) -> str:
+    return " / ".join(_fmt(r[k], 0) for k in ("fixation_high", "fixation_low", "fixation_none")) + \
+        f" of {_fmt(r['long_episodes'], 0)}"
+
+
+def _paired(heads: dict) -> str:
+    p = heads.get("agent_vs_fastest_baseline_on_plants_both_reward")
+    if not p:
+        return "–"
+    return (f"{_fmt(p['a_mean_steps'])} vs {_fmt(p['b_mean_steps'])} on {p['plants_both_reward']} plants "
+            f"({_fmt(p['mean_difference'], 2)} ± {_fmt(p['difference_ci95'], 2)})")
 
 
 def write_report(out: Path, scale: Scale) -> dict:
@@ -394,7 +420,8 @@ def write_report(out: Path, scale: Scale) -> dict:
         return ", ".join(f"`{f}/{made[f]}` ([{cid[f]}](#every-command))" for f in folders)
 
     base_det = _eval_dir("baselines", "detector")
-    bdet = _rows(out / base_det)
+    missing: list[str] = []
+    bdet = _rows(out / base_det, stats.BASELINES, missing)
     specs = {s.role: s for s in scale.agents}
     head, paper, truth = specs["headline"], specs["paper"], specs["truth"]
 
@@ -403,7 +430,7 @@ def write_report(out: Path, scale: Scale) -> dict:
 
     # the paper's evaluation, detector oracle: baselines, the paper's agent, our agent (seed 0) and hybrids
     pe, he = agent_eval(paper, paper.seeds[0], "detector"), agent_eval(head, head.seeds[0], "detector")
-    prow, hrow = _rows(out / pe), _rows(out / he)
+    prow, hrow = _rows(out / pe, missing=missing), _rows(out / he, missing=missing)
     table = [dict(bdet[n], policy=n) for n in bdet]
     table += [dict(prow["agent"], policy="agent (paper)"), dict(prow["hybrid"], policy="hybrid (paper)"),
               dict(hrow["agent"], policy="agent"), dict(hrow["hybrid"], policy="hybrid")]
@@ -413,15 +440,18 @@ def write_report(out: Path, scale: Scale) -> dict:
         if (out / he / p).exists():
             shutil.copyfile(out / he / p, figs / p)
     # headline comparisons against the baselines, on the same plants
-    res = rep.merge_evals([out / base_det, out / he])
-    heads = stats.headline([bdet[n] for n in bdet] + [hrow["agent"], hrow["hybrid"]], res)
-    pres = [e for e in rep.merge_evals([out / base_det, out / pe])]
-    pheads = stats.headline([bdet[n] for n in bdet] + [prow["agent"], prow["hybrid"]], pres)
+    def head_of(rows, folder):
+        if base_det in missing or folder in missing:
+            return {}
+        return stats.headline([bdet[n] for n in bdet] + [rows["agent"], rows["hybrid"]],
+                              rep.merge_evals([out / base_det, out / folder]))
+
+    heads, pheads = head_of(hrow, he), head_of(prow, pe)
 
     # seeds of the headline agent
     seeds = []
     for s in head.seeds:
-        r = _rows(out / agent_eval(head, s, "detector"))
+        r = _rows(out / agent_eval(head, s, "detector"), missing=missing)
         hy = r.get("hybrid", {})
         seeds.append({"seed": s, "agent_return": r["agent"]["mean_return"],
                       "agent_steps": r["agent"]["mean_steps_to_reward"],
@@ -440,7 +470,7 @@ def write_report(out: Path, scale: Scale) -> dict:
     for spec, trained in ((head, "detector"), (truth, "truth")):
         for oracle in ("truth", "detector"):
             f = agent_eval(spec, spec.seeds[0], oracle)
-            r = _rows(out / f)
+            r = _rows(out / f, missing=missing)
             for pol in ("agent", "hybrid"):
                 cost.append({"policy": pol, "trained": trained, "evaluated": oracle, **{
                     k: r[pol][k] for k in ("mean_return", "return_ci95", "mean_steps_to_reward", "steps_ci95",
@@ -453,6 +483,7 @@ def write_report(out: Path, scale: Scale) -> dict:
     t_t, t_d = cell("truth", "truth"), cell("truth", "detector")
     # a share of a positive return only (a negative one has nothing to lose)
     loss = 1.0 - t_d["mean_return"] / t_t["mean_return"] if t_t["mean_return"] > 0 else float("nan")
+    missing = sorted(set(missing))
 
     # the paper's figures beside ours
     op = det_m["operating_point"]
@@ -481,16 +512,16 @@ def write_report(out: Path, scale: Scale) -> dict:
          f"{100 * PAPER_FIGURES['agent_faster_than_best_baseline']:.1f} %",
          f"{_fmt(heads.get('agent_faster_than_best_baseline'), pct=True)} "
          f"(vs {heads.get('best_baseline_steps', {}).get('policy', '–')})", src(base_det, he)),
+        ("our agent against that baseline on the plants both reward (steps, mean difference, 95 %)", "–",
+         _paired(heads), src(base_det, he)),
         ("hybrid above every baseline on return", "yes (by far)",
          "yes" if heads.get("hybrid_beats_every_baseline_on_return") else "no", src(base_det, he)),
         ("fixation of the paper's agent, long episodes: high / low / none",
          "{high} / {low} / {none} of {long_episodes}".format(**PAPER_FIGURES["fixation"]),
-         f"{prow['agent']['fixation_high']} / {prow['agent']['fixation_low']} / {prow['agent']['fixation_none']} "
-         f"of {prow['agent']['long_episodes']}", src(pe)),
+         _fix(prow["agent"]), src(pe)),
         ("fixation of our agent, long episodes: high / low / none",
          "{high} / {low} / {none} of {long_episodes}".format(**PAPER_FIGURES["fixation"]),
-         f"{hrow['agent']['fixation_high']} / {hrow['agent']['fixation_low']} / {hrow['agent']['fixation_none']} "
-         f"of {hrow['agent']['long_episodes']}", src(he)),
+         _fix(hrow["agent"]), src(he)),
         ("truth-trained agent's return lost when the detector rewards it", "–", _fmt(loss, pct=True),
          src(agent_eval(truth, truth.seeds[0], "truth"), agent_eval(truth, truth.seeds[0], "detector"))),
     ]
@@ -499,7 +530,11 @@ def write_report(out: Path, scale: Scale) -> dict:
          f"Scale **{scale.name}**: {scale.budget}. Every number below is read from a file in this folder; each "
          "row names the command (run in this folder; `berrydata`, `berrydet` and `berryrl` are the three CLIs) "
          "and the folder it came from. Stage times:",
-         ", ".join(f"{s} {_fmt(_minutes(out, s), 1)} min" for s in STAGES[:-1]) + ".", "",
+         ", ".join(f"{s} {_fmt(_minutes(out, s), 1)} min" for s in STAGES[:-1]) + ".", ""]
+    if missing:
+        L += [f"**Not evaluated yet** (their rows read –): {', '.join(f'`{m}`' for m in missing)}. Run "
+              f"`berryrl reproduce --out . --scale {scale.name}` again to finish.", ""]
+    L += [
          "## The paper's figures beside ours", "",
          "| figure | the paper | ours | from |", "|---|---|---|---|"]
     L += [f"| {a} | {b} | {c} | {d} |" for a, b, c, d in paper_rows]
@@ -548,7 +583,7 @@ def write_report(out: Path, scale: Scale) -> dict:
         L.append("")
     text = "\n".join(L)
     atomic_write_text(out / "REPORT.md", text)
-    data = {"format": REPORT_FORMAT, "scale": scale.name, "paper_rows": paper_rows, "detector": {
+    data = {"format": REPORT_FORMAT, "scale": scale.name, "not_evaluated": missing, "paper_rows": paper_rows, "detector": {
         k: det_m[k] for k in ("AP", "AP50", "AP75", "per_class", "operating_point")}, "evaluation": table,
         "headline": heads, "paper_agent_headline": pheads, "seeds": seeds, "cost": cost,
         "truth_agent_return_lost_with_detector": loss}
