@@ -144,7 +144,7 @@ def run_evaluation(out, oracle: str, agent_path=None, episodes: int = 100, plant
     meta = {"agent": agent_path, "oracle": oracle, "episodes": episodes, "plants": plants, "seed": seed, "env": opts,
             "headline": stats.headline(rows, results)}
     out = Path(out)
-    report.write_results(out, results, rows, meta)
+    out.mkdir(parents=True, exist_ok=True)
     report.plot_bars(rows, out)
     if trajectories > 0:
         def plant_for(pid):
@@ -152,4 +152,5 @@ def run_evaluation(out, oracle: str, agent_path=None, episodes: int = 100, plant
 
         for n in names:
             report.plot_trajectories(results, n, out / f"trajectories_{n}.png", plant_for, trajectories)
+    report.write_results(out, results, rows, meta)  # results.json last: a folder that has it is complete
     return rows, meta

@@ -192,7 +192,9 @@ def plan(scale: Scale) -> dict[str, list[list[str]]]:
     common = ("--episodes", scale.episodes, "--render-size", size, *scale.eval_args, *workers, "--quiet")
     stages["evaluations"].append(
         _cmd("berryrl", "eval", "--detector", det, *osz, *common, "--out", _eval_dir("baselines", "detector")))
-    first, more = [], []  # evaluations in the order the report needs them most: first seeds, then the others
+    # evaluations in the order the report needs them most: each recipe's first seed with the detector, the
+    # truth-oracle evaluations of the cost table (the truth-trained agent's first), then the other seeds
+    first, truth, more = [], [], []
     for spec in scale.agents:
         oracle = ("--detector", det, *osz) if spec.oracle == "detector" else ("--oracle", "truth", "--render-size", size)
         for seed in spec.seeds:
@@ -203,9 +205,10 @@ def plan(scale: Scale) -> dict[str, list[list[str]]]:
             (first if seed == spec.seeds[0] else more).append(
                 _cmd("berryrl", "eval", *agent, "--detector", det, *osz, *common, "--out", _eval_dir(Path(run).name, "detector")))
             if seed == spec.seeds[0] and spec.role in ("headline", "truth"):  # the cost table's four cells
-                first.append(_cmd("berryrl", "eval", *agent, "--oracle", "truth", *common,
+                truth.insert(0 if spec.role == "truth" else len(truth),
+                             _cmd("berryrl", "eval", *agent, "--oracle", "truth", *common,
                                   "--out", _eval_dir(Path(run).name, "truth")))
-    stages["evaluations"] += first + more
+    stages["evaluations"] += first + truth + more
     return stages
 
 

@@ -79,13 +79,14 @@ def test_rerun_skips_finished_stages_and_redoes_a_killed_one(smoke, tmp_path):
     mark = json.loads((out / "stages" / "evaluations.json").read_text())
     (out / "stages" / "evaluations.json").unlink()
     (out / "stages" / "evaluations.partial.json").write_text(json.dumps({"done": mark["commands"][:-1], "minutes": 1.0}))
-    (out / "eval" / "ours-truth-s0-truth" / "results.json").unlink()
+    last = mark["commands"][-1].split("--out ")[1].split()[0]
+    (out / last / "results.json").unlink()
     r = run("reproduce", "--out", out, "--scale", "smoke")
     assert r.exit_code == 0, r.output
     mark = json.loads((out / "stages" / "evaluations.json").read_text())
-    assert len(mark["ran_now"]) == 1 and mark["ran_now"][0].endswith("--out eval/ours-truth-s0-truth")
+    assert len(mark["ran_now"]) == 1 and mark["ran_now"][0].endswith(f"--out {last}")
     assert mark["minutes"] > 1.0 and not (out / "stages" / "evaluations.partial.json").exists()
-    assert (out / "eval" / "ours-truth-s0-truth" / "results.json").exists()
+    assert (out / last / "results.json").exists()
     assert "dataset:" not in r.output and "agents:" not in r.output  # finished stages skipped
     # another scale in the same folder, or a folder that is not a reproduce run: one line, exit 2
     r = run("reproduce", "--out", out, "--scale", "cpu")
