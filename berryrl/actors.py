@@ -47,7 +47,7 @@ def actor_seeds(seed: int, env_seed: int, actor: int, generation: int = 0) -> tu
     return env, np.random.SeedSequence(words)
 
 
-def serial_rollouts(envs, act: Callable, noises, rngs, step0: int, warmup: int, seeds, claim: Callable) -> Iterator[tuple]:
+def serial_rollouts(envs, act: Callable, noises, rngs, warmup: int, seeds, claim: Callable) -> Iterator[tuple]:
     """Roll episodes in ``envs`` (a list, or one environment), env i's first reset with ``seeds[i]``:
     actions uniform in [-1, 1] while the global step is below ``warmup``, then ``act(obs)`` plus env i's
     ``noises[i](step)``, clipped, drawn from ``rngs[i]``. Before each step, ``claim()`` gives the global
@@ -162,7 +162,7 @@ def _actor_main(make_env, slot, env_seed, cfg, actor_kwargs, shared, counter, st
             time.sleep(0.0005)
 
     try:
-        for kind, payload, _ in serial_rollouts(env, act, make_noise(cfg, rng), rng, 0, warmup, env_seed, claim):
+        for kind, payload, _ in serial_rollouts(env, act, make_noise(cfg, rng), rng, warmup, env_seed, claim):
             if kind == "start":  # the replay stores the newest frame of a stack only
                 payload = _newest_frame(payload)
             elif kind == "step":
@@ -201,6 +201,13 @@ class ActorProcess:
 
     def _running(self, step: int) -> bool:
         return step < self.steps and time.monotonic() < self.deadline
+
+    def _stop_all(self) -> None:
+        """No more steps: every actor stops and none is restarted."""
+        self._finished = True
+        for e in self.stops:
+            e.set()
+        self.allowed.value = 0
 
     def _allow(self, step: int) -> None:
         self.allowed.value = min(self.steps, max(self.warmup, step) + self.cfg.max_lag)
@@ -250,10 +257,7 @@ class ActorProcess:
                     if episodes_here[slot] >= self.episodes_per_process:
                         self.stops[slot].set()  # a new process for the next episodes (the renderer's memory)
         finally:
-            self._finished = True
-            for e in self.stops:
-                e.set()
-            self.allowed.value = 0
+            self._stop_all()
             for p in procs.values():
                 p.join(timeout=10)
                 if p.is_alive():
@@ -265,9 +269,6 @@ class ActorProcess:
                 self.shared["params"][k].copy_(v)
             self.shared["version"].value += 1
         if not self._running(step):
-            self._finished = True
-            for e in self.stops:
-                e.set()
-            self.allowed.value = 0
+            self._stop_all()
         else:
             self._allow(step)

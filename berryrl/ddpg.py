@@ -398,7 +398,7 @@ def train(make_env: Callable, cfg: DDPGConfig, steps: int, out, seed: int = 0, p
         seeds, rngs = zip(*[actor_seeds(seed, env_seed, i) for i in range(actors)])
         rngs = [np.random.default_rng(r) for r in rngs]
         counter = iter(range(step0, steps))
-        events = serial_rollouts(envs, agent.act, [make_noise(cfg, r) for r in rngs], rngs, step0, warmup, seeds,
+        events = serial_rollouts(envs, agent.act, [make_noise(cfg, r) for r in rngs], rngs, warmup, seeds,
                                  claim=lambda: next(counter, None) if time.monotonic() < deadline else None)
         stepped = None
     try:

@@ -89,6 +89,20 @@ _SMOKE_TRAIN = ("--steps", "32", "--warmup", "16", "--batch", "8", "--max-steps"
 _CPU_TRAIN = ("--steps", "400000", "--warmup", "2000", "--validate-episodes", "6", "--checkpoint-every", "2500",
               "--max-minutes", "8")
 
+def _agents(paper_obs: int, ours_obs: int, train: tuple[str, ...], paper_label: str) -> tuple[AgentSpec, ...]:
+    """A scale's three agents: the paper's, our recipe over three seeds, our recipe with the truth oracle."""
+    return (
+        AgentSpec("paper", "paper", "detector", ("--preset", "paper", "--image-size", str(paper_obs)) + train,
+                  label=paper_label),
+        AgentSpec("ours", "headline", "detector", _recipe(ours_obs) + train, (0, 1, 2),
+                  label="our recipe (modern + confidence)"),
+        AgentSpec("ours-truth", "truth", "truth", _recipe(ours_obs) + train,
+                  label="our recipe, trained with the truth oracle"),
+    )
+
+
+_FULL_TRAIN = ("--steps", "1000000", "--validate-episodes", "20", "--checkpoint-every", "20000")
+
 SCALES: dict[str, Scale] = {
     "smoke": Scale(
         name="smoke",
@@ -96,14 +110,7 @@ SCALES: dict[str, Scale] = {
         detector=("--model", "yolov2-tiny", "--width", "0.25", "--img", "64", "--epochs", "1", "--batch", "8",
                   "--workers", "0"),
         oracle_size=None,
-        agents=(
-            AgentSpec("paper", "paper", "detector", ("--preset", "paper", "--image-size", "24") + _SMOKE_TRAIN,
-                      label="the paper's agent (image + pose)"),
-            AgentSpec("ours", "headline", "detector", _recipe(24) + _SMOKE_TRAIN, (0, 1, 2),
-                      label="our recipe (modern + confidence)"),
-            AgentSpec("ours-truth", "truth", "truth", _recipe(24) + _SMOKE_TRAIN,
-                      label="our recipe, trained with the truth oracle"),
-        ),
+        agents=_agents(24, 24, _SMOKE_TRAIN, "the paper's agent (image + pose)"),
         episodes=2, eval_args=("--max-steps", "6", "--trajectories", "1"), workers=1,
         budget="every stage and every row of the report in a few minutes on 2 cores (the numbers mean nothing)"),
     "cpu": Scale(
@@ -111,14 +118,7 @@ SCALES: dict[str, Scale] = {
         collect=(),
         detector=("--model", "yolov2-tiny", "--width", "0.5", "--img", "416", "--epochs", "6"),
         oracle_size=320,
-        agents=(
-            AgentSpec("paper", "paper", "detector", ("--preset", "paper", "--image-size", "64") + _CPU_TRAIN,
-                      label="the paper's agent (64 px image + pose, paper preset)"),
-            AgentSpec("ours", "headline", "detector", _recipe(64) + _CPU_TRAIN, (0, 1, 2),
-                      label="our recipe (modern + confidence)"),
-            AgentSpec("ours-truth", "truth", "truth", _recipe(64) + _CPU_TRAIN,
-                      label="our recipe, trained with the truth oracle"),
-        ),
+        agents=_agents(64, 64, _CPU_TRAIN, "the paper's agent (64 px image + pose, paper preset)"),
         episodes=100,
         budget="2 CPU cores: the paper's dataset and detector, five 8-minute agents, "
                "every evaluation on 100 plants"),
@@ -127,17 +127,7 @@ SCALES: dict[str, Scale] = {
         collect=(),
         detector=("--model", "yolov2", "--img", "416", "--epochs", "30"),
         oracle_size=None,
-        agents=(
-            AgentSpec("paper", "paper", "detector", ("--preset", "paper", "--image-size", "800", "--steps", "1000000",
-                                                     "--validate-episodes", "20", "--checkpoint-every", "20000"),
-                      label="the paper's agent (800 px image + pose, 10 000 episodes)"),
-            AgentSpec("ours", "headline", "detector", _recipe(128) + ("--steps", "1000000", "--validate-episodes",
-                                                                          "20", "--checkpoint-every", "20000"),
-                      (0, 1, 2), label="our recipe (modern + confidence)"),
-            AgentSpec("ours-truth", "truth", "truth", _recipe(128) + ("--steps", "1000000", "--validate-episodes",
-                                                                           "20", "--checkpoint-every", "20000"),
-                      label="our recipe, trained with the truth oracle"),
-        ),
+        agents=_agents(800, 128, _FULL_TRAIN, "the paper's agent (800 px image + pose, 10 000 episodes)"),
         episodes=100,
         budget="the paper's scale (10 000 training episodes, 800 px observations): a GPU machine, days"),
 }
@@ -245,18 +235,20 @@ def _run(cmd: list[str], out: Path, log, env: dict) -> None:
                       f"{out / 'logs'}/{log.name.rsplit('/', 1)[-1]}")
 
 
+CHECKPOINT_OF = {("berryrl", "train"): "agent.pt", ("berrydet", "train"): "last.pt"}  # what --resume reads
+
+
 def _resumable(cmd: list[str], out: Path) -> list[str]:
-    """A stage command continued from what a killed run of it wrote."""
-    args = cmd[1:]
-    where = out / args[args.index("--out") + 1] if "--out" in args else None
-    if cmd[0] == "berryrl" and args[0] == "train" and where is not None and (where / "agent.pt").exists():
+    """A stage command continued from what a killed run of it wrote: a training with a checkpoint
+    resumes; one killed before its first checkpoint starts afresh."""
+    ckpt = CHECKPOINT_OF.get((cmd[0], cmd[1]))
+    if ckpt is None or "--out" not in cmd:
+        return cmd
+    where = out / cmd[cmd.index("--out") + 1]
+    if (where / ckpt).exists():
         return cmd + ["--resume"]
-    if cmd[0] == "berrydet" and args[0] == "train" and where is not None and (where / "last.pt").exists():
-        return cmd + ["--resume"]
-    if cmd[0] == "berryrl" and args[0] == "train" and where is not None and where.exists():
-        shutil.rmtree(where)  # killed before its first checkpoint: nothing to continue from
-    if cmd[0] == "berrydet" and args[0] == "train" and where is not None and where.exists():
-        shutil.rmtree(where)
+    if where.exists():
+        shutil.rmtree(where)  # nothing to continue from
     return cmd
 
 
@@ -541,7 +533,7 @@ def write_report(out: Path, scale: Scale) -> dict:
          "## The paper's figures beside ours", "",
          "| figure | the paper | ours | from |", "|---|---|---|---|"]
     L += [f"| {a} | {b} | {c} | {d} |" for a, b, c, d in paper_rows]
-    L += ["", "## The detector", "", f"![ripe PR curves](figures/pr_curve_ripe.png)", "",
+    L += ["", "## The detector", "", "![ripe PR curves](figures/pr_curve_ripe.png)", "",
           f"{det_m['images']} test images: AP {_fmt(det_m['AP'], 3)}, AP50 {_fmt(det_m['AP50'], 3)}, AP75 "
           f"{_fmt(det_m['AP75'], 3)}; ripe AP50 {_fmt(ripe.get('AP50'), 3)}; at the reward's operating point "
           f"(confidence 0.6, IoU 0.5) ripe precision {_fmt(op['precision'], 3)}, recall {_fmt(op['recall'], 3)}. "
