@@ -1,6 +1,7 @@
-"""Benchmark of berrydet (not a test): oracle latency, batch throughput, training images/s.
+"""Benchmark of berrydet (not a test): oracle latency, batch throughput, training images/s, and the
+same oracle exported to ONNX and run by onnxruntime.
 
-    python bench/detector.py [--img 416] [--repeats 20]
+    python bench/detector.py [--img 416] [--repeats 20] [--models yolov2-tiny:0.5,yolov2:1.0] [--no-onnx]
 
 For each model and width shipped (yolov2-tiny at widths 0.25, 0.5, 1.0; yolov2 at 0.5, 1.0), on this
 machine's CPU (or CUDA when present), prints one table of medians measured in this run:
@@ -8,14 +9,19 @@ machine's CPU (or CUDA when present), prints one table of medians measured in th
   cells (``Detector.max_confidence``) and, separately, with NMS (``Detector.detect``); target <= 33 ms;
 * batch throughput of ``max_confidence`` on 16 frames (frames/s);
 * training images/s: forward, region loss, backward and an optimiser step on batches of 16 random
-  frames with 6 boxes each (data loading excluded).
+  frames with 6 boxes each (data loading excluded);
+* with onnxruntime installed (``pip install 'berry[onnx]'``), the same model exported (``berrydet
+  export``, batch 1 and ``--dynamic-batch``) and loaded with ``Detector.load("x.onnx")``: oracle
+  ms/frame, batch-16 frames/s, and the ratio of torch's time to onnxruntime's (> 1: onnxruntime faster).
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import statistics
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -44,18 +50,38 @@ def _median_ms(fn, repeats: int, warmup: int = 3) -> float:
     return 1000 * statistics.median(ts)
 
 
+def _onnx_figures(model, img: int, frame, frames, repeats: int) -> tuple[float, float]:
+    """(oracle ms/frame at batch 1, batch-16 frames/s) of the model exported and run by onnxruntime."""
+    from berrydet.checkpoint import save_checkpoint
+    from berrydet.export import export_onnx
+
+    with tempfile.TemporaryDirectory() as d:
+        save_checkpoint(f"{d}/m.pt", model.eval(), img, ["unripe", "ripe"], [1, 2])
+        export_onnx(f"{d}/m.pt", f"{d}/b1.onnx")
+        export_onnx(f"{d}/m.pt", f"{d}/dyn.onnx", dynamic_batch=True)
+        one, dyn = Detector.load(f"{d}/b1.onnx"), Detector.load(f"{d}/dyn.onnx")
+        oracle = _median_ms(lambda: one.max_confidence([frame]), repeats)
+        batch = _median_ms(lambda: dyn.max_confidence(frames), max(3, repeats // 4), warmup=1)
+    return oracle, 16000 / batch
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--img", type=int, default=416)
     ap.add_argument("--repeats", type=int, default=20)
     ap.add_argument("--device", default=None)
+    ap.add_argument("--models", default=None, help="name:width,... (default: every shipped configuration)")
+    ap.add_argument("--no-onnx", action="store_true", help="leave onnxruntime out")
     args = ap.parse_args()
+    configs = CONFIGS if not args.models else [(m.split(":")[0], float(m.split(":")[1])) for m in args.models.split(",")]
     device = pick_device(args.device)
+    with_onnx = not args.no_onnx and importlib.util.find_spec("onnxruntime") is not None
     rng = np.random.default_rng(0)
     frame = rng.integers(0, 255, (args.img, args.img, 3), dtype=np.uint8)
     frames = [rng.integers(0, 255, (args.img, args.img, 3), dtype=np.uint8) for _ in range(16)]
     rows = []
-    for name, width in CONFIGS:
+    for name, width in configs:
+        torch.manual_seed(0)
         model = YOLO(name, 2, width=width)
         det = Detector(model, args.img, ["unripe", "ripe"], device=device)
         params = sum(p.numel() for p in model.parameters()) / 1e6
@@ -77,11 +103,20 @@ def main():
             opt.step()
 
         train_ms = _median_ms(step, max(3, args.repeats // 5), warmup=1)
-        rows.append((f"{name} x{width}", f"{params:.2f}", f"{oracle:.1f}", f"{detect:.1f}", f"{16000 / batch:.1f}",
-                     f"{16000 / train_ms:.1f}"))
+        row = [f"{name} x{width}", f"{params:.2f}", f"{oracle:.1f}", f"{detect:.1f}", f"{16000 / batch:.1f}",
+               f"{16000 / train_ms:.1f}"]
+        if with_onnx:
+            o_ms, o_fps = _onnx_figures(YOLO(name, 2, width=width), args.img, frame, frames, args.repeats)
+            row += [f"{o_ms:.1f}", f"{oracle / o_ms:.2f}", f"{o_fps:.1f}", f"{o_fps * batch / 16000:.2f}"]
+        rows.append(row)
     print(f"berrydet benchmark: {args.img} px, device {device}, torch {torch.__version__}, "
           f"{torch.get_num_threads()} threads; medians of {args.repeats} calls")
-    head = ("model", "params (M)", "oracle ms/frame", "detect+NMS ms/frame", "batch-16 frames/s", "train img/s")
+    head = ["model", "params (M)", "oracle ms/frame", "detect+NMS ms/frame", "batch-16 frames/s", "train img/s"]
+    if with_onnx:
+        import onnxruntime
+
+        head += [f"onnxruntime {onnxruntime.__version__} oracle ms/frame", "torch / onnxruntime time",
+                 "onnxruntime batch-16 frames/s", "onnxruntime / torch frames/s"]
     print("| " + " | ".join(head) + " |")
     print("|" + "|".join("---" for _ in head) + "|")
     for r in rows:

@@ -52,20 +52,43 @@ def main():
 @click.option("--seed", default=_train_default("seed"), show_default=True, type=int)
 @click.option("--device", default=_train_default("device"), help="torch device (default: cuda when present, else cpu).")
 @click.option("--resume", is_flag=True, default=_train_default("resume"), help="Continue the run in --out from its last.pt.")
+@click.option("--tensorboard/--no-tensorboard", default=_train_default("tensorboard"),
+              help="TensorBoard event files in --out (default: when tensorboard is installed).")
+@click.option("--nproc", default=1, show_default=True, type=click.IntRange(min=1),
+              help="Data-parallel processes on this machine (one per GPU, or CPU processes over gloo); --batch is "
+                   "the global batch. Several machines: torchrun -m berrydet train (docs/detector.md).")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @one_line_errors
 def train(data, out, model, width, img, epochs, batch, lr, optimizer, anchors, no_augment, multiscale, workers, seed,
-          device, resume, quiet):
+          device, resume, tensorboard, nproc, quiet):
     """Train on DATA's train split, validating on val each epoch.
 
-    The run folder gets results.csv, results.png (loss and mAP curves), best.pt and last.pt.
+    The run folder gets results.csv (per epoch), steps.csv (per step), results.png (loss and mAP curves),
+    best.pt, last.pt and args.json, and TensorBoard event files when tensorboard is installed.
+    Under torchrun (torchrun --nproc_per_node N -m berrydet train ...) it trains data-parallel, as --nproc N.
     """
+    import os
+
+    from .distributed import launch
     from .train import train as run
 
     cfg = TrainConfig(data=data, out=out, model=model, width=width, img=img, epochs=epochs, batch=batch, lr=lr,
                       optimizer=optimizer, anchors=anchors, augment=not no_augment, multiscale=multiscale,
-                      workers=workers, seed=seed, device=device, resume=resume)
-    row = run(cfg, progress=not quiet, log=click.echo)
+                      workers=workers, seed=seed, device=device, resume=resume, tensorboard=tensorboard)
+    if nproc > 1:
+        if int(os.environ.get("WORLD_SIZE", "1")) > 1:
+            raise DetError("--nproc launches processes itself: leave it out under torchrun")
+        row = launch(cfg, nproc, progress=not quiet)
+    else:
+        rank = int(os.environ.get("RANK", "0"))
+        try:
+            row = run(cfg, progress=not quiet, log=click.echo)
+        except DetError as e:
+            if int(os.environ.get("WORLD_SIZE", "1")) > 1:
+                raise DetError(f"rank {rank}: {e}") from None
+            raise
+        if rank:
+            return
     click.echo(f"wrote {out}: best.pt, last.pt, results.csv, results.png (last epoch val AP50 {row.get('val_AP50', 0):.3f})")
 
 
@@ -120,7 +143,7 @@ def evaluate(ckpt, data, split, out, category, device):
     ds = CocoDetection(ann, root, det.img_size)
     if category not in ds.class_names:
         raise DetError(f"unknown category {category!r} (known: {', '.join(ds.class_names)})")
-    results = predict_dataset(det.model, ds, det.device)
+    results = predict_dataset(det, ds)
     metrics = coco_metrics(ann, results)
     doc = json.loads(Path(ann).read_text(encoding="utf-8"))
     pr = pr_curves(doc, results, ds.category_ids[ds.class_names.index(category)])
@@ -144,6 +167,27 @@ def evaluate(ckpt, data, split, out, category, device):
                f"{category}: AP50 {metrics['per_class'].get(category, {}).get('AP50', 0):.3f}, "
                f"precision {op['precision']:.3f} / recall {op['recall']:.3f} at confidence 0.6, IoU 0.5")
     click.echo(f"wrote {out}: metrics.json, pr_curve.csv, pr_curve.png")
+
+
+@main.command()
+@click.argument("ckpt", type=click.Path())
+@click.option("--format", "fmt", default="onnx", show_default=True, type=click.Choice(["onnx"]))
+@click.option("--out", required=True, type=click.Path(dir_okay=False), help="The exported file (e.g. best.onnx).")
+@click.option("--img", default=None, type=click.IntRange(min=32),
+              help="Input side of the graph, a multiple of 32 (default: the checkpoint's training size).")
+@click.option("--dynamic-batch", is_flag=True, help="Any batch size (default: batch 1).")
+@click.option("--opset", default=17, show_default=True, type=click.IntRange(min=13), help="ONNX opset.")
+@one_line_errors
+def export(ckpt, fmt, out, img, dynamic_batch, opset):
+    """Export CKPT for onnxruntime: letterboxed images in, the head and its decoded boxes and confidences
+    out (NMS stays outside the graph). Detector.load, berrydet eval and berryrl --detector take the file.
+
+    Needs the onnx extra: pip install 'berry[onnx]'."""
+    from .export import export_onnx
+
+    meta = export_onnx(ckpt, out, img_size=img, dynamic_batch=dynamic_batch, opset=opset)
+    click.echo(f"wrote {out}: {meta['model']} x{meta['width']}, {meta['img_size']} px, classes "
+               f"{', '.join(meta['class_names'])}, batch {'dynamic' if dynamic_batch else 1}")
 
 
 @main.command()

@@ -41,6 +41,7 @@ class TrainConfig:
     val_split: str = "val"
     train_split: str = "train"
     resume: bool = False
+    tensorboard: bool | None = None  # TensorBoard event files beside results.csv; None: when tensorboard is installed
 
     def __post_init__(self):
         if self.model not in MODEL_NAMES:

@@ -4,6 +4,7 @@
     det.max_confidence(images, category="ripe")   # one float per image, batched, no grad
     det.detect(images)                            # boxes (K, 4) xyxy original pixels, scores, classes
     det.category_ids[c]                           # the COCO category id of class c (from the checkpoint)
+    Detector.load("runs/x/best.onnx")             # an export (berrydet.export): onnxruntime, the same API
 
 Images are uint8 HWC RGB numpy arrays of any size (a list, or one (N, H, W, 3) array).
 """
@@ -16,7 +17,7 @@ import torch
 from .checkpoint import load_checkpoint, model_from_checkpoint
 from .data import letterbox, unletterbox
 from .errors import DetError
-from .model import Detections, decode, postprocess
+from .model import Detections, postprocess_scores, scores
 
 __all__ = ["Detector"]
 
@@ -46,10 +47,25 @@ class Detector:
     @classmethod
     def load(cls, ckpt, device=None, img_size: int | None = None, **kw) -> "Detector":
         """The detector of a berrydet checkpoint, at its training input size or at ``img_size`` (a
-        multiple of the model's stride: the model is fully convolutional)."""
+        multiple of the model's stride: the model is fully convolutional); of a ``.onnx`` export
+        (``berrydet.export.OnnxDetector``, onnxruntime) at its exported size."""
+        if str(ckpt).endswith(".onnx"):
+            from .export import OnnxDetector
+
+            return OnnxDetector(ckpt, device, img_size, **kw)
         c = load_checkpoint(ckpt)
         return cls(model_from_checkpoint(c), img_size or c["img_size"], c["class_names"], device,
                    category_ids=c["category_ids"], **kw)
+
+    def at_size(self, img_size: int) -> "Detector":
+        """The same detector at another input size (the same model and classes)."""
+        return Detector(self.model, img_size, self.class_names, self.device, self.conf_thresh, self.nms_iou,
+                        self.category_ids)
+
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Letterboxed inputs (B, 3, S, S) in [0, 1] -> boxes (B, N, 4) xyxy input pixels and confidences
+        (B, N, C), objectness x class probability."""
+        return scores(self.model(x), self.model.anchors, self.model.stride)
 
     def _batch(self, images):
         if isinstance(images, np.ndarray) and images.ndim == 3:
@@ -69,9 +85,8 @@ class Detector:
     def detect(self, images, conf_thresh: float | None = None) -> list[Detections]:
         """Detections per image in original pixels (classes index ``class_names``)."""
         x, metas = self._batch(images)
-        raw = self.model(x)
-        dets = postprocess(*decode(raw, self.model.anchors, self.model.stride),
-                           self.conf_thresh if conf_thresh is None else conf_thresh, self.nms_iou)
+        dets = postprocess_scores(*self.forward(x), self.conf_thresh if conf_thresh is None else conf_thresh,
+                                  self.nms_iou)
         return [Detections(unletterbox(d.boxes, s, pad).cpu(), d.scores.cpu(), d.classes.cpu())
                 for d, (s, pad) in zip(dets, metas)]
 
@@ -84,5 +99,4 @@ class Detector:
             raise DetError(f"unknown category {category!r} (known: {', '.join(self.class_names)})")
         c = self.class_names.index(category)
         x, _ = self._batch(images)
-        _, obj, cls = decode(self.model(x), self.model.anchors, self.model.stride)
-        return (obj * cls[..., c]).max(1).values.cpu().numpy().astype(np.float64)
+        return self.forward(x)[1][..., c].max(1).values.cpu().numpy().astype(np.float64)

@@ -28,17 +28,23 @@ def predict_dataset(model, dataset, device="cpu", batch_size: int = 8, conf_thre
                     nms_iou: float = 0.4, max_det: int = 100) -> list[dict]:
     """COCO results (image_id, category_id, bbox xywh in original pixels, score) for every image.
 
-    ``category_id`` is the dataset's id of the class; torch's global RNG is not drawn from."""
+    ``model`` is a ``YOLO`` (run on ``device``) or a ``berrydet.Detector`` (a checkpoint's or an ONNX
+    export's, on its own device). ``category_id`` is the dataset's id of the class; torch's global RNG
+    is not drawn from."""
     from .data import collate, unletterbox
-    from .model import decode, postprocess
+    from .detector import Detector
+    from .model import postprocess_scores, scores
 
-    model.eval()
+    if isinstance(model, Detector):
+        forward, device = model.forward, model.device
+    else:
+        model.eval()
+        forward = lambda x: scores(model(x), model.anchors, model.stride)  # noqa: E731
     loader = torch.utils.data.DataLoader(dataset, batch_size=batch_size, shuffle=False, collate_fn=collate,
                                          generator=torch.Generator())  # its own: the global RNG is left alone
     out = []
     for x, _, metas in loader:
-        raw = model(x.to(device))
-        dets = postprocess(*decode(raw, model.anchors, model.stride), conf_thresh, nms_iou, max_det)
+        dets = postprocess_scores(*forward(x.to(device)), conf_thresh, nms_iou, max_det)
         for d, meta in zip(dets, metas):
             b = unletterbox(d.boxes.cpu(), meta["scale"], meta["pad"]).numpy()
             for box, score, c in zip(b, d.scores.cpu().numpy(), d.classes.cpu().numpy()):

@@ -25,7 +25,8 @@ from torchvision.ops import batched_nms
 
 from .config import MODEL_NAMES
 
-__all__ = ["MODELS", "VOC_ANCHORS", "YOLO", "build_model", "split_head", "decode", "postprocess", "Detections"]
+__all__ = ["MODELS", "VOC_ANCHORS", "YOLO", "build_model", "split_head", "decode", "scores", "postprocess",
+           "postprocess_scores", "Detections"]
 
 #: The VOC anchors (grid cells at stride 32) the original used unfitted; berrydet fits its own by k-means.
 VOC_ANCHORS = ((1.08, 1.19), (3.42, 4.41), (6.63, 11.38), (9.42, 5.11), (16.62, 10.52))
@@ -166,6 +167,12 @@ def decode(raw: torch.Tensor, anchors: torch.Tensor, stride: int = 32):
     return boxes, obj, cls
 
 
+def scores(raw: torch.Tensor, anchors: torch.Tensor, stride: int = 32) -> tuple[torch.Tensor, torch.Tensor]:
+    """Raw head -> boxes (B, N, 4) xyxy pixels and confidences (B, N, C) = objectness x class probability."""
+    boxes, obj, cls = decode(raw, anchors, stride)
+    return boxes, obj.unsqueeze(-1) * cls
+
+
 @dataclass
 class Detections:
     """One image's detections: boxes (K, 4) xyxy pixels, scores (K,), classes (K,) int64 (0-based)."""
@@ -178,8 +185,13 @@ class Detections:
 def postprocess(boxes: torch.Tensor, obj: torch.Tensor, cls: torch.Tensor, conf_thresh: float = 0.01,
                 nms_iou: float = 0.4, max_det: int = 100) -> list[Detections]:
     """Per image: (box, class) pairs with obj * p_class >= conf_thresh, class-wise NMS, best max_det."""
+    return postprocess_scores(boxes, obj.unsqueeze(-1) * cls, conf_thresh, nms_iou, max_det)
+
+
+def postprocess_scores(boxes: torch.Tensor, conf: torch.Tensor, conf_thresh: float = 0.01, nms_iou: float = 0.4,
+                       max_det: int = 100) -> list[Detections]:
+    """``postprocess`` from the confidences (B, N, C) = objectness x class probability."""
     out = []
-    conf = obj.unsqueeze(-1) * cls  # (B, N, C)
     for k in range(boxes.shape[0]):
         idx, c = torch.nonzero(conf[k] >= conf_thresh, as_tuple=True)
         bx, sc = boxes[k][idx], conf[k][idx, c]

@@ -1,9 +1,12 @@
-"""Training: one function, one run folder (``results.csv``, ``results.png``, ``best.pt``, ``last.pt``).
+"""Training: one function, one run folder (``results.csv``, ``steps.csv``, ``results.png``, ``best.pt``,
+``last.pt``, and TensorBoard event files when tensorboard is installed).
 
 Reads top to bottom: data -> anchors (k-means on the training boxes, stored in the checkpoint) ->
 model -> optimiser and schedule -> epochs of region-loss steps -> validation mAP (pycocotools) ->
 checkpoints. Departures from darknet's recipe are named in ``TrainConfig`` (``berrydet.config``,
 re-exported here). Seeded by ``cfg.seed`` inside forked torch RNGs: the caller's random state is untouched.
+Under torchrun (or ``--nproc``) the same function trains data-parallel (``berrydet.distributed``):
+the same batches, schedule and files as one process.
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ from .anchors import kmeans_anchors, mean_best_iou
 from .checkpoint import load_checkpoint, save_checkpoint
 from .config import NUM_ANCHORS, TrainConfig
 from .data import Augment, CocoDetection, collate, resolve_split
+from .distributed import Dist, global_batchnorm
 from .errors import DetError
 from .evaluate import coco_metrics, predict_dataset
 from .loss import Targets, region_loss
@@ -73,14 +77,33 @@ def train(cfg: TrainConfig, progress: bool = True, log=print) -> dict:
 
     Seeded by ``cfg.seed`` alone; the caller's random state is left as it was (torch's RNGs are forked,
     numpy's global RNG is not used)."""
-    device = pick_device(cfg.device)
-    with _seeded(cfg.seed, device):
-        return _train(cfg, device, progress, log)
+    d = Dist.from_env(pick_device(cfg.device))
+    try:
+        with _seeded(cfg.seed, d.device):
+            return _train(cfg, d, progress and d.main, log if d.main else (lambda *a, **k: None))
+    finally:
+        d.close()
 
 
-def _train(cfg: TrainConfig, device: torch.device, progress: bool, log) -> dict:
+def _tensorboard(cfg: TrainConfig, out: Path, purge_step: int):
+    """A SummaryWriter in the run folder, or None (off, or tensorboard not installed and not asked for)."""
+    if cfg.tensorboard is False:
+        return None
+    try:
+        from torch.utils.tensorboard import SummaryWriter
+    except ImportError:
+        if cfg.tensorboard:
+            raise DetError("--tensorboard needs tensorboard: pip install 'berry[tensorboard]'") from None
+        return None
+    return SummaryWriter(str(out), purge_step=purge_step)
+
+
+def _train(cfg: TrainConfig, d: Dist, progress: bool, log) -> dict:
     from tqdm import tqdm
 
+    device = d.device
+    if cfg.batch % d.world:
+        raise DetError(f"--batch {cfg.batch} does not split evenly over {d.world} processes")
     out = Path(cfg.out)
     # -- data
     tr_ann, tr_root = resolve_split(cfg.data, cfg.train_split)
@@ -107,36 +130,49 @@ def _train(cfg: TrainConfig, device: torch.device, progress: bool, log) -> dict:
         log(f"anchors (k-means, grid cells): {np.round(anchors, 2).tolist()}; mean best IoU "
             f"{mean_best_iou(wh, anchors * 32):.3f} (VOC anchors: {mean_best_iou(wh, np.asarray(VOC_ANCHORS) * 32):.3f})"
             if enough else f"fewer than {NUM_ANCHORS} boxes: VOC anchors")
-    model = YOLO(cfg.model, len(train_ds.class_names), anchors.tolist(), cfg.width).to(device)
+    model = global_batchnorm(YOLO(cfg.model, len(train_ds.class_names), anchors.tolist(), cfg.width), d).to(device)
     if cfg.optimizer == "adamw":
         opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     else:
         opt = torch.optim.SGD(model.parameters(), lr=cfg.lr, momentum=0.9, weight_decay=cfg.weight_decay)
-    history, start_epoch, best = [], 0, -1.0
+    history, steps, start_epoch, best = [], [], 0, -1.0
     if ckpt is not None:
         model.load_state_dict(ckpt["state_dict"])
         opt.load_state_dict(ckpt["optimizer"])
         history, start_epoch, best = list(ckpt["history"]), int(ckpt["epoch"]) + 1, float(ckpt["best_map"])
+        steps = list(ckpt.get("steps", []))
         if start_epoch >= cfg.epochs:
             log(f"{out} already trained {start_epoch} epochs")
             return history[-1] if history else {}
-    out.mkdir(parents=True, exist_ok=True)
-    atomic_write_json(out / "args.json", asdict(cfg), indent=2)
+    # data parallel: each rank a replica; its share of every global batch (DistributedSampler's
+    # interleaving of one permutation: one process draws that permutation and takes it whole)
+    net = model
+    if d.active:
+        net = torch.nn.parallel.DistributedDataParallel(model, device_ids=[device] if device.type == "cuda" else None)
     amp = device.type == "cuda"
     scaler = torch.amp.GradScaler("cuda", enabled=amp)
     steps_per_epoch = math.ceil(len(train_ds) / cfg.batch)
     total = cfg.epochs * steps_per_epoch
     warm = max(1.0, cfg.warmup_epochs * steps_per_epoch)
     rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, 7]))
+    for _ in range(start_epoch * steps_per_epoch if cfg.multiscale else 0):  # a resumed run's sizes go on
+        rng.integers(max(2, cfg.img // 32 - 3), cfg.img // 32 + 4)
     extra = dict(class_names=train_ds.class_names, category_ids=train_ds.category_ids)
+    sampler = torch.utils.data.DistributedSampler(train_ds, num_replicas=d.world, rank=d.rank, shuffle=True,
+                                                  seed=cfg.seed * 1000, drop_last=False)
+    tb = None
+    if d.main:
+        out.mkdir(parents=True, exist_ok=True)
+        atomic_write_json(out / "args.json", {**asdict(cfg), "world_size": d.world}, indent=2)
+        tb = _tensorboard(cfg, out, purge_step=start_epoch * steps_per_epoch)
     for epoch in range(start_epoch, cfg.epochs):
         train_ds.set_epoch(epoch)
-        g = torch.Generator().manual_seed(cfg.seed * 1000 + epoch)
-        loader = torch.utils.data.DataLoader(train_ds, batch_size=cfg.batch, shuffle=True, generator=g,
+        sampler.set_epoch(epoch)  # permutation seed: seed * 1000 + epoch
+        loader = torch.utils.data.DataLoader(train_ds, batch_size=cfg.batch // d.world, sampler=sampler,
                                              num_workers=cfg.workers, collate_fn=collate, drop_last=False,
                                              persistent_workers=False)
-        model.train()
-        sums, n_img, t0 = {}, 0, time.perf_counter()
+        net.train()
+        sums, n_img, t0, step_losses = {}, 0, time.perf_counter(), []
         bar = tqdm(loader, desc=f"epoch {epoch + 1}/{cfg.epochs}", disable=not progress, leave=False, dynamic_ncols=True)
         for k, (x, tg, _) in enumerate(bar):
             step = epoch * steps_per_epoch + k
@@ -146,7 +182,7 @@ def _train(cfg: TrainConfig, device: torch.device, progress: bool, log) -> dict:
             if cfg.multiscale:
                 x, tg = _resize_batch(x, tg, int(rng.integers(max(2, cfg.img // 32 - 3), cfg.img // 32 + 4)) * 32)
             with torch.autocast(device.type, enabled=amp):
-                raw = model(x)
+                raw = net(x)
             try:
                 loss, terms = region_loss(raw.float(), tg, model.anchors, seen=step * cfg.batch)
             except FloatingPointError as e:
@@ -159,31 +195,58 @@ def _train(cfg: TrainConfig, device: torch.device, progress: bool, log) -> dict:
             scaler.update()
             n_img += len(x)
             terms["loss"] = float(loss.detach())
+            step_losses.append((step, opt.param_groups[0]["lr"], terms["loss"] * len(x), len(x)))
             for key, v in terms.items():
                 sums[key] = sums.get(key, 0.0) + v * len(x)
             bar.set_postfix(loss=f"{terms['loss']:.3f}", obj=f"{terms['obj']:.3f}", img_s=f"{n_img / (time.perf_counter() - t0):.1f}")
         bar.close()
         train_time = time.perf_counter() - t0
+        # -- the epoch's figures over every rank: loss terms and images, and each step's global loss
+        names = ("loss", "coord", "obj", "noobj", "cls")
+        tot = d.sum_(torch.tensor([sums.get(k, 0.0) for k in names] + [n_img], dtype=torch.float64))
+        per_step = d.sum_(torch.tensor([[s_[2], s_[3]] for s_ in step_losses], dtype=torch.float64).reshape(-1, 2))
+        n_img = int(tot[-1])
+        steps += [{"step": s_[0] + 1, "epoch": epoch + 1, "lr": s_[1], "loss": float(v[0] / v[1]), "images": int(v[1])}
+                  for s_, v in zip(step_losses, per_step)]
+        if not d.main:  # validation, logs and checkpoints are rank 0's; the others wait for them
+            d.barrier()
+            continue
         # -- validation mAP
         m = coco_metrics(va_ann, predict_dataset(model, val_ds, device)) if len(val_ds) else {"AP": 0, "AP50": 0, "per_class": {}}
         ripe = m["per_class"].get("ripe", {}).get("AP50", 0.0)
         row = {"epoch": epoch + 1, "lr": opt.param_groups[0]["lr"],
-               **{k: sums.get(k, 0.0) / max(1, n_img) for k in ("loss", "coord", "obj", "noobj", "cls")},
+               **{k: float(tot[i]) / max(1, n_img) for i, k in enumerate(names)},
                "val_AP": m["AP"], "val_AP50": m["AP50"], "val_ripe_AP50": ripe,
                "train_s": round(train_time, 2), "img_s": round(n_img / train_time, 2)}
         history.append(row)
-        with atomic_open(out / "results.csv", "w", newline="") as f:  # rewritten whole each epoch
-            w = csv.DictWriter(f, fieldnames=list(row))
-            w.writeheader()
-            w.writerows(history)
+        _write_csv(out / "results.csv", history)  # rewritten whole each epoch
+        _write_csv(out / "steps.csv", steps)
         plot_history(history, out / "results.png")
+        if tb is not None:
+            for s_ in steps[-len(step_losses):]:
+                tb.add_scalar("train/step_loss", s_["loss"], s_["step"])
+            for k, v in row.items():
+                if k != "epoch":
+                    tb.add_scalar(("val/" if k.startswith("val_") else "train/") + k.removeprefix("val_"), v,
+                                  (epoch + 1) * steps_per_epoch)
+            tb.flush()
         is_best = m["AP50"] > best
         best = max(best, m["AP50"])
         save_checkpoint(out / "last.pt", model, cfg.img, **extra, epoch=epoch, optimizer=opt.state_dict(),
-                        best_map=best, history=history, seed=cfg.seed, args=asdict(cfg))
+                        best_map=best, history=history, steps=steps, seed=cfg.seed, args=asdict(cfg))
         if is_best:
             save_checkpoint(out / "best.pt", model, cfg.img, **extra, epoch=epoch, best_map=best, history=history,
                             seed=cfg.seed, args=asdict(cfg))
         log(f"epoch {epoch + 1}/{cfg.epochs}: loss {row['loss']:.3f}  val AP50 {m['AP50']:.3f}  AP {m['AP']:.3f}  "
             f"ripe AP50 {ripe:.3f}  {row['img_s']:.1f} img/s")
-    return history[-1]
+        d.barrier()
+    if tb is not None:
+        tb.close()
+    return history[-1] if history else {}
+
+
+def _write_csv(path: Path, rows: list[dict]) -> None:
+    with atomic_open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]) if rows else [])
+        w.writeheader()
+        w.writerows(rows)

@@ -212,8 +212,7 @@ class DetectorOracle:
         if isinstance(detector, Detector):
             self.detector = detector
             if input_size is not None:
-                self.detector = Detector(detector.model, input_size, detector.class_names, detector.device,
-                                         category_ids=detector.category_ids)
+                self.detector = detector.at_size(input_size)
         else:
             self.detector = Detector.load(detector, device=device, img_size=input_size)
         if category not in self.detector.class_names:

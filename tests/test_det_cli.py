@@ -20,7 +20,7 @@ from berrydet.cli import main
 from berrydet.config import ANCHOR_SOURCES, MODEL_NAMES, NUM_ANCHORS, OPTIMIZERS, TrainConfig, default_of
 from berrydet.model import MODELS, YOLO
 
-CLI_ONLY = {"out", "quiet"}  # train options no TrainConfig field holds
+CLI_ONLY = {"out", "quiet", "nproc"}  # train options no TrainConfig field holds
 
 
 def _defaults(command: str) -> dict:

@@ -159,3 +159,25 @@ def test_training_is_seeded_by_its_config_alone_and_leaves_the_callers_rng_alone
     assert all(torch.equal(a["state_dict"][k], b["state_dict"][k]) for k in a["state_dict"])
     strip = lambda h: [{k: v for k, v in row.items() if k not in ("train_s", "img_s")} for row in h]  # noqa: E731
     assert strip(a["history"]) == strip(b["history"])
+
+
+def test_tensorboard_holds_the_scalars_of_results_csv(tiny_dataset, tmp_path):
+    pytest.importorskip("tensorboard")
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    from berrydet.train import TrainConfig, train
+
+    out, _ = tiny_dataset
+    run = tmp_path / "run"
+    train(TrainConfig(data=str(out), out=str(run), img=64, width=0.25, batch=4, epochs=2, workers=0),
+          progress=False, log=lambda *a: None)
+    assert list(run.glob("events.out.tfevents.*"))
+    ea = EventAccumulator(str(run))
+    ea.Reload()
+    rows = list(__import__("csv").DictReader(open(run / "results.csv")))
+    steps = list(__import__("csv").DictReader(open(run / "steps.csv")))
+    for tag, col in (("train/loss", "loss"), ("val/AP50", "val_AP50"), ("train/lr", "lr"), ("train/img_s", "img_s")):
+        got = [e.value for e in ea.Scalars(tag)]
+        assert got == pytest.approx([float(r[col]) for r in rows], rel=1e-5), tag
+    assert [e.value for e in ea.Scalars("train/step_loss")] == pytest.approx([float(s["loss"]) for s in steps], rel=1e-5)
+    assert [int(s["step"]) for s in steps] == list(range(1, len(steps) + 1))
