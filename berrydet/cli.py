@@ -166,6 +166,10 @@ def evaluate(ckpt, data, split, out, category, device):
     click.echo(f"AP {metrics['AP']:.3f}  AP50 {metrics['AP50']:.3f}  AP75 {metrics['AP75']:.3f}  "
                f"{category}: AP50 {metrics['per_class'].get(category, {}).get('AP50', 0):.3f}, "
                f"precision {op['precision']:.3f} / recall {op['recall']:.3f} at confidence 0.6, IoU 0.5")
+    sizes = metrics.get("per_class", {}).get(category, {}).get("by_size", {})
+    if sizes:
+        click.echo(f"{category} AP50 by size (sqrt(area) px): " + ", ".join(
+            f"{b} {v['AP50']:.3f} ({v['boxes']} boxes)" for b, v in sizes.items()))
     click.echo(f"wrote {out}: metrics.json, pr_curve.csv, pr_curve.png")
 
 

@@ -13,7 +13,7 @@ from .errors import DetError
 
 __all__ = ["TrainConfig", "MODEL_NAMES", "OPTIMIZERS", "ANCHOR_SOURCES", "NUM_ANCHORS", "default_of"]
 
-MODEL_NAMES = ("yolov2-tiny", "yolov2")  # ``berrydet.model.MODELS`` maps these to their backbones
+MODEL_NAMES = ("yolov2-tiny", "yolov2", "yolov2-tiny-s16")  # ``berrydet.model.MODELS`` maps these to their backbones
 OPTIMIZERS = ("adamw", "sgd")
 ANCHOR_SOURCES = ("kmeans", "voc")
 NUM_ANCHORS = 5  # YOLOv2's: k of the k-means, and the length of the VOC anchors

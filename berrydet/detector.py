@@ -17,7 +17,7 @@ import torch
 from .checkpoint import load_checkpoint, model_from_checkpoint
 from .data import letterbox, unletterbox
 from .errors import DetError
-from .model import Detections, postprocess_scores, scores
+from .model import INPUT_MULTIPLE, Detections, postprocess_scores, scores
 
 __all__ = ["Detector"]
 
@@ -36,9 +36,8 @@ class Detector:
         self.memory_format = torch.channels_last if self.device.type == "cpu" else torch.contiguous_format
         self.model = self.model.to(memory_format=self.memory_format)
         self.img_size, self.class_names = int(img_size), list(class_names)
-        stride = int(getattr(model, "stride", 1))
-        if self.img_size < stride or self.img_size % stride:
-            raise DetError(f"the input size must be a positive multiple of the model's stride {stride}, got {img_size}")
+        if self.img_size < INPUT_MULTIPLE or self.img_size % INPUT_MULTIPLE:
+            raise DetError(f"the input size must be a positive multiple of {INPUT_MULTIPLE}, got {img_size}")
         self.category_ids = None if category_ids is None else [int(c) for c in category_ids]
         if self.category_ids is not None and len(self.category_ids) != len(self.class_names):
             raise DetError(f"{len(self.category_ids)} category ids for {len(self.class_names)} classes")

@@ -54,29 +54,54 @@ def predict_dataset(model, dataset, device="cpu", batch_size: int = 8, conf_thre
     return out
 
 
+#: The dataset's own size bins, on sqrt(area) in image pixels, ``area`` being COCO's field (berrydata:
+#: the berry's visible pixels), as COCOeval bins it. COCO's bins (32 and 96 px) put almost every
+#: berry in "small": in the paper recipe's 416 px test images, sqrt(area) of unripe berries is
+#: 4-23 px (10th-90th percentile; 38 / 37 / 25 % in these bins), of ripe ones 10-33 px (3 / 32 / 65 %).
+SIZE_BINS = (("small", 0.0, 8.0), ("medium", 8.0, 16.0), ("large", 16.0, 1e5))
+
+
+def _mean_valid(p: np.ndarray) -> float:
+    return float(p[p > -1].mean()) if (p > -1).any() else 0.0
+
+
 def coco_metrics(ann_file, results: list[dict]) -> dict:
-    """COCOeval bbox: AP, AP50, AP75 overall and AP, AP50 per category (0.0 when there is nothing)."""
+    """COCOeval bbox: AP, AP50, AP75 overall and AP, AP50 per category (0.0 when there is nothing),
+    and the same by box size (``SIZE_BINS``): ``by_size`` overall and in each category, with the
+    number of boxes of each bin."""
     from pycocotools.coco import COCO
     from pycocotools.cocoeval import COCOeval
 
     with contextlib.redirect_stdout(io.StringIO()):
         gt = COCO(str(ann_file))
         if not results or not gt.getAnnIds(iscrowd=False):
-            return {"AP": 0.0, "AP50": 0.0, "AP75": 0.0, "per_class": {}}
+            return {"AP": 0.0, "AP50": 0.0, "AP75": 0.0, "per_class": {}, "by_size": {}}
         dt = gt.loadRes(results)
         ev = COCOeval(gt, dt, "bbox")
+        ev.params.areaRng = [[0.0, 1e10]] + [[lo * lo, hi * hi] for _, lo, hi in SIZE_BINS]
+        ev.params.areaRngLbl = ["all"] + [name for name, _, _ in SIZE_BINS]
         ev.evaluate()
         ev.accumulate()
         ev.summarize()
-    per = {}
-    prec = ev.eval["precision"]  # (T, R, K, A, M)
+    prec = ev.eval["precision"]  # (T, R, K, A, M): IoU 0.5:0.95, recall, category, area range, max dets
+
+    def ap(k, a):
+        return {"AP": _mean_valid(prec[:, :, k, a, -1]), "AP50": _mean_valid(prec[0, :, k, a, -1])}
+
+    def boxes(cid, lo, hi):
+        ids = gt.getAnnIds(catIds=[cid] if cid is not None else [], iscrowd=False)
+        return sum(lo * lo <= gt.anns[i]["area"] < hi * hi for i in ids)
+
+    per, by_size = {}, {}
+    every = slice(None)
     for k, cid in enumerate(ev.params.catIds):
         name = gt.cats[cid]["name"]
-        p = prec[:, :, k, 0, -1]
-        p50 = prec[0, :, k, 0, -1]
-        per[name] = {"AP": float(p[p > -1].mean()) if (p > -1).any() else 0.0,
-                     "AP50": float(p50[p50 > -1].mean()) if (p50 > -1).any() else 0.0}
-    return {"AP": float(ev.stats[0]), "AP50": float(ev.stats[1]), "AP75": float(ev.stats[2]), "per_class": per}
+        per[name] = {**ap(k, 0), "by_size": {b: {**ap(k, a + 1), "boxes": int(boxes(cid, lo, hi))}
+                                             for a, (b, lo, hi) in enumerate(SIZE_BINS)}}
+    for a, (b, lo, hi) in enumerate(SIZE_BINS):
+        by_size[b] = {**ap(every, a + 1), "boxes": int(boxes(None, lo, hi)), "side_px": [lo, hi if hi < 1e5 else None]}
+    return {"AP": float(ev.stats[0]), "AP50": float(ev.stats[1]), "AP75": float(ev.stats[2]), "per_class": per,
+            "by_size": by_size}
 
 
 def greedy_matches(ious: np.ndarray, thresh: float) -> int:

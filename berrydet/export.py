@@ -37,7 +37,7 @@ from . import __version__
 from .checkpoint import load_checkpoint, model_from_checkpoint
 from .detector import Detector
 from .errors import DetError
-from .model import scores
+from .model import INPUT_MULTIPLE, scores
 
 __all__ = ["ONNX_FORMAT", "OUTPUTS", "export_onnx", "read_metadata", "OnnxDetector"]
 
@@ -73,8 +73,8 @@ def export_onnx(ckpt: str | Path, out: str | Path, img_size: int | None = None, 
     c = load_checkpoint(ckpt)
     model = model_from_checkpoint(c).eval()
     size = int(img_size or c["img_size"])
-    if size < model.stride or size % model.stride:
-        raise DetError(f"--img must be a positive multiple of the model's stride {model.stride}, got {size}")
+    if size < INPUT_MULTIPLE or size % INPUT_MULTIPLE:
+        raise DetError(f"--img must be a positive multiple of {INPUT_MULTIPLE}, got {size}")
     meta = {"format": ONNX_FORMAT, "berrydet": __version__, "model": c["model"], "width": c["width"],
             "img_size": size, "stride": model.stride, "anchors": c["anchors"], "class_names": c["class_names"],
             "category_ids": c["category_ids"], "dynamic_batch": bool(dynamic_batch), "outputs": list(OUTPUTS),

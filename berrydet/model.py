@@ -1,9 +1,10 @@
-"""YOLOv2-family detectors: ``yolov2-tiny`` and ``yolov2`` (Darknet-19 with the passthrough layer).
+"""YOLOv2-family detectors: ``yolov2-tiny``, ``yolov2`` (Darknet-19 with the passthrough layer) and
+``yolov2-tiny-s16`` (tiny with its output at stride 16).
 
-Output convention: the head gives ``(B, A * (5 + C), H/32, W/32)``; ``split_head`` views it as
-``(B, A, H/32, W/32, 5 + C)`` with channels ``tx, ty, tw, th, to, class logits...``.
-``decode`` turns that into boxes ``(B, N, 4)`` xyxy in input pixels, objectness ``(B, N)`` and class
-probabilities ``(B, N, C)``, with N = A * H/32 * W/32 ordered (anchor, row, column):
+Output convention: the head gives ``(B, A * (5 + C), H/s, W/s)`` at the model's stride s (32, or 16
+for ``-s16``); ``split_head`` views it as ``(B, A, H/s, W/s, 5 + C)`` with channels ``tx, ty, tw, th,
+to, class logits...``. ``decode`` turns that into boxes ``(B, N, 4)`` xyxy in input pixels, objectness
+``(B, N)`` and class probabilities ``(B, N, C)``, with N = A * H/s * W/s ordered (anchor, row, column):
 
 * centre: (sigmoid(tx) + column) * stride, (sigmoid(ty) + row) * stride;
 * size: anchor_w * exp(tw) * stride, anchor_h * exp(th) * stride (anchors in grid cells);
@@ -53,6 +54,8 @@ def _space_to_depth(x: torch.Tensor, s: int = 2) -> torch.Tensor:
 class TinyBackbone(nn.Module):
     """yolov2-tiny: six 3x3 convs with 2x2 max-pools (the last with stride 1), then two 3x3 convs."""
 
+    stride = 32
+
     def __init__(self, width: float):
         super().__init__()
         c = [_ch(x, width) for x in (16, 32, 64, 128, 256, 512, 1024)]
@@ -67,13 +70,38 @@ class TinyBackbone(nn.Module):
         layers += [ConvBN(cin, c[6]), ConvBN(c[6], c[6])]
         self.body = nn.Sequential(*layers)
         self.out_channels = c[6]
+        self.stride16_channels = c[4]  # the fifth conv's output, before its pool: stride 16
 
     def forward(self, x):
         return self.body(x)
 
 
+class TinyS16Backbone(TinyBackbone):
+    """yolov2-tiny with its output at stride 16 (departure: YOLOv2 predicts at stride 32 only). The
+    stride-32 features, reduced by a 1x1 conv and upsampled x2, are joined to the fifth conv's
+    stride-16 features and fused by a 3x3 conv, as YOLOv3-tiny's second output does; a grid cell is
+    then 16 px, so that berries of 5-15 px get cells and anchors of their own size."""
+
+    stride = 16
+
+    def __init__(self, width: float):
+        super().__init__(width)
+        c16, reduced = self.stride16_channels, _ch(128, width)
+        self.reduce = ConvBN(self.out_channels, reduced, 1)
+        self.fuse = ConvBN(reduced + c16, _ch(256, width))
+        self.out_channels = _ch(256, width)
+
+    def forward(self, x):
+        f16 = self.body[:9](x)  # conv 1-5 and the four pools before it: stride 16
+        f32 = self.body[9:](f16)
+        up = F.interpolate(self.reduce(f32), scale_factor=2, mode="nearest")
+        return self.fuse(torch.cat([up, f16], 1))
+
+
 class Darknet19Backbone(nn.Module):
     """yolov2: Darknet-19 to stride 32, two 3x3 convs, and the passthrough from stride 16 (reorg)."""
+
+    stride = 32
 
     def __init__(self, width: float):
         super().__init__()
@@ -103,13 +131,13 @@ class Darknet19Backbone(nn.Module):
         return self.fuse(torch.cat([p, f32], 1))
 
 
-MODELS = dict(zip(MODEL_NAMES, (TinyBackbone, Darknet19Backbone), strict=True))  # names: berrydet.config
+MODELS = dict(zip(MODEL_NAMES, (TinyBackbone, Darknet19Backbone, TinyS16Backbone), strict=True))  # names: berrydet.config
+INPUT_MULTIPLE = 32  # every backbone pools to stride 32: inputs are multiples of 32 whatever the output stride
 
 
 class YOLO(nn.Module):
-    """A YOLOv2-family detector: backbone + 1x1 head of A * (5 + C) channels, stride 32."""
-
-    stride = 32
+    """A YOLOv2-family detector: backbone + 1x1 head of A * (5 + C) channels at the backbone's stride
+    (``stride``: 32, or 16 for ``yolov2-tiny-s16``); anchors in grid cells of that stride."""
 
     def __init__(self, name: str = "yolov2-tiny", num_classes: int = 2, anchors=VOC_ANCHORS, width: float = 1.0):
         super().__init__()
@@ -120,6 +148,7 @@ class YOLO(nn.Module):
         self.name, self.width, self.num_classes = name, float(width), int(num_classes)
         self.register_buffer("anchors", torch.as_tensor(anchors, dtype=torch.float32).reshape(-1, 2))
         self.backbone = MODELS[name](width)
+        self.stride = int(self.backbone.stride)
         self.head = nn.Conv2d(self.backbone.out_channels, self.num_anchors * (5 + self.num_classes), 1)
         self._init_head()
 
@@ -135,9 +164,9 @@ class YOLO(nn.Module):
             b[:, 4] = -math.log(99.0)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """Images (B, 3, H, W) in [0, 1], H and W divisible by 32 -> raw head (B, A, H/32, W/32, 5 + C)."""
-        if x.shape[-1] % 32 or x.shape[-2] % 32:
-            raise ValueError(f"input size must be divisible by 32, got {tuple(x.shape[-2:])}")
+        """Images (B, 3, H, W) in [0, 1], H and W divisible by 32 -> raw head (B, A, H/s, W/s, 5 + C)."""
+        if x.shape[-1] % INPUT_MULTIPLE or x.shape[-2] % INPUT_MULTIPLE:
+            raise ValueError(f"input size must be divisible by {INPUT_MULTIPLE}, got {tuple(x.shape[-2:])}")
         return split_head(self.head(self.backbone(x)), self.num_anchors)
 
 

@@ -32,7 +32,7 @@ from .distributed import Dist, global_batchnorm
 from .errors import DetError
 from .evaluate import coco_metrics, predict_dataset
 from .loss import Targets, region_loss
-from .model import VOC_ANCHORS, YOLO
+from .model import MODELS, VOC_ANCHORS, YOLO
 from .plots import plot_history
 
 __all__ = ["TrainConfig", "train", "pick_device"]
@@ -118,17 +118,19 @@ def _train(cfg: TrainConfig, d: Dist, progress: bool, log) -> dict:
         ckpt = load_checkpoint(out / "last.pt")
     elif (out / "last.pt").exists():
         raise DetError(f"{out} already holds a run; pass --resume to continue it or choose another --out")
-    # -- anchors: k-means with the 1 - IoU distance on the training boxes (grid cells)
+    # -- anchors: k-means with the 1 - IoU distance on the training boxes (grid cells of the model's stride)
+    stride = MODELS[cfg.model].stride
+    voc = np.asarray(VOC_ANCHORS) * 32 / stride  # VOC's anchors are cells of 32 px
     if ckpt is not None:
         anchors = np.asarray(ckpt["anchors"])
     elif cfg.anchors == "voc":
-        anchors = np.asarray(VOC_ANCHORS)
+        anchors = voc
     else:
         wh = train_ds.box_sizes()
         enough = len(wh) >= NUM_ANCHORS
-        anchors = kmeans_anchors(wh, NUM_ANCHORS, seed=cfg.seed) if enough else np.asarray(VOC_ANCHORS)
-        log(f"anchors (k-means, grid cells): {np.round(anchors, 2).tolist()}; mean best IoU "
-            f"{mean_best_iou(wh, anchors * 32):.3f} (VOC anchors: {mean_best_iou(wh, np.asarray(VOC_ANCHORS) * 32):.3f})"
+        anchors = kmeans_anchors(wh, NUM_ANCHORS, seed=cfg.seed, stride=stride) if enough else voc
+        log(f"anchors (k-means, grid cells of {stride} px): {np.round(anchors, 2).tolist()}; mean best IoU "
+            f"{mean_best_iou(wh, anchors * stride):.3f} (VOC anchors: {mean_best_iou(wh, voc * stride):.3f})"
             if enough else f"fewer than {NUM_ANCHORS} boxes: VOC anchors")
     model = global_batchnorm(YOLO(cfg.model, len(train_ds.class_names), anchors.tolist(), cfg.width), d).to(device)
     if cfg.optimizer == "adamw":
@@ -184,7 +186,7 @@ def _train(cfg: TrainConfig, d: Dist, progress: bool, log) -> dict:
             with torch.autocast(device.type, enabled=amp):
                 raw = net(x)
             try:
-                loss, terms = region_loss(raw.float(), tg, model.anchors, seen=step * cfg.batch)
+                loss, terms = region_loss(raw.float(), tg, model.anchors, seen=step * cfg.batch, stride=model.stride)
             except FloatingPointError as e:
                 raise DetError(f"epoch {epoch + 1}, batch {k + 1}: {e}") from None
             opt.zero_grad(set_to_none=True)

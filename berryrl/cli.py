@@ -131,7 +131,7 @@ def main():
 @click.option("--oracle-device", default=None,
               help="torch device of the detector oracle in the actors (default: --device's).")
 @click.option("--oracle-size", default=None, type=click.IntRange(min=32),
-              help="Run the detector oracle at this input side, px, a multiple of its stride (the frame is "
+              help="Run the detector oracle at this input side, px, a multiple of 32 (the frame is "
                    "rendered at it) [default: the detector's training size].")
 @click.option("--renderer", type=click.Choice(["auto", "gl", "tiny"]), default=None,
               help="berrydata's renderer: gl (OpenGL, headless EGL), tiny (pybullet TinyRenderer) or auto "

@@ -203,7 +203,7 @@ class DetectorOracle:
     after class-wise NMS) on the frame rendered at the detector's input size. One forward pass a
     frame, or one for several frames (``batch``); confidences below ``conf_thresh`` are not kept (the
     confidence is then reported as 0). ``input_size`` runs the detector at another input side than it
-    was trained at (a multiple of its stride; the frame is then rendered at that size)."""
+    was trained at (a multiple of 32; the frame is then rendered at that size)."""
 
     def __init__(self, detector, category: str = "ripe", conf_thresh: float = 0.01, device=None,
                  input_size: int | None = None):

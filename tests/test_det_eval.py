@@ -76,3 +76,32 @@ def test_matches_agree_with_pycocotools(tmp_path):
     ours_tp = round(pr["recall"][i5][j] * pr["num_gt"])
     assert ours_tp == matched == 2
     assert ignored == 1  # pycocotools also ignores the detection inside the crowd region
+
+
+def test_ap_by_size_bins_counts_each_bin_on_its_own(tmp_path):
+    from berrydet.evaluate import SIZE_BINS, coco_metrics
+
+    images = [{"id": i, "file_name": f"{i}.jpg", "width": 100, "height": 100} for i in (1, 2)]
+    anns = [  # areas: 36 (side 6: small), 100 (side 10: medium), 400 (side 20: large)
+        {"id": 1, "image_id": 1, "category_id": 2, "bbox": [10, 10, 20, 20], "area": 400, "iscrowd": 0},
+        {"id": 2, "image_id": 1, "category_id": 2, "bbox": [60, 60, 10, 10], "area": 100, "iscrowd": 0},
+        {"id": 3, "image_id": 2, "category_id": 2, "bbox": [5, 5, 6, 6], "area": 36, "iscrowd": 0},
+        {"id": 4, "image_id": 2, "category_id": 1, "bbox": [50, 50, 20, 20], "area": 400, "iscrowd": 0},
+    ]
+    doc = {"images": images, "annotations": anns, "categories": [{"id": 1, "name": "unripe"}, {"id": 2, "name": "ripe"}]}
+    path = tmp_path / "gt.json"
+    path.write_text(json.dumps(doc))
+    found = [{"image_id": 1, "category_id": 2, "bbox": [10, 10, 20, 20], "score": 0.9},   # the large ripe box
+             {"image_id": 2, "category_id": 1, "bbox": [50, 50, 20, 20], "score": 0.8}]   # the large unripe box
+    m = coco_metrics(path, found)
+    assert [b for b, _, _ in SIZE_BINS] == list(m["by_size"]) == ["small", "medium", "large"]
+    ripe = m["per_class"]["ripe"]["by_size"]
+    assert {b: v["boxes"] for b, v in ripe.items()} == {"small": 1, "medium": 1, "large": 1}
+    assert ripe["large"]["AP50"] == pytest.approx(1.0) and ripe["small"]["AP50"] == 0.0 and ripe["medium"]["AP50"] == 0.0
+    assert m["by_size"]["large"]["boxes"] == 2 and m["by_size"]["large"]["AP50"] == pytest.approx(1.0)
+    # the overall figures are COCO's own (its default bins give the same "all")
+    with contextlib.redirect_stdout(io.StringIO()):
+        gt = COCO(str(path))
+        ev = COCOeval(gt, gt.loadRes(found), "bbox")
+        ev.evaluate(), ev.accumulate(), ev.summarize()
+    assert m["AP"] == pytest.approx(ev.stats[0]) and m["AP50"] == pytest.approx(ev.stats[1])

@@ -11,13 +11,14 @@ from berrydet.loss import Targets, build_targets, region_loss
 from berrydet.model import YOLO, decode, postprocess
 
 
-@pytest.mark.parametrize("name", ["yolov2-tiny", "yolov2"])
+@pytest.mark.parametrize("name,stride", [("yolov2-tiny", 32), ("yolov2", 32), ("yolov2-tiny-s16", 16)])
 @pytest.mark.parametrize("size", [(96, 96), (128, 64)])
-def test_models_shapes(name, size):
+def test_models_shapes(name, stride, size):
     m = YOLO(name, num_classes=2, width=0.25).eval()
+    assert m.stride == stride
     with torch.no_grad():
         raw = m(torch.rand(2, 3, *size))
-    assert raw.shape == (2, 5, size[0] // 32, size[1] // 32, 7)
+    assert raw.shape == (2, 5, size[0] // stride, size[1] // stride, 7)
     with pytest.raises(ValueError, match="divisible by 32"):
         m(torch.rand(1, 3, 100, 96))
 
@@ -85,14 +86,15 @@ def test_crowd_boxes_are_never_positives():
     assert torch.equal(a.boxes, t.boxes[:2])
 
 
-def test_a_loss_step_lowers_the_loss_on_a_fixed_batch():
+@pytest.mark.parametrize("name", ["yolov2-tiny", "yolov2-tiny-s16"])
+def test_a_loss_step_lowers_the_loss_on_a_fixed_batch(name):
     torch.manual_seed(0)
-    m = YOLO("yolov2-tiny", 2, width=0.25)
+    m = YOLO(name, 2, width=0.25)
     x, t = _batch()
     opt = torch.optim.Adam(m.parameters(), 1e-3)
     first = None
     for _ in range(40):
-        loss, _ = region_loss(m(x), t, m.anchors, seen=10**6)
+        loss, _ = region_loss(m(x), t, m.anchors, seen=10**6, stride=m.stride)
         first = first if first is not None else float(loss.detach())
         opt.zero_grad()
         loss.backward()
@@ -121,5 +123,5 @@ def test_detector_on_cpu_runs_channels_last_with_the_same_outputs():
     x, _ = det._batch(imgs)
     with torch.no_grad():
         assert torch.allclose(det.model(x), plain(x.contiguous()), atol=1e-4)
-    with pytest.raises(DetError, match="multiple of the model's stride"):
+    with pytest.raises(DetError, match="multiple of 32"):
         Detector(plain, 100, ["unripe", "ripe"], device="cpu")

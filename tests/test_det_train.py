@@ -19,7 +19,8 @@ from berrydet.model import YOLO, decode, postprocess
 
 
 @pytest.mark.slow
-def test_overfitting_a_handful_of_images_finds_their_boxes(tiny_dataset):
+@pytest.mark.parametrize("name", ["yolov2-tiny", "yolov2-tiny-s16"])
+def test_overfitting_a_handful_of_images_finds_their_boxes(tiny_dataset, name):
     out, _ = tiny_dataset
     ds = CocoDetection(*resolve_split(out, "train"), img_size=256)  # the 160 px images, upsampled: berries of 8-30 px
     idx = [i for i in range(len(ds)) if (ds.targets[i][:, 5] == 0).sum() >= 1][:4]
@@ -27,16 +28,18 @@ def test_overfitting_a_handful_of_images_finds_their_boxes(tiny_dataset):
     torch.manual_seed(0)
     from berrydet.anchors import kmeans_anchors
 
-    m = YOLO("yolov2-tiny", 2, kmeans_anchors(ds.box_sizes(), 5).tolist(), 0.5)
+    stride = 16 if name.endswith("-s16") else 32
+    m = YOLO(name, 2, kmeans_anchors(ds.box_sizes(), 5, stride=stride).tolist(), 0.5)
+    assert m.stride == stride
     opt = torch.optim.AdamW(m.parameters(), 2e-3, weight_decay=0.0)
     for _ in range(200):
-        loss, _ = region_loss(m(x), tg, m.anchors, seen=10**6)
+        loss, _ = region_loss(m(x), tg, m.anchors, seen=10**6, stride=m.stride)
         opt.zero_grad()
         loss.backward()
         opt.step()
     m.eval()
     with torch.no_grad():
-        dets = postprocess(*decode(m(x), m.anchors), conf_thresh=0.3)
+        dets = postprocess(*decode(m(x), m.anchors, m.stride), conf_thresh=0.3)
     found = total = 0
     for k, d in enumerate(dets):
         gt = tg.boxes[(tg.batch_index == k) & ~tg.crowd]

@@ -94,7 +94,7 @@ def test_detector_oracle_batch_size_and_truth_in_info(detector_ckpt):
     small.close()
     from berrydet.errors import DetError
 
-    with pytest.raises(DetError, match="multiple of the model's stride 32"):
+    with pytest.raises(DetError, match="multiple of 32"):
         ViewpointEnv(str(detector_ckpt), oracle_size=40)
     for e in envs:
         e.close()
@@ -167,7 +167,7 @@ def test_cli_actors_and_oracle_options(tmp_path, detector_ckpt):
     r = run("train", "--oracle", "truth", *tiny, "--steps", 10, "--oracle-size", 64, "--out", tmp_path / "x")
     assert r.exit_code == 2 and "detector oracle" in r.output
     r = run("train", "--detector", detector_ckpt, *tiny, "--steps", 10, "--oracle-size", 48, "--out", tmp_path / "x")
-    assert r.exit_code == 2 and "multiple of the model's stride" in r.output and not (tmp_path / "x").exists()
+    assert r.exit_code == 2 and "multiple of 32" in r.output and not (tmp_path / "x").exists()
     from berrydet.checkpoint import save_checkpoint
     from berrydet.model import YOLO
 
