@@ -36,7 +36,8 @@ from berrydet.loss import Targets, region_loss  # noqa: E402
 from berrydet.model import YOLO  # noqa: E402
 from berrydet.train import pick_device  # noqa: E402
 
-CONFIGS = [("yolov2-tiny", 0.25), ("yolov2-tiny", 0.5), ("yolov2-tiny", 1.0), ("yolov2", 0.5), ("yolov2", 1.0)]
+CONFIGS = [("yolov2-tiny", 0.25), ("yolov2-tiny", 0.5), ("yolov2-tiny", 1.0), ("yolov2-tiny-s16", 0.5), ("yolov2", 0.5),
+           ("yolov2", 1.0)]
 
 
 def _median_ms(fn, repeats: int, warmup: int = 3) -> float:
@@ -97,7 +98,7 @@ def main():
                     torch.arange(16).repeat_interleave(6), torch.zeros(96, dtype=torch.bool)).to(device)
 
         def step():
-            loss, _ = region_loss(train_model(x), t, train_model.anchors)
+            loss, _ = region_loss(train_model(x), t, train_model.anchors, stride=train_model.stride)
             opt.zero_grad()
             loss.backward()
             opt.step()

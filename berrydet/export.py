@@ -24,7 +24,9 @@ from __future__ import annotations
 
 import io
 import json
+import os
 import warnings
+import weakref
 from pathlib import Path
 
 import numpy as np
@@ -45,6 +47,23 @@ ONNX_FORMAT = "berrydet-onnx-1"
 OUTPUTS = ("raw", "boxes", "scores")
 META_KEY = "berrydet"
 OPSET = 17
+
+
+# onnxruntime sessions are not fork-safe: a forked child that destroys an inherited session joins
+# threads that are its parent's and hangs. After a fork, the child keeps its copies of this process's
+# sessions alive to its end (never destroyed) and its detectors refuse to run (load them again there).
+_DETECTORS: "weakref.WeakSet[OnnxDetector]" = weakref.WeakSet()
+_INHERITED: list = []
+
+
+def _after_fork_in_child():
+    for det in list(_DETECTORS):
+        if det.session is not None:
+            _INHERITED.append(det.session)
+            det.session = None
+
+
+os.register_at_fork(after_in_child=_after_fork_in_child)
 
 
 class _Graph(nn.Module):
@@ -158,6 +177,7 @@ class OnnxDetector(Detector):
         self._outputs = [o.name for o in self.session.get_outputs()]
         if set(OUTPUTS) - set(self._outputs):
             raise DetError(f"{self.path} lacks the outputs {', '.join(sorted(set(OUTPUTS) - set(self._outputs)))}")
+        _DETECTORS.add(self)
 
     def at_size(self, img_size: int) -> "Detector":
         if int(img_size) == self.img_size:
@@ -166,6 +186,9 @@ class OnnxDetector(Detector):
 
     def run(self, x: torch.Tensor) -> dict[str, np.ndarray]:
         """The graph's outputs for a batch of letterboxed inputs (B, 3, S, S) in [0, 1]."""
+        if self.session is None:
+            raise DetError(f"the ONNX detector of {self.path} was loaded before this process forked: "
+                           f"load it again here (onnxruntime sessions do not survive a fork)")
         x = np.ascontiguousarray(x.cpu().numpy(), dtype=np.float32)
         step = self.max_batch or len(x)
         parts = [self.session.run(list(OUTPUTS), {"images": x[i:i + step]}) for i in range(0, len(x), step)]

@@ -139,3 +139,47 @@ def test_bad_exports_and_files_are_one_line_errors(tmp_path):
         Detector.load(tmp_path / "ok.onnx", img_size=128)
     res = r.invoke(main, ["eval", str(plain), str(tmp_path), "--out", str(tmp_path / "e")])
     assert res.exit_code == 2 and "not a berrydet export" in res.output
+
+
+def _child_drops_its_inherited_detector(path, q):
+    import gc
+
+    det = Detector.load(path)  # noqa: F841 - a detector of the child's own works
+    ok = det.max_confidence(np.zeros((32, 32, 3), np.uint8)).shape == (1,)
+    gc.collect()  # the parent's inherited session (garbage or alive) must not be destroyed here
+    try:
+        _INHERITED_DET.max_confidence(np.zeros((32, 32, 3), np.uint8))
+        q.put("ran")
+    except DetError as e:
+        q.put("refused" if ok and "before this process forked" in str(e) else f"other: {e}")
+
+
+_INHERITED_DET = None
+
+
+def test_a_forked_child_refuses_an_inherited_session_and_keeps_it_alive(tmp_path):
+    import gc
+    import multiprocessing as mp
+
+    global _INHERITED_DET
+    ck = tmp_path / "det.pt"
+    _checkpoint(ck, img=64)
+    export_onnx(ck, tmp_path / "det.onnx")
+    _INHERITED_DET = Detector.load(tmp_path / "det.onnx")
+    garbage = [Detector.load(tmp_path / "det.onnx")]
+    garbage.append(garbage)  # a cycle: collected by the child's gc unless kept
+    del garbage
+    try:
+        ctx = mp.get_context("fork")
+        q = ctx.Queue()
+        p = ctx.Process(target=_child_drops_its_inherited_detector, args=(tmp_path / "det.onnx", q))
+        p.start()
+        p.join(60)
+        alive = p.is_alive()
+        if alive:
+            p.kill()
+        assert not alive and p.exitcode == 0 and q.get(timeout=5) == "refused"
+        assert _INHERITED_DET.max_confidence(np.zeros((32, 32, 3), np.uint8)).shape == (1,)  # the parent's still runs
+    finally:
+        _INHERITED_DET = None
+        gc.collect()
