@@ -31,6 +31,16 @@ class RendererError(BerryError):
     """A rendering backend cannot be used here (no OpenGL library, context or device)."""
 
 
+def _last_line(msg: str) -> str:
+    """An error re-raised from a worker process (torch's DataLoader: "Caught X in DataLoader worker
+    process N. Original Traceback ...") carries the worker's traceback: keep its final message."""
+    if "\nOriginal Traceback" not in msg:
+        return msg
+    last = [line for line in msg.splitlines() if line.strip()][-1]
+    head, sep, rest = last.partition(": ")
+    return rest if sep and " " not in head else last
+
+
 def one_line_errors(fn):
     """Decorator for CLI commands: user errors are one line ``error: ...`` and exit status 2."""
 
@@ -39,7 +49,7 @@ def one_line_errors(fn):
         try:
             return fn(*args, **kwargs)
         except BerryError as e:
-            print(f"error: {e}", file=sys.stderr)
+            print(f"error: {_last_line(str(e))}", file=sys.stderr)
             sys.exit(2)
         except OSError as e:
             where = f": {e.filename}" if e.filename else ""

@@ -14,7 +14,7 @@ from berrydata.atomic import atomic_open, atomic_write_bytes, atomic_write_json
 from berrydata.errors import OneLineGroup, one_line_errors
 
 from . import __version__
-from .config import ANCHOR_SOURCES, MODEL_NAMES, NUM_ANCHORS, OPTIMIZERS, TrainConfig, default_of
+from .config import ANCHOR_SOURCES, BOX_LOSSES, MODEL_NAMES, NUM_ANCHORS, OPTIMIZERS, TrainConfig, default_of
 from .errors import DetError
 
 
@@ -42,11 +42,21 @@ def main():
 @click.option("--epochs", default=_train_default("epochs"), show_default=True, type=click.IntRange(min=1))
 @click.option("--batch", default=_train_default("batch"), show_default=True, type=click.IntRange(min=1))
 @click.option("--lr", default=_train_default("lr"), show_default=True, type=float, help="Learning rate, in (0, 1].")
+@click.option("--warmup-epochs", default=_train_default("warmup_epochs"), show_default=True, type=click.FloatRange(min=0),
+              help="Linear learning-rate warm-up, in epochs, before the cosine decay to 5 %.")
 @click.option("--optimizer", default=_train_default("optimizer"), show_default=True, type=click.Choice(OPTIMIZERS))
 @click.option("--anchors", "anchors", default=_train_default("anchors"), show_default=True,
               type=click.Choice(ANCHOR_SOURCES))
 @click.option("--no-augment", is_flag=True, default=not _train_default("augment"), help="No HSV/flip/scale/translate augmentation.")
 @click.option("--multiscale", is_flag=True, default=_train_default("multiscale"), help="A random input size per batch (img +- 96 px).")
+@click.option("--mosaic", default=_train_default("mosaic"), show_default=True, type=click.FloatRange(0, 1),
+              help="Share of training images that are 4-image mosaics (departure from YOLOv2).")
+@click.option("--ema", default=_train_default("ema"), show_default=True, type=click.FloatRange(0, 1, max_open=True),
+              help="Decay of an exponential moving average of the weights, validated and saved (0: none).")
+@click.option("--positive-iou", default=_train_default("positive_iou"), show_default=True, type=click.FloatRange(0, 1),
+              help="Anchors of shape IoU >= this with a box learn it besides the best one (0: the best only).")
+@click.option("--box-loss", default=_train_default("box_loss"), show_default=True, type=click.Choice(BOX_LOSSES),
+              help="mse: YOLOv2's on tx ty tw th; ciou: 1 - complete IoU of the decoded box.")
 @click.option("--workers", default=_train_default("workers"), show_default=True, type=click.IntRange(min=0),
               help="DataLoader workers.")
 @click.option("--seed", default=_train_default("seed"), show_default=True, type=int)
@@ -59,8 +69,8 @@ def main():
                    "the global batch. Several machines: torchrun -m berrydet train (docs/detector.md).")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @one_line_errors
-def train(data, out, model, width, img, epochs, batch, lr, optimizer, anchors, no_augment, multiscale, workers, seed,
-          device, resume, tensorboard, nproc, quiet):
+def train(data, out, model, width, img, epochs, batch, lr, warmup_epochs, optimizer, anchors, no_augment, multiscale, mosaic, ema,
+          positive_iou, box_loss, workers, seed, device, resume, tensorboard, nproc, quiet):
     """Train on DATA's train split, validating on val each epoch.
 
     The run folder gets results.csv (per epoch), steps.csv (per step), results.png (loss and mAP curves),
@@ -73,7 +83,8 @@ def train(data, out, model, width, img, epochs, batch, lr, optimizer, anchors, n
     from .train import train as run
 
     cfg = TrainConfig(data=data, out=out, model=model, width=width, img=img, epochs=epochs, batch=batch, lr=lr,
-                      optimizer=optimizer, anchors=anchors, augment=not no_augment, multiscale=multiscale,
+                      warmup_epochs=warmup_epochs, optimizer=optimizer, anchors=anchors, augment=not no_augment,
+                      multiscale=multiscale, mosaic=mosaic, ema=ema, positive_iou=positive_iou, box_loss=box_loss,
                       workers=workers, seed=seed, device=device, resume=resume, tensorboard=tensorboard)
     if nproc > 1:
         if int(os.environ.get("WORLD_SIZE", "1")) > 1:

@@ -11,11 +11,12 @@ from dataclasses import MISSING, dataclass, fields
 
 from .errors import DetError
 
-__all__ = ["TrainConfig", "MODEL_NAMES", "OPTIMIZERS", "ANCHOR_SOURCES", "NUM_ANCHORS", "default_of"]
+__all__ = ["TrainConfig", "MODEL_NAMES", "OPTIMIZERS", "ANCHOR_SOURCES", "BOX_LOSSES", "NUM_ANCHORS", "default_of"]
 
 MODEL_NAMES = ("yolov2-tiny", "yolov2", "yolov2-tiny-s16")  # ``berrydet.model.MODELS`` maps these to their backbones
 OPTIMIZERS = ("adamw", "sgd")
 ANCHOR_SOURCES = ("kmeans", "voc")
+BOX_LOSSES = ("mse", "ciou")  # "mse": YOLOv2's; "ciou": 1 - complete IoU of the decoded box (departure)
 NUM_ANCHORS = 5  # YOLOv2's: k of the k-means, and the length of the VOC anchors
 
 
@@ -35,6 +36,11 @@ class TrainConfig:
     anchors: str = "kmeans"  # "kmeans" on the training boxes, or "voc" (the original's unfitted anchors)
     augment: bool = True
     multiscale: bool = False  # per batch, a size in [img - 96, img + 96] step 32 (YOLOv2's multi-scale)
+    # -- departures from YOLOv2's recipe, each off by default (docs/detector.md, "Training recipe")
+    mosaic: float = 0.0  # probability that a training image is a mosaic of 4 (YOLOv4's), at native scale
+    ema: float = 0.0  # decay of an exponential moving average of the weights (0: none); validated and saved
+    positive_iou: float = 0.0  # besides the best, the anchors of shape IoU >= this with a box learn it (0: none)
+    box_loss: str = "mse"  # "mse" on tx ty tw th (YOLOv2's) or "ciou" on the decoded box
     workers: int = 2
     seed: int = 0
     device: str | None = None  # default: CUDA when present
@@ -56,6 +62,14 @@ class TrainConfig:
             raise DetError(f"--lr must be in (0, 1], got {self.lr}")
         if self.optimizer not in OPTIMIZERS:
             raise DetError(f"--optimizer must be {' or '.join(map(repr, OPTIMIZERS))}, got {self.optimizer!r}")
+        if not 0.0 <= self.mosaic <= 1.0:
+            raise DetError(f"--mosaic must be a probability in [0, 1], got {self.mosaic}")
+        if not 0.0 <= self.ema < 1.0:
+            raise DetError(f"--ema must be a decay in [0, 1), got {self.ema}")
+        if not 0.0 <= self.positive_iou <= 1.0:
+            raise DetError(f"--positive-iou must be in [0, 1], got {self.positive_iou}")
+        if self.box_loss not in BOX_LOSSES:
+            raise DetError(f"--box-loss must be {' or '.join(map(repr, BOX_LOSSES))}, got {self.box_loss!r}")
         if self.anchors not in ANCHOR_SOURCES:
             raise DetError(f"--anchors must be {' or '.join(map(repr, ANCHOR_SOURCES))}, got {self.anchors!r}")
 

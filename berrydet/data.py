@@ -6,7 +6,9 @@ and ``images/{split}``). Categories are numbered 0..C-1 in the order of their id
 maps boxes back to the original image (for detections).
 
 Augmentation (train): HSV jitter (darknet's hue 0.1, saturation and exposure 1.5), horizontal flip,
-random scale (0.75-1.25) and translation (10 %). Randomness of item i in epoch e comes from
+random scale (0.75-1.25) and translation (10 %); with ``Augment.mosaic`` > 0, that share of the
+training images are mosaics (YOLOv4's, a departure from YOLOv2): four letterboxed images, each cropped
+to one quadrant around a random joint, at their native scale. Randomness of item i in epoch e comes from
 ``SeedSequence([seed, e, i])``: the same whatever the number of DataLoader workers.
 """
 
@@ -72,6 +74,7 @@ class Augment:
     scale: tuple[float, float] = (0.75, 1.25)
     translate: float = 0.1  # fraction of the image size
     min_visible: float = 0.3  # a box cut to less than this share of its area by the frame is dropped
+    mosaic: float = 0.0  # probability of a 4-image mosaic (0: none, YOLOv2's)
 
 
 class CocoDetection(torch.utils.data.Dataset):
@@ -113,7 +116,7 @@ class CocoDetection(torch.utils.data.Dataset):
 
     def load_image(self, i: int) -> np.ndarray:
         path = self.root / self.images[i]["file_name"]
-        bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        bgr = cv2.imread(str(path), cv2.IMREAD_COLOR) if path.is_file() else None
         if bgr is None:
             raise DetError(f"cannot read image {path}")
         return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
@@ -127,14 +130,43 @@ class CocoDetection(torch.utils.data.Dataset):
             out.append(np.stack([(t[:, 2] - t[:, 0]) * s, (t[:, 3] - t[:, 1]) * s], 1))
         return np.concatenate(out) if out else np.zeros((0, 2))
 
-    def __getitem__(self, i: int):
+    def _letterboxed(self, i: int):
         img = self.load_image(i)
         t = self.targets[i].copy()
         img, s, (px, py) = letterbox(img, self.img_size)
         t[:, [0, 2]] = t[:, [0, 2]] * s + px
         t[:, [1, 3]] = t[:, [1, 3]] * s + py
-        if self.augment is not None:
-            rng = np.random.default_rng(np.random.SeedSequence([self.seed, self.epoch, i]))
+        return img, t, s, (px, py)
+
+    def _mosaic(self, i: int, rng: np.random.Generator):
+        """Image i and three random others, each cropped (at a random offset) to one quadrant of the frame
+        around a random joint in its middle half; boxes clipped to their quadrant."""
+        S, min_visible = self.img_size, self.augment.min_visible
+        xc, yc = (int(v) for v in rng.uniform(0.25 * S, 0.75 * S, 2))
+        out, ts = np.full((S, S, 3), 114, np.uint8), []
+        for (x0, y0, x1, y1), j in zip(((0, 0, xc, yc), (xc, 0, S, yc), (0, yc, xc, S), (xc, yc, S, S)),
+                                       [i, *rng.integers(0, len(self), 3)]):
+            img, t, *_ = self._letterboxed(int(j))
+            w, h = x1 - x0, y1 - y0
+            ox, oy = int(rng.integers(0, S - w + 1)), int(rng.integers(0, S - h + 1))
+            out[y0:y1, x0:x1] = img[oy:oy + h, ox:ox + w]
+            if len(t):
+                nb = t[:, :4] + np.array([x0 - ox, y0 - oy] * 2, np.float32)
+                area = (nb[:, 2] - nb[:, 0]) * (nb[:, 3] - nb[:, 1])
+                nb = np.clip(nb, [x0, y0, x0, y0], [x1, y1, x1, y1])
+                cw, ch = nb[:, 2] - nb[:, 0], nb[:, 3] - nb[:, 1]
+                kept = (cw * ch >= min_visible * np.maximum(area, 1e-9)) & (cw > 1) & (ch > 1)
+                ts.append(np.concatenate([nb, t[:, 4:]], 1)[kept])
+        return out, np.concatenate(ts).astype(np.float32) if ts else np.zeros((0, 6), np.float32)
+
+    def __getitem__(self, i: int):
+        """Image i (or, training with mosaics, a mosaic around it: then ``scale`` 1 and ``pad`` (0, 0))."""
+        rng = None if self.augment is None else np.random.default_rng(np.random.SeedSequence([self.seed, self.epoch, i]))
+        if rng is not None and self.augment.mosaic > 0 and rng.random() < self.augment.mosaic:
+            (img, t), s, (px, py) = self._mosaic(i, rng), 1.0, (0, 0)
+        else:
+            img, t, s, (px, py) = self._letterboxed(i)
+        if rng is not None:
             img, t = _augment(img, t, self.augment, rng)
         x = torch.from_numpy(np.ascontiguousarray(img)).permute(2, 0, 1).float().div_(255.0)
         return x, {"boxes": torch.from_numpy(t[:, :4].copy()), "classes": torch.from_numpy(t[:, 4].astype(np.int64)),

@@ -14,6 +14,11 @@ best shape IoU are responsible. Terms (darknet's scales):
 * prior matching (scale 0.01) while ``seen`` images < ``warmup_images`` (darknet: 12800): every
   prediction is pulled to its anchor at the cell centre.
 
+Two departures, off by default (``LossConfig``): ``positive_iou`` > 0 makes every other anchor of the
+cell whose shape IoU with the box reaches it responsible too (several positives per object, as the
+YOLOv4/v5 assigners; YOLOv2 has one); ``box_loss="ciou"`` replaces the coordinate MSE by 1 - CIoU of
+the decoded box with its ground truth (Zheng et al. 2020), at the same scale.
+
 All sizes are clamped before exp/log; a non-finite loss raises ``FloatingPointError``.
 """
 
@@ -24,6 +29,7 @@ from typing import NamedTuple
 
 import torch
 import torch.nn.functional as F
+from torchvision.ops import complete_box_iou_loss
 
 from .boxes import box_iou, shape_iou
 from .model import TW_CLAMP, decode
@@ -40,6 +46,8 @@ class LossConfig:
     ignore_iou: float = 0.6
     prior_scale: float = 0.01
     warmup_images: int = 12800
+    positive_iou: float = 0.0  # 0: the best anchor only (YOLOv2); else also every anchor of shape IoU >= this
+    box_loss: str = "mse"  # or "ciou"
 
 
 @dataclass
@@ -76,13 +84,14 @@ class Assigned(NamedTuple):
         return self.batch_index, self.anchor, self.row, self.col
 
 
-def build_targets(targets: Targets, anchors: torch.Tensor, grid: tuple[int, int], stride: int = 32) -> Assigned:
-    """The responsible (image, anchor, row, col) of each non-crowd box and its regression targets.
-
-    When two boxes claim the same prediction the later one wins.
+def build_targets(targets: Targets, anchors: torch.Tensor, grid: tuple[int, int], stride: int = 32,
+                  positive_iou: float = 0.0) -> Assigned:
+    """The responsible (image, anchor, row, col) of each non-crowd box and its regression targets: the
+    anchor of the best shape IoU, and with ``positive_iou`` > 0 also every anchor whose shape IoU reaches
+    it (one row per pair; best pairs first).
     """
     keep = ~targets.crowd
-    boxes = targets.boxes[keep]
+    boxes, classes, bi = targets.boxes[keep], targets.classes[keep], targets.batch_index[keep]
     h, w = grid
     cx = (boxes[:, 0] + boxes[:, 2]) / 2 / stride
     cy = (boxes[:, 1] + boxes[:, 3]) / 2 / stride
@@ -90,13 +99,22 @@ def build_targets(targets: Targets, anchors: torch.Tensor, grid: tuple[int, int]
     bh = (boxes[:, 3] - boxes[:, 1]).clamp(min=1e-3) / stride
     gx = cx.floor().long().clamp(0, w - 1)
     gy = cy.floor().long().clamp(0, h - 1)
-    a = shape_iou(torch.stack([bw, bh], 1), anchors).argmax(1)
+    ious = shape_iou(torch.stack([bw, bh], 1), anchors)
+    a = ious.argmax(1)
+    if positive_iou > 0 and len(boxes):
+        extra = ious >= positive_iou
+        extra[torch.arange(len(a), device=a.device), a] = False
+        m, ea = torch.nonzero(extra, as_tuple=True)
+        take = torch.cat([torch.arange(len(a), device=a.device), m])
+        a = torch.cat([a, ea])
+        boxes, classes, bi = boxes[take], classes[take], bi[take]
+        cx, cy, bw, bh, gx, gy = (v[take] for v in (cx, cy, bw, bh, gx, gy))
     return Assigned(
-        batch_index=targets.batch_index[keep], anchor=a, row=gy, col=gx,
+        batch_index=bi, anchor=a, row=gy, col=gx,
         tx=(cx - gx).clamp(1e-4, 1 - 1e-4), ty=(cy - gy).clamp(1e-4, 1 - 1e-4),
         tw=torch.log(bw / anchors[a, 0]).clamp(-TW_CLAMP, TW_CLAMP),
         th=torch.log(bh / anchors[a, 1]).clamp(-TW_CLAMP, TW_CLAMP),
-        classes=targets.classes[keep], wh_norm=torch.stack([bw / w, bh / h], 1), boxes=boxes)
+        classes=classes, wh_norm=torch.stack([bw / w, bh / h], 1), boxes=boxes)
 
 
 def region_loss(raw: torch.Tensor, targets: Targets, anchors: torch.Tensor, seen: int = 10**9,
@@ -118,16 +136,19 @@ def region_loss(raw: torch.Tensor, targets: Targets, anchors: torch.Tensor, seen
             if len(gt):
                 best = box_iou(boxes[b], gt).max(1).values.view(A, h, w)
                 noobj[b] &= best <= cfg.ignore_iou
-    t = build_targets(targets, anchors, (h, w), stride)
+    t = build_targets(targets, anchors, (h, w), stride, cfg.positive_iou)
     noobj[t.index] = False
     terms = {}
     pred = raw[t.index]  # (M, 5 + C)
+    pb = boxes.view(B, A, h, w, 4)[t.index]  # the responsible predictions' decoded boxes (with their gradient)
     scale = cfg.coord_scale * (2.0 - t.wh_norm[:, 0] * t.wh_norm[:, 1])
-    coord = (scale * ((torch.sigmoid(pred[:, 0]) - t.tx) ** 2 + (torch.sigmoid(pred[:, 1]) - t.ty) ** 2
-                      + (pred[:, 2] - t.tw) ** 2 + (pred[:, 3] - t.th) ** 2)).sum()
+    if cfg.box_loss == "ciou":
+        coord = (scale * complete_box_iou_loss(pb, t.boxes, reduction="none")).sum() if len(pb) else raw.sum() * 0
+    else:
+        coord = (scale * ((torch.sigmoid(pred[:, 0]) - t.tx) ** 2 + (torch.sigmoid(pred[:, 1]) - t.ty) ** 2
+                          + (pred[:, 2] - t.tw) ** 2 + (pred[:, 3] - t.th) ** 2)).sum()
     with torch.no_grad():
-        pb = boxes.view(B, A, h, w, 4)[t.index]
-        iou = box_iou(pb, t.boxes).diagonal() if len(pb) else pb.new_zeros(0)
+        iou = box_iou(pb.detach(), t.boxes).diagonal() if len(pb) else pb.new_zeros(0)
     objl = cfg.object_scale * ((obj[t.index] - iou) ** 2).sum()
     noobjl = cfg.noobject_scale * (obj[noobj] ** 2).sum()
     clsl = cfg.class_scale * F.cross_entropy(pred[:, 5:], t.classes, reduction="sum") if len(pred) else raw.sum() * 0

@@ -31,7 +31,7 @@ from .data import Augment, CocoDetection, collate, resolve_split
 from .distributed import Dist, global_batchnorm
 from .errors import DetError
 from .evaluate import coco_metrics, predict_dataset
-from .loss import Targets, region_loss
+from .loss import LossConfig, Targets, region_loss
 from .model import MODELS, VOC_ANCHORS, YOLO
 from .plots import plot_history
 
@@ -58,6 +58,31 @@ def _resize_batch(x: torch.Tensor, t: Targets, size: int) -> tuple[torch.Tensor,
     s = size / x.shape[-1]
     return F.interpolate(x, size=(size, size), mode="bilinear", align_corners=False), \
         Targets(t.boxes * s, t.classes, t.batch_index, t.crowd)
+
+
+class WeightEMA:
+    """An exponential moving average of a model's state (weights and BatchNorm statistics), as YOLOv5's
+    ModelEMA (departure: YOLOv2 validates the trained weights). The decay ramps up as
+    min(decay, (1 + n) / (10 + n)) after n updates, so that early averages do not hold the random start."""
+
+    def __init__(self, model: torch.nn.Module, decay: float, updates: int = 0):
+        import copy
+
+        self.model = copy.deepcopy(model).eval()
+        for p in self.model.parameters():
+            p.requires_grad_(False)
+        self.decay, self.updates = float(decay), int(updates)
+
+    @torch.no_grad()
+    def update(self, model: torch.nn.Module) -> None:
+        self.updates += 1
+        d = min(self.decay, (1 + self.updates) / (10 + self.updates))
+        src = model.state_dict()
+        for k, v in self.model.state_dict().items():
+            if v.dtype.is_floating_point:
+                v.mul_(d).add_(src[k].detach(), alpha=1 - d)
+            else:
+                v.copy_(src[k])
 
 
 @contextlib.contextmanager
@@ -108,7 +133,7 @@ def _train(cfg: TrainConfig, d: Dist, progress: bool, log) -> dict:
     # -- data
     tr_ann, tr_root = resolve_split(cfg.data, cfg.train_split)
     va_ann, va_root = resolve_split(cfg.data, cfg.val_split)
-    train_ds = CocoDetection(tr_ann, tr_root, cfg.img, Augment() if cfg.augment else None, cfg.seed)
+    train_ds = CocoDetection(tr_ann, tr_root, cfg.img, Augment(mosaic=cfg.mosaic) if cfg.augment else None, cfg.seed)
     val_ds = CocoDetection(va_ann, va_root, cfg.img)
     if len(train_ds) == 0:
         raise DetError(f"the {cfg.train_split!r} split of {cfg.data} has no images")
@@ -138,14 +163,22 @@ def _train(cfg: TrainConfig, d: Dist, progress: bool, log) -> dict:
     else:
         opt = torch.optim.SGD(model.parameters(), lr=cfg.lr, momentum=0.9, weight_decay=cfg.weight_decay)
     history, steps, start_epoch, best = [], [], 0, -1.0
+    ema = None
     if ckpt is not None:
-        model.load_state_dict(ckpt["state_dict"])
+        # with an EMA, a checkpoint's state_dict is the average (what predicts) and train_state_dict the weights
+        model.load_state_dict(ckpt.get("train_state_dict", ckpt["state_dict"]))
+        if cfg.ema:
+            ema = WeightEMA(model, cfg.ema, int(ckpt.get("ema_updates", 0)))
+            ema.model.load_state_dict(ckpt["state_dict"])
         opt.load_state_dict(ckpt["optimizer"])
         history, start_epoch, best = list(ckpt["history"]), int(ckpt["epoch"]) + 1, float(ckpt["best_map"])
         steps = list(ckpt.get("steps", []))
         if start_epoch >= cfg.epochs:
             log(f"{out} already trained {start_epoch} epochs")
             return history[-1] if history else {}
+    if cfg.ema and ema is None:
+        ema = WeightEMA(model, cfg.ema)
+    loss_cfg = LossConfig(positive_iou=cfg.positive_iou, box_loss=cfg.box_loss)
     # data parallel: each rank a replica; its share of every global batch (DistributedSampler's
     # interleaving of one permutation: one process draws that permutation and takes it whole)
     net = model
@@ -186,7 +219,8 @@ def _train(cfg: TrainConfig, d: Dist, progress: bool, log) -> dict:
             with torch.autocast(device.type, enabled=amp):
                 raw = net(x)
             try:
-                loss, terms = region_loss(raw.float(), tg, model.anchors, seen=step * cfg.batch, stride=model.stride)
+                loss, terms = region_loss(raw.float(), tg, model.anchors, seen=step * cfg.batch, cfg=loss_cfg,
+                                          stride=model.stride)
             except FloatingPointError as e:
                 raise DetError(f"epoch {epoch + 1}, batch {k + 1}: {e}") from None
             opt.zero_grad(set_to_none=True)
@@ -195,6 +229,8 @@ def _train(cfg: TrainConfig, d: Dist, progress: bool, log) -> dict:
             torch.nn.utils.clip_grad_norm_(model.parameters(), 10.0)
             scaler.step(opt)
             scaler.update()
+            if ema is not None:
+                ema.update(model)
             n_img += len(x)
             terms["loss"] = float(loss.detach())
             step_losses.append((step, opt.param_groups[0]["lr"], terms["loss"] * len(x), len(x)))
@@ -213,8 +249,9 @@ def _train(cfg: TrainConfig, d: Dist, progress: bool, log) -> dict:
         if not d.main:  # validation, logs and checkpoints are rank 0's; the others wait for them
             d.barrier()
             continue
-        # -- validation mAP
-        m = coco_metrics(va_ann, predict_dataset(model, val_ds, device)) if len(val_ds) else {"AP": 0, "AP50": 0, "per_class": {}}
+        # -- validation mAP (of the average, with an EMA: what the checkpoints keep)
+        final = ema.model if ema is not None else model
+        m = coco_metrics(va_ann, predict_dataset(final, val_ds, device)) if len(val_ds) else {"AP": 0, "AP50": 0, "per_class": {}}
         ripe = m["per_class"].get("ripe", {}).get("AP50", 0.0)
         row = {"epoch": epoch + 1, "lr": opt.param_groups[0]["lr"],
                **{k: float(tot[i]) / max(1, n_img) for i, k in enumerate(names)},
@@ -234,10 +271,12 @@ def _train(cfg: TrainConfig, d: Dist, progress: bool, log) -> dict:
             tb.flush()
         is_best = m["AP50"] > best
         best = max(best, m["AP50"])
-        save_checkpoint(out / "last.pt", model, cfg.img, **extra, epoch=epoch, optimizer=opt.state_dict(),
-                        best_map=best, history=history, steps=steps, seed=cfg.seed, args=asdict(cfg))
+        resume_state = {} if ema is None else {
+            "train_state_dict": {k: v.detach().cpu() for k, v in model.state_dict().items()}, "ema_updates": ema.updates}
+        save_checkpoint(out / "last.pt", final, cfg.img, **extra, epoch=epoch, optimizer=opt.state_dict(),
+                        best_map=best, history=history, steps=steps, seed=cfg.seed, args=asdict(cfg), **resume_state)
         if is_best:
-            save_checkpoint(out / "best.pt", model, cfg.img, **extra, epoch=epoch, best_map=best, history=history,
+            save_checkpoint(out / "best.pt", final, cfg.img, **extra, epoch=epoch, best_map=best, history=history,
                             seed=cfg.seed, args=asdict(cfg))
         log(f"epoch {epoch + 1}/{cfg.epochs}: loss {row['loss']:.3f}  val AP50 {m['AP50']:.3f}  AP {m['AP']:.3f}  "
             f"ripe AP50 {ripe:.3f}  {row['img_s']:.1f} img/s")

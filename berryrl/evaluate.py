@@ -141,7 +141,8 @@ def run_evaluation(out, oracle: str, agent_path=None, episodes: int = 100, plant
     make_pols = functools.partial(make_policies, agent_path=agent_path, device=device)
     results = evaluate(make_env, make_pols, names, episodes, seed, workers, progress, PLANTS[plants])
     rows = stats.summarize(results, names)
-    meta = {"agent": agent_path, "oracle": oracle, "episodes": episodes, "plants": plants, "seed": seed, "env": opts,
+    digest = {} if oracle == "truth" else {"oracle_sha256": report.oracle_digest(oracle)}
+    meta = {"agent": agent_path, "oracle": oracle, **digest, "episodes": episodes, "plants": plants, "seed": seed, "env": opts,
             "headline": stats.headline(rows, results)}
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

@@ -86,17 +86,44 @@ def read_eval(out) -> tuple[list[Episode], dict]:
     return eps, meta
 
 
-def _world(meta: dict) -> dict:
-    """What decides an evaluation's episodes apart from the policies: seed, oracle, the plants
-    (evaluation or validation), and the environment options other than the observation's (the render
-    size defaulting to the image size)."""
+def oracle_digest(path) -> str:
+    """The SHA-256 of a detector oracle's file: what identifies the oracle, however its path is spelled."""
+    import hashlib
+
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _oracle_of(meta: dict, folder) -> str | None:
+    """An evaluation's oracle: "truth", or its detector's content digest (``oracle_sha256``; for folders
+    written before it was recorded, the digest of the file its path names, relative to the working
+    directory or to a folder above the evaluation, else the path as written)."""
+    oracle = meta.get("oracle")
+    if oracle in (None, "truth"):
+        return oracle
+    if meta.get("oracle_sha256"):
+        return "sha256:" + meta["oracle_sha256"]
+    folder = Path(folder).resolve()
+    for base in (Path.cwd(), *folder.parents):
+        if (base / oracle).is_file():
+            return "sha256:" + oracle_digest(base / oracle)
+    return oracle
+
+
+def _world(meta: dict, folder=".") -> dict:
+    """What decides an evaluation's episodes apart from the policies: seed, oracle (``_oracle_of``),
+    the plants (evaluation or validation), and the environment options other than the observation's
+    (the render size defaulting to the image size)."""
     env = dict(meta.get("env") or {})
     if env.get("render_size") is None and meta.get("oracle") == "truth":
         from .evaluate import BASELINE_IMAGE_SIZE
 
         env["render_size"] = env.get("image_size", BASELINE_IMAGE_SIZE)
     env = {k: v for k, v in env.items() if k not in OBSERVATION_OPTIONS}
-    return {"seed": meta.get("seed"), "oracle": meta.get("oracle"), "plants": meta.get("plants", "evaluation"), **env}
+    return {"seed": meta.get("seed"), "oracle": _oracle_of(meta, folder), "plants": meta.get("plants", "evaluation"), **env}
 
 
 def merge_evals(folders) -> list[Episode]:
@@ -107,7 +134,7 @@ def merge_evals(folders) -> list[Episode]:
     first = None
     for folder in folders:
         eps, meta = read_eval(folder)
-        w = _world(meta)
+        w = _world(meta, folder)
         if first is None:
             first = (folder, w)
         elif w != first[1]:

@@ -124,6 +124,25 @@ def test_cli_errors_are_one_line(tmp_path, tiny_dataset):
         assert res.output.startswith("error: ") and msg in res.output
 
 
+def test_an_image_missing_in_a_loader_worker_is_a_one_line_error(tmp_path, tiny_dataset):
+    import shutil
+    import subprocess
+    import sys
+
+    out, _ = tiny_dataset
+    ds = tmp_path / "ds"
+    shutil.copytree(out, ds)
+    victim = sorted((ds / "images" / "train").iterdir())[0]
+    victim.unlink()
+    res = subprocess.run([sys.executable, "-m", "berrydet", "train", str(ds), "--out", str(tmp_path / "r"), "--img", "64",
+                          "--width", "0.25", "--epochs", "1", "--batch", "2", "--workers", "1", "--quiet"],
+                         capture_output=True, text=True, timeout=300)
+    assert res.returncode == 2, res.stderr
+    errors = [line for line in res.stderr.splitlines() if line.startswith("error: ")]
+    assert errors == [f"error: cannot read image {victim}"], res.stderr
+    assert "Traceback" not in res.stderr and not (tmp_path / "r" / "last.pt").exists()
+
+
 @pytest.mark.slow
 def test_multiscale_sgd_training_runs_and_records_its_epochs(tiny_dataset, tmp_path):
     from berrydet.train import TrainConfig, train

@@ -362,3 +362,36 @@ def test_bench_first_reward_bound_is_the_planners_and_resumes(tmp_path):
     assert f"5.00 steps on the 1 plants it rewards; the planner {(s0 if s0 > 0 else 4):5.2f}" in r.stdout, r.stdout
     r = bench("--episodes", 0)
     assert r.returncode == 2 and r.stderr.strip().startswith("error:") and "Traceback" not in r.stderr
+
+
+def test_compare_knows_a_detector_oracle_by_its_content_not_its_path(tmp_path, monkeypatch):
+    from berryrl.errors import RLError
+    from berryrl.report import VIEW_COLUMNS, merge_evals, oracle_digest
+
+    (tmp_path / "runs" / "repro" / "detector").mkdir(parents=True)
+    det = tmp_path / "runs" / "repro" / "detector" / "best.pt"
+    det.write_bytes(b"a detector")
+    (tmp_path / "other.pt").write_bytes(b"another detector")
+
+    def folder(name, meta, policy):
+        f = tmp_path / "runs" / name
+        f.mkdir(parents=True)
+        (f / "results.json").write_text(json.dumps({"meta": {"seed": 0, "episodes": 1, "env": {}, **meta}}))
+        with open(f / "episodes.csv", "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(["policy", "episode", "plant_id", "return", "length", "first_reward", "terminated", *VIEW_COLUMNS])
+            w.writerow([policy, 0, 7, 1.0, 5, 2, False, 0, 0, 0, 0])
+        return f
+
+    # written by berryrl eval now: the digest is in the meta, whatever the path says
+    a = folder("a", {"oracle": "somewhere/else.pt", "oracle_sha256": oracle_digest(det)}, "agent")
+    # written before the digest was recorded: paths relative to where each evaluation ran
+    b = folder("repro/eval/base", {"oracle": "detector/best.pt"}, "downward")
+    monkeypatch.chdir(tmp_path)
+    c = folder("c", {"oracle": "repro/detector/best.pt"}, "random")
+    assert {e.policy for e in merge_evals([a, b, c])} == {"agent", "downward", "random"}
+    d = folder("d", {"oracle": "other.pt"}, "random_in_bounds")
+    with pytest.raises(RLError, match="oracle"):
+        merge_evals([a, d])
+    with pytest.raises(RLError, match="oracle"):
+        merge_evals([a, folder("t", {"oracle": "truth"}, "random")])
