@@ -49,9 +49,11 @@ META_KEY = "berrydet"
 OPSET = 17
 
 
-# onnxruntime sessions are not fork-safe: a forked child that destroys an inherited session joins
-# threads that are its parent's and hangs. After a fork, the child keeps its copies of this process's
-# sessions alive to its end (never destroyed) and its detectors refuse to run (load them again there).
+# onnxruntime is not fork-safe: a forked child that destroys an inherited session joins threads that
+# are its parent's and hangs. After a fork, the child keeps its copies of this process's sessions
+# alive to its end (never destroyed) and its detectors refuse to run (load them again there). A
+# forked child must also end with os._exit, as multiprocessing's do: the interpreter's normal exit
+# runs onnxruntime's exit handlers, which wait on the parent's threads and hang (measured, 1.32).
 _DETECTORS: "weakref.WeakSet[OnnxDetector]" = weakref.WeakSet()
 _INHERITED: list = []
 

@@ -139,3 +139,51 @@ def test_bad_exports_and_files_are_one_line_errors(tmp_path):
         Detector.load(tmp_path / "ok.onnx", img_size=128)
     res = r.invoke(main, ["eval", str(plain), str(tmp_path), "--out", str(tmp_path / "e")])
     assert res.exit_code == 2 and "not a berrydet export" in res.output
+
+
+_FORK_SCRIPT = r"""
+import multiprocessing as mp
+import os, sys
+import torch
+from berrydet.detector import Detector
+from berrydet.errors import DetError
+
+det = Detector.load(sys.argv[1])
+x = torch.rand(2, 3, 128, 128, generator=torch.Generator().manual_seed(0))
+before = det.forward(x)[1]
+
+
+def child(q):  # the inherited detector refuses; a detector loaded here runs
+    try:
+        det.forward(x)
+        q.put("inherited ran")
+        return
+    except DetError as e:
+        if "forked" not in str(e):
+            q.put(str(e))
+            return
+    again = Detector.load(sys.argv[1])
+    q.put("ok" if torch.allclose(again.forward(x)[1], before, atol=1e-5) else "differs")
+
+
+ctx = mp.get_context("fork")  # its children end with os._exit, as berry's process pools' do
+q = ctx.Queue()
+p = ctx.Process(target=child, args=(q,))
+p.start()
+answer = q.get(timeout=60)
+p.join(60)
+print(answer, p.exitcode, bool(torch.equal(det.forward(x)[1], before)))
+"""
+
+
+def test_an_onnx_detector_inherited_through_a_fork_refuses_and_the_parent_goes_on(tmp_path):
+    """In a fresh interpreter (a fork inside the test process would inherit pytest's torch threads)."""
+    import subprocess
+    import sys
+
+    _checkpoint(tmp_path / "m.pt")
+    export_onnx(tmp_path / "m.pt", tmp_path / "m.onnx")
+    res = subprocess.run([sys.executable, "-c", _FORK_SCRIPT, str(tmp_path / "m.onnx")], capture_output=True,
+                         text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.split() == ["ok", "0", "True"], res.stdout + res.stderr
