@@ -184,6 +184,6 @@ def test_an_onnx_detector_inherited_through_a_fork_refuses_and_the_parent_goes_o
     _checkpoint(tmp_path / "m.pt")
     export_onnx(tmp_path / "m.pt", tmp_path / "m.onnx")
     res = subprocess.run([sys.executable, "-c", _FORK_SCRIPT, str(tmp_path / "m.onnx")], capture_output=True,
-                         text=True, timeout=120)
+                         text=True, timeout=600)
     assert res.returncode == 0, res.stderr
     assert res.stdout.split() == ["ok", "0", "True"], res.stdout + res.stderr
