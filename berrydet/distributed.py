@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import logging
 import os
+import signal
 import uuid
 from dataclasses import dataclass
 
@@ -184,6 +185,11 @@ def launch(cfg, nproc: int, progress: bool = True) -> dict:
                       rdzv_backend="c10d", rdzv_endpoint="localhost:0", max_restarts=0, monitor_interval=0.5)
     quiet = [logging.getLogger(n) for n in ("torch.distributed", "torch.multiprocessing")]
     levels = [q.level for q in quiet]
+    # torch's launcher installs its own SIGTERM, SIGINT, SIGHUP and SIGQUIT handlers and leaves them:
+    # a process forked later would inherit a SIGTERM that raises instead of ending it (Pool.terminate
+    # then waits on it for ever). They are put back as they were.
+    signals = [getattr(signal, n) for n in ("SIGTERM", "SIGINT", "SIGHUP", "SIGQUIT") if hasattr(signal, n)]
+    handlers = [signal.getsignal(s_) for s_ in signals]
     try:
         for q in quiet:  # a failed rank is reported below in one line, not by the launcher's tracebacks
             q.setLevel(logging.CRITICAL)
@@ -194,6 +200,9 @@ def launch(cfg, nproc: int, progress: bool = True) -> dict:
     finally:
         for q, level in zip(quiet, levels):
             q.setLevel(level)
+        for s_, h in zip(signals, handlers):
+            if h is not None:
+                signal.signal(s_, h)
     return out[0]
 
 

@@ -1,6 +1,7 @@
 """berrydet data-parallel: two gloo processes on the CPU train as one process does."""
 
 import csv
+import signal
 import json
 import os
 
@@ -30,7 +31,9 @@ def test_two_gloo_processes_train_as_one_process_does(tiny_dataset, tmp_path):
     base = dict(data=str(out), img=96, width=0.25, batch=2, epochs=1, workers=0, tensorboard=False, optimizer="sgd")
     one, two = tmp_path / "one", tmp_path / "two"
     train(TrainConfig(out=str(one), **base), progress=False, log=lambda *a: None)
+    before = {s_: signal.getsignal(s_) for s_ in (signal.SIGTERM, signal.SIGINT, signal.SIGHUP, signal.SIGQUIT)}
     launch(TrainConfig(out=str(two), **base), 2, progress=False)
+    assert {s_: signal.getsignal(s_) for s_ in before} == before  # the launcher's handlers do not outlive it
     a, b = _steps(one), _steps(two)
     # 9 training images: 5 steps; the last global batch of two processes holds the sampler's padding
     # (a repeat of the first image), so the first four steps are the same batches
