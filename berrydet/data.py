@@ -141,7 +141,7 @@ class CocoDetection(torch.utils.data.Dataset):
     def _mosaic(self, i: int, rng: np.random.Generator):
         """Image i and three random others, each cropped (at a random offset) to one quadrant of the frame
         around a random joint in its middle half; boxes clipped to their quadrant."""
-        S, min_visible = self.img_size, self.augment.min_visible
+        S = self.img_size
         xc, yc = (int(v) for v in rng.uniform(0.25 * S, 0.75 * S, 2))
         out, ts = np.full((S, S, 3), 114, np.uint8), []
         for (x0, y0, x1, y1), j in zip(((0, 0, xc, yc), (xc, 0, S, yc), (0, yc, xc, S), (xc, yc, S, S)),
@@ -152,11 +152,7 @@ class CocoDetection(torch.utils.data.Dataset):
             out[y0:y1, x0:x1] = img[oy:oy + h, ox:ox + w]
             if len(t):
                 nb = t[:, :4] + np.array([x0 - ox, y0 - oy] * 2, np.float32)
-                area = (nb[:, 2] - nb[:, 0]) * (nb[:, 3] - nb[:, 1])
-                nb = np.clip(nb, [x0, y0, x0, y0], [x1, y1, x1, y1])
-                cw, ch = nb[:, 2] - nb[:, 0], nb[:, 3] - nb[:, 1]
-                kept = (cw * ch >= min_visible * np.maximum(area, 1e-9)) & (cw > 1) & (ch > 1)
-                ts.append(np.concatenate([nb, t[:, 4:]], 1)[kept])
+                ts.append(_clip_targets(nb, t, (x0, y0, x1, y1), self.augment.min_visible))
         return out, np.concatenate(ts).astype(np.float32) if ts else np.zeros((0, 6), np.float32)
 
     def __getitem__(self, i: int):
@@ -174,6 +170,17 @@ class CocoDetection(torch.utils.data.Dataset):
                    "scale": s, "pad": (px, py)}
 
 
+def _clip_targets(boxes: np.ndarray, t: np.ndarray, frame: tuple, min_visible: float) -> np.ndarray:
+    """Targets ``t`` (M, 6) with their moved ``boxes`` (M, 4) clipped to ``frame`` (x0, y0, x1, y1): those
+    left with at least ``min_visible`` of their area and more than 1 px a side."""
+    x0, y0, x1, y1 = frame
+    area = (boxes[:, 2] - boxes[:, 0]) * (boxes[:, 3] - boxes[:, 1])
+    nb = np.clip(boxes, [x0, y0, x0, y0], [x1, y1, x1, y1])
+    cw, ch = nb[:, 2] - nb[:, 0], nb[:, 3] - nb[:, 1]
+    kept = (cw * ch >= min_visible * np.maximum(area, 1e-9)) & (cw > 1) & (ch > 1)
+    return np.concatenate([nb, t[:, 4:]], 1)[kept]
+
+
 def _augment(img: np.ndarray, t: np.ndarray, aug: Augment, rng: np.random.Generator):
     S = img.shape[0]
     # geometry: scale about the centre, translate, flip
@@ -188,10 +195,7 @@ def _augment(img: np.ndarray, t: np.ndarray, aug: Augment, rng: np.random.Genera
         xs = t[:, [0, 2]] * M[0, 0] + M[0, 2]
         ys = t[:, [1, 3]] * M[1, 1] + M[1, 2]
         nb = np.stack([xs.min(1), ys.min(1), xs.max(1), ys.max(1)], 1)
-        area = (nb[:, 2] - nb[:, 0]) * (nb[:, 3] - nb[:, 1])
-        nb = np.clip(nb, 0, S)
-        kept = (nb[:, 2] - nb[:, 0]) * (nb[:, 3] - nb[:, 1]) >= aug.min_visible * np.maximum(area, 1e-9)
-        t = np.concatenate([nb, t[:, 4:]], 1)[kept & (nb[:, 2] - nb[:, 0] > 1) & (nb[:, 3] - nb[:, 1] > 1)]
+        t = _clip_targets(nb, t, (0, 0, S, S), aug.min_visible)
     # colour: HSV jitter
     hsv = cv2.cvtColor(img, cv2.COLOR_RGB2HSV).astype(np.float32)
     hsv[..., 0] = (hsv[..., 0] + rng.uniform(-aug.hue, aug.hue) * 180.0) % 180.0

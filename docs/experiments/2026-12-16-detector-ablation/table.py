@@ -1,5 +1,6 @@
 """The ablation table: each run's validation AP by epoch (results.csv) and its test metrics
-(eval/metrics.json). Usage: python table.py RUNS_DIR NAME:LABEL ..."""
+(eval/metrics.json in a run folder, metrics.json in this record's copies).
+Usage: python table.py RUNS_DIR NAME:LABEL ..."""
 import csv
 import json
 import sys
@@ -11,7 +12,8 @@ print("|---|---|---|---|---|---|---|---|---|")
 for arg in sys.argv[2:]:
     name, label = arg.split(":", 1)
     hist = list(csv.DictReader(open(root / name / "results.csv")))
-    m = json.loads((root / name / "eval" / "metrics.json").read_text())
+    run = root / name
+    m = json.loads((run / "eval" / "metrics.json" if (run / "eval").is_dir() else run / "metrics.json").read_text())
     pc, op = m["per_class"], m["operating_point"]
     small = lambda c: pc[c]["by_size"]["small"]["AP50"]  # noqa: E731
     val = " / ".join(f"{float(h['val_AP']):.3f}" for h in hist)

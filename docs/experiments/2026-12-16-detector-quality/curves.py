@@ -1,4 +1,5 @@
-"""val AP and AP50 by epoch and by minute of training, for several berrydet run folders."""
+"""val AP and AP50 by epoch and by minute of training, for several berrydet runs (a run folder or its
+results.csv). Usage: python curves.py OUT.png LABEL=RUN ..."""
 import csv, sys
 from pathlib import Path
 from matplotlib.figure import Figure
@@ -6,7 +7,8 @@ out = Path(sys.argv[1]); runs = sys.argv[2:]
 fig = Figure(figsize=(10, 3.6)); axes = fig.subplots(1, 2)
 for spec in runs:
     label, path = spec.split("=", 1)
-    rows = list(csv.DictReader(open(Path(path) / "results.csv")))
+    path = Path(path)
+    rows = list(csv.DictReader(open(path / "results.csv" if path.is_dir() else path)))
     ep = [int(r["epoch"]) for r in rows]
     mins, t = [], 0.0
     for r in rows:
