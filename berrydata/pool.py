@@ -12,11 +12,19 @@ init(*initargs)`` is built once per process (an environment, a renderer). With `
 inherit one) or where asked (``start="spawn"``: processes that import torch, whose threads do not
 survive a fork). An ``init`` that fails is not retried forever (``multiprocessing.Pool`` restarts
 failing initializers without end): its error is raised by the process's first task, which ends the map.
+
+A map that ends early (a task's error, the caller leaving the loop, Ctrl-C) does not signal its
+workers: it sets a shared flag, the tasks still queued return at once, the running ones finish, and the
+workers leave by themselves. ``Pool.terminate()`` relies on SIGTERM, which a process started with SIGTERM
+ignored (some CI runners and job schedulers) passes to its children: its workers outlive the
+signal and ``terminate()`` waits for them for ever. Workers ignore SIGINT (the caller's Ctrl-C reaches
+the whole process group: the caller handles it), and a second Ctrl-C while they finish terminates them.
 """
 
 from __future__ import annotations
 
 import multiprocessing as mp
+import signal
 import sys
 from typing import Any, Callable, Iterable, Iterator
 
@@ -43,11 +51,21 @@ class _InitFailed:
 _STATE: Any = None
 
 
-def _init(init: Callable, initargs: tuple) -> None:
+_CANCEL: Any = None
+
+
+class _Skipped:
+    """The result of a task that was still queued when the map ended."""
+
+
+def _init(init: Callable, initargs: tuple, cancel) -> None:
     # No PR_SET_PDEATHSIG here: the pool forks replacement workers from a helper thread, whose end
     # would kill them while they hold the task queue's lock and hang Pool.terminate(). A worker
     # orphaned by a killed parent finishes its task and exits on the broken pipe.
-    global _STATE
+    global _STATE, _CANCEL
+    _CANCEL = cancel
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the caller's Ctrl-C is the caller's to handle
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # neither inherited as ignored nor as a forked handler
     try:
         _STATE = init(*initargs)
     except Exception as e:  # noqa: BLE001 - raised by the first task
@@ -56,6 +74,8 @@ def _init(init: Callable, initargs: tuple) -> None:
 
 def _call(job: tuple[Callable, Any]):
     run, task = job
+    if _CANCEL.is_set():
+        return _Skipped
     if isinstance(_STATE, _InitFailed):
         raise _STATE.error
     return run(_STATE, task)
@@ -81,15 +101,22 @@ def imap(init: Callable, initargs: tuple, run: Callable, tasks: Iterable, worker
                 state.close()
         return
     n = PLANTS_PER_PROCESS if tasks_per_process is None else tasks_per_process
-    pool = start_context(start).Pool(min(max(1, workers), len(tasks)), initializer=_init, initargs=(init, initargs),
-                                     maxtasksperchild=n)
+    ctx = start_context(start)
+    cancel = ctx.Event()
+    pool = ctx.Pool(min(max(1, workers), len(tasks)), initializer=_init, initargs=(init, initargs, cancel),
+                    maxtasksperchild=n)
     try:
         jobs = [(run, t) for t in tasks]
         it = pool.imap(_call, jobs, chunksize=1) if ordered else pool.imap_unordered(_call, jobs, chunksize=1)
         yield from it
-        pool.close()  # a clean end: the workers exit by themselves
     except BaseException:
-        pool.terminate()
+        cancel.set()  # the queued tasks return at once; the running ones finish
         raise
     finally:
-        pool.join()
+        pool.close()  # the workers exit by themselves
+        try:
+            pool.join()
+        except BaseException:  # a second Ctrl-C: do not wait for the running tasks
+            pool.terminate()
+            pool.join()
+            raise

@@ -59,3 +59,45 @@ def test_unordered_results_are_all_there_and_inline_runs_close_their_state():
     assert [t for t, _, _ in out] == [3, 1, 2] and {p for _, _, p in out} == {os.getpid()}
     assert _State.closed == ["inline"]
     assert list(pool.imap(_make, ("none",), _pid, [], 2)) == []
+
+
+def _logged(state, task):
+    import time
+    with open(state.tag, "a") as f:
+        f.write(f"{task}\n")
+    time.sleep(0.05)
+    return task
+
+
+def test_leaving_the_loop_early_ends_the_workers_without_running_the_queued_tasks(tmp_path):
+    log = tmp_path / "ran"
+    it = pool.imap(_make, (str(log),), _logged, range(200), 2, inline=False)
+    assert next(it) in (0, 1)
+    it.close()  # the caller leaves: the running tasks finish, the queued ones are skipped
+    import multiprocessing
+    assert not [p for p in multiprocessing.active_children() if p.name.startswith("ForkPoolWorker")]
+    assert len(log.read_text().split()) < 20
+
+
+_IGNORING_SIGTERM = """
+import signal, sys
+signal.signal(signal.SIGTERM, signal.SIG_IGN)
+sys.path.insert(0, {tests!r})
+import test_pool
+from berrydata import pool
+for start in ("fork", "spawn"):
+    try:
+        list(pool.imap(test_pool._fail, ("x",), test_pool._pid, range(4), 2, inline=False, start=start))
+    except RuntimeError as e:
+        print(start, e)
+"""
+
+
+def test_a_map_that_fails_ends_in_a_process_that_ignores_sigterm():
+    # some CI runners start their jobs with SIGTERM ignored, which Pool.terminate() cannot kill through
+    import subprocess
+    import sys
+    code = _IGNORING_SIGTERM.format(tests=os.path.dirname(__file__))
+    for _ in range(3):  # the hang was a race: a spawned worker still starting when the map failed
+        res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+        assert res.returncode == 0 and res.stdout.split("\n")[:2] == ["fork cannot start x", "spawn cannot start x"], res
