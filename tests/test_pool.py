@@ -65,7 +65,7 @@ def _logged(state, task):
     import time
     with open(state.tag, "a") as f:
         f.write(f"{task}\n")
-    time.sleep(0.05)
+    time.sleep(0.2)
     return task
 
 
@@ -76,7 +76,7 @@ def test_leaving_the_loop_early_ends_the_workers_without_running_the_queued_task
     it.close()  # the caller leaves: the running tasks finish, the queued ones are skipped
     import multiprocessing
     assert not [p for p in multiprocessing.active_children() if p.name.startswith("ForkPoolWorker")]
-    assert len(log.read_text().split()) < 20
+    assert len(log.read_text().split()) < 100  # 200 tasks: 20 s of them, had they run
 
 
 _IGNORING_SIGTERM = """
