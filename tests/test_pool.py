@@ -1,6 +1,10 @@
 """berrydata.pool: the one worker-pool helper (recycling, failing initializers, order, inline runs)."""
 
+import multiprocessing
 import os
+import subprocess
+import sys
+import time
 
 import pytest
 
@@ -62,7 +66,6 @@ def test_unordered_results_are_all_there_and_inline_runs_close_their_state():
 
 
 def _logged(state, task):
-    import time
     with open(state.tag, "a") as f:
         f.write(f"{task}\n")
     time.sleep(0.2)
@@ -74,7 +77,6 @@ def test_leaving_the_loop_early_ends_the_workers_without_running_the_queued_task
     it = pool.imap(_make, (str(log),), _logged, range(200), 2, inline=False)
     assert next(it) in (0, 1)
     it.close()  # the caller leaves: the running tasks finish, the queued ones are skipped
-    import multiprocessing
     assert not [p for p in multiprocessing.active_children() if p.name.startswith("ForkPoolWorker")]
     assert len(log.read_text().split()) < 100  # 200 tasks: 20 s of them, had they run
 
@@ -95,8 +97,6 @@ for start in ("fork", "spawn"):
 
 def test_a_map_that_fails_ends_in_a_process_that_ignores_sigterm():
     # some CI runners start their jobs with SIGTERM ignored, which Pool.terminate() cannot kill through
-    import subprocess
-    import sys
     code = _IGNORING_SIGTERM.format(tests=os.path.dirname(__file__))
     for _ in range(3):  # the hang was a race: a spawned worker still starting when the map failed
         res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)

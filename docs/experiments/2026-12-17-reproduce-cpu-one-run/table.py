@@ -58,7 +58,7 @@ def main():
         f"{st.mean(s['agent_return'] for s in data[k][0]['seeds']):.2f} ± {st.stdev(s['agent_return'] for s in data[k][0]['seeds']):.2f}, "
         f"{st.mean(s['agent_steps'] for s in data[k][0]['seeds']):.2f} ± {st.stdev(s['agent_steps'] for s in data[k][0]['seeds']):.2f} steps" for k in keys) + " |\n")
     print("| cost: policy, trained, evaluated | " + " | ".join(keys) + " |\n|---|" + "---|" * len(keys))
-    for i, c in enumerate(data[keys[0]][0]["cost"]):
+    for c in data[keys[0]][0]["cost"]:
         cells = []
         for k in keys:
             m = next(x for x in data[k][0]["cost"] if (x["policy"], x["trained"], x["evaluated"]) == (c["policy"], c["trained"], c["evaluated"]))
