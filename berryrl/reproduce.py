@@ -11,7 +11,8 @@ with the settings it ran with:
    recipe rewarded by the truth oracle, for the cost of the detector's errors).
 4. ``evaluations``: ``berryrl eval`` of the baselines and of every agent (with its hybrid; the agent
    alone for the headline's other seeds) on the same evaluation plants with the detector as the oracle,
-   and of our recipe's two agents with the truth oracle too (the cost table).
+   and of our recipe's two agents with the truth oracle too (the cost table, for every seed the two
+   recipes share: ``cost_seeds``).
 5. ``report``: ``OUT/REPORT.md``, its figures in ``OUT/figures/``, and ``OUT/report.json``.
 
 Rerunning skips the stages marked finished (and writes the report afresh). In a stage that was killed,
@@ -43,7 +44,7 @@ from berrydata.atomic import atomic_write_json, atomic_write_text
 
 from .errors import RLError
 
-__all__ = ["AgentSpec", "Scale", "SCALES", "STAGES", "reproduce", "plan", "REPORT_FORMAT"]
+__all__ = ["AgentSpec", "Scale", "SCALES", "STAGES", "reproduce", "plan", "cost_seeds", "REPORT_FORMAT"]
 
 STAGES = ("dataset", "detector", "agents", "evaluations", "report")
 REPORT_FORMAT = "berryrl-reproduce-1"
@@ -89,16 +90,24 @@ _SMOKE_TRAIN = ("--steps", "32", "--warmup", "16", "--batch", "8", "--max-steps"
 _CPU_TRAIN = ("--steps", "400000", "--warmup", "2000", "--validate-episodes", "6", "--checkpoint-every", "2500",
               "--max-minutes", "8")
 
-def _agents(paper_obs: int, ours_obs: int, train: tuple[str, ...], paper_label: str) -> tuple[AgentSpec, ...]:
-    """A scale's three agents: the paper's, our recipe over three seeds, our recipe with the truth oracle."""
+def _agents(paper_obs: int, ours_obs: int, train: tuple[str, ...], paper_label: str,
+            truth_seeds: tuple[int, ...] = (0,)) -> tuple[AgentSpec, ...]:
+    """A scale's three agents: the paper's, our recipe over three seeds, our recipe with the truth oracle
+    (over ``truth_seeds``: the cost table has a row for each seed the two recipes share)."""
     return (
         AgentSpec("paper", "paper", "detector", ("--preset", "paper", "--image-size", str(paper_obs)) + train,
                   label=paper_label),
         AgentSpec("ours", "headline", "detector", _recipe(ours_obs) + train, (0, 1, 2),
                   label="our recipe (modern + confidence)"),
-        AgentSpec("ours-truth", "truth", "truth", _recipe(ours_obs) + train,
+        AgentSpec("ours-truth", "truth", "truth", _recipe(ours_obs) + train, truth_seeds,
                   label="our recipe, trained with the truth oracle"),
     )
+
+
+def cost_seeds(scale: "Scale") -> tuple[int, ...]:
+    """The seeds of the cost table: those both the headline recipe and its truth-trained twin have."""
+    roles = {s.role: s for s in scale.agents}
+    return tuple(s for s in roles["headline"].seeds if s in roles["truth"].seeds)
 
 
 _FULL_TRAIN = ("--steps", "1000000", "--validate-episodes", "20", "--checkpoint-every", "20000")
@@ -110,7 +119,7 @@ SCALES: dict[str, Scale] = {
         detector=("--model", "yolov2-tiny", "--width", "0.25", "--img", "64", "--epochs", "1", "--batch", "8",
                   "--workers", "0"),
         oracle_size=None,
-        agents=_agents(24, 24, _SMOKE_TRAIN, "the paper's agent (image + pose)"),
+        agents=_agents(24, 24, _SMOKE_TRAIN, "the paper's agent (image + pose)", truth_seeds=(0, 1)),
         episodes=2, eval_args=("--max-steps", "6", "--trajectories", "1"), workers=1,
         budget="every stage and every row of the report in a few minutes on 2 cores (the numbers mean nothing)"),
     "cpu": Scale(
@@ -127,7 +136,8 @@ SCALES: dict[str, Scale] = {
         collect=(),
         detector=("--model", "yolov2", "--img", "416", "--epochs", "30"),
         oracle_size=None,
-        agents=_agents(800, 128, _FULL_TRAIN, "the paper's agent (800 px image + pose, 10 000 episodes)"),
+        agents=_agents(800, 128, _FULL_TRAIN, "the paper's agent (800 px image + pose, 10 000 episodes)",
+                       truth_seeds=(0, 1, 2)),
         episodes=100,
         budget="the paper's scale (10 000 training episodes, 800 px observations): a GPU machine, days"),
 }
@@ -183,8 +193,10 @@ def plan(scale: Scale) -> dict[str, list[list[str]]]:
     stages["evaluations"].append(
         _cmd("berryrl", "eval", "--detector", det, *osz, *common, "--out", _eval_dir("baselines", "detector")))
     # evaluations in the order the report needs them most: each recipe's first seed with the detector, the
-    # truth-oracle evaluations of the cost table (the truth-trained agent's first), then the other seeds
+    # truth-oracle evaluations of the cost table's first seed (the truth-trained agent's first), then the
+    # other seeds
     first, truth, more = [], [], []
+    shared = cost_seeds(scale)
     for spec in scale.agents:
         oracle = ("--detector", det, *osz) if spec.oracle == "detector" else ("--oracle", "truth", "--render-size", size)
         for seed in spec.seeds:
@@ -194,10 +206,12 @@ def plan(scale: Scale) -> dict[str, list[list[str]]]:
             agent = ("--agent", f"{run}/best.pt", "--policies", "agent,hybrid" if seed == spec.seeds[0] else "agent")
             (first if seed == spec.seeds[0] else more).append(
                 _cmd("berryrl", "eval", *agent, "--detector", det, *osz, *common, "--out", _eval_dir(Path(run).name, "detector")))
-            if seed == spec.seeds[0] and spec.role in ("headline", "truth"):  # the cost table's four cells
-                truth.insert(0 if spec.role == "truth" else len(truth),
-                             _cmd("berryrl", "eval", *agent, "--oracle", "truth", *common,
-                                  "--out", _eval_dir(Path(run).name, "truth")))
+            if seed in shared and spec.role in ("headline", "truth"):  # the cost table's cells of this seed
+                cmd = _cmd("berryrl", "eval", *agent, "--oracle", "truth", *common, "--out", _eval_dir(Path(run).name, "truth"))
+                if seed == shared[0]:
+                    truth.insert(0 if spec.role == "truth" else len(truth), cmd)
+                else:
+                    more.append(cmd)
     stages["evaluations"] += first + truth + more
     return stages
 
@@ -460,24 +474,36 @@ def write_report(out: Path, scale: Scale) -> dict:
         v = v[np.isfinite(v)]
         return (float(v.mean()), float(v.std(ddof=1)) if v.size > 1 else float("nan")) if v.size else (float("nan"),) * 2
 
-    # the cost table: trained with truth / with the detector x evaluated with truth / with the detector
+    # the cost table: trained with truth / with the detector x evaluated with truth / with the detector, for
+    # each seed the two recipes share (the hybrid of each recipe's first seed only)
+    shared = cost_seeds(scale)
     cost = []
-    for spec, trained in ((head, "detector"), (truth, "truth")):
-        for oracle in ("truth", "detector"):
-            f = agent_eval(spec, spec.seeds[0], oracle)
-            r = _rows(out / f, missing=missing)
-            for pol in ("agent", "hybrid"):
-                cost.append({"policy": pol, "trained": trained, "evaluated": oracle, **{
-                    k: r[pol][k] for k in ("mean_return", "return_ci95", "mean_steps_to_reward", "steps_ci95",
-                                           "share_without_reward", "false_reward_rate", "missed_reward_rate", "views")},
-                    "folder": f})
+    for seed in shared:
+        for spec, trained in ((head, "detector"), (truth, "truth")):
+            for oracle in ("truth", "detector"):
+                f = agent_eval(spec, seed, oracle)
+                pols = ("agent", "hybrid") if seed == spec.seeds[0] else ("agent",)
+                r = _rows(out / f, want=pols, missing=missing)
+                for pol in pols:
+                    cost.append({"policy": pol, "trained": trained, "evaluated": oracle, "seed": seed, **{
+                        k: r[pol][k] for k in ("mean_return", "return_ci95", "mean_steps_to_reward", "steps_ci95",
+                                               "share_without_reward", "false_reward_rate", "missed_reward_rate",
+                                               "views")},
+                        "folder": f})
 
-    def cell(trained, oracle, pol="agent"):
-        return next(c for c in cost if c["trained"] == trained and c["evaluated"] == oracle and c["policy"] == pol)
+    def cell(trained, oracle, seed, pol="agent"):
+        return next(c for c in cost if (c["trained"], c["evaluated"], c["seed"], c["policy"]) == (trained, oracle, seed, pol))
 
-    t_t, t_d = cell("truth", "truth"), cell("truth", "detector")
-    # a share of a positive return only (a negative one has nothing to lose)
-    loss = 1.0 - t_d["mean_return"] / t_t["mean_return"] if t_t["mean_return"] > 0 else float("nan")
+    # the share of its truth-evaluated return the truth-trained agent loses with the detector: by seed, and
+    # pooled over the seeds (of a positive return only: a negative one has nothing to lose)
+    def lost(t_t, t_d):
+        return 1.0 - t_d / t_t if t_t > 0 else float("nan")
+
+    t_t = [cell("truth", "truth", s)["mean_return"] for s in shared]
+    t_d = [cell("truth", "detector", s)["mean_return"] for s in shared]
+    loss_by_seed = [lost(a, b) for a, b in zip(t_t, t_d)]
+    loss = lost(float(np.mean(t_t)), float(np.mean(t_d)))
+    cost_folders = [agent_eval(truth, s, o) for s in shared for o in ("truth", "detector")]
     missing = sorted(set(missing))
 
     # the paper's figures beside ours
@@ -517,8 +543,8 @@ def write_report(out: Path, scale: Scale) -> dict:
         ("fixation of our agent, long episodes: high / low / none",
          "{high} / {low} / {none} of {long_episodes}".format(**PAPER_FIGURES["fixation"]),
          _fix(hrow["agent"]), src(he)),
-        ("truth-trained agent's return lost when the detector rewards it", "–", _fmt(loss, pct=True),
-         src(agent_eval(truth, truth.seeds[0], "truth"), agent_eval(truth, truth.seeds[0], "detector"))),
+        ("truth-trained agent's return lost when the detector rewards it" + (f" ({len(shared)} seeds)" if len(shared) > 1 else ""),
+         "–", _fmt(loss, pct=True), src(*cost_folders)),
     ]
 
     L = [f"# berry reproduces Sather & Zhang: `berryrl reproduce --scale {scale.name}`", "",
@@ -553,21 +579,24 @@ def write_report(out: Path, scale: Scale) -> dict:
         m, sd = spread(key)
         L.append(f"| mean ± sd over {len(seeds)} seeds: {what} | {_fmt(m)} ± {_fmt(sd)} | | | | |")
     L += ["", "## What the detector's errors cost the agent", "",
-          "Our recipe trained with the truth oracle or with the detector, each evaluated with either (seed "
-          f"{head.seeds[0]}, the same {scale.episodes} plants); beside it, the detector's verdicts against the "
+          "Our recipe trained with the truth oracle or with the detector, each evaluated with either (seed"
+          f"{'s' if len(shared) > 1 else ''} {', '.join(map(str, shared))}, the same {scale.episodes} plants); "
+          "beside it, the detector's verdicts against the "
           "truth's on every view those evaluations visited: false rewards (rewarded views the truth would "
           "not reward, 1 − precision) and missed rewards (views the truth rewards that the detector does not, "
           "1 − recall).", "",
-          "| policy | trained with | evaluated with | mean return (95 %) | steps to first reward (95 %) | no reward "
-          "| false / missed rewards on visited views | from |", "|---|---|---|---|---|---|---|---|"]
+          "| policy | seed | trained with | evaluated with | mean return (95 %) | steps to first reward (95 %) | no reward "
+          "| false / missed rewards on visited views | from |", "|---|---|---|---|---|---|---|---|---|"]
     for c in cost:
         orc = (f"{_fmt(c['false_reward_rate'], pct=True)} / {_fmt(c['missed_reward_rate'], pct=True)} of {c['views']}"
                if c["evaluated"] == "detector" else "–")
-        L.append(f"| {c['policy']} | {c['trained']} | {c['evaluated']} | {_pm(c, 'mean_return', 'return_ci95')} | "
+        L.append(f"| {c['policy']} | {c['seed']} | {c['trained']} | {c['evaluated']} | {_pm(c, 'mean_return', 'return_ci95')} | "
                  f"{_pm(c, 'mean_steps_to_reward', 'steps_ci95')} | {_fmt(c['share_without_reward'], pct=True)} | "
                  f"{orc} | {src(c['folder'])} |")
+    by_seed = (f" (pooled over seeds {', '.join(map(str, shared))}; by seed: "
+               + ", ".join(_fmt(x, pct=True) for x in loss_by_seed) + ")") if len(shared) > 1 else ""
     L += ["", f"The truth-trained agent loses {_fmt(loss, pct=True)} of its truth-evaluated return when the "
-          "detector rewards it.", ""]
+          f"detector rewards it{by_seed}.", ""]
     L += ["## Every command", "", "Run in this folder, in this order, by stage (`OUT/logs/STAGE.log` has their output):", ""]
     k = 0
     for st in STAGES[:-1]:
@@ -581,6 +610,7 @@ def write_report(out: Path, scale: Scale) -> dict:
     data = {"format": REPORT_FORMAT, "scale": scale.name, "not_evaluated": missing, "paper_rows": paper_rows, "detector": {
         k: det_m[k] for k in ("AP", "AP50", "AP75", "per_class", "operating_point")}, "evaluation": table,
         "headline": heads, "paper_agent_headline": pheads, "seeds": seeds, "cost": cost,
-        "truth_agent_return_lost_with_detector": loss}
+        "truth_agent_return_lost_with_detector": loss, "truth_agent_return_lost_by_seed": [
+            {"seed": a, "lost": b} for a, b in zip(shared, loss_by_seed)]}
     atomic_write_json(out / "report.json", data, indent=2)
     return data

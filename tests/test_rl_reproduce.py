@@ -4,6 +4,7 @@ every row is read from the files the stages wrote."""
 from __future__ import annotations
 
 import json
+import math
 import re
 import shutil
 
@@ -11,7 +12,7 @@ import pytest
 from click.testing import CliRunner
 
 from berryrl.cli import main
-from berryrl.reproduce import SCALES, STAGES, plan
+from berryrl.reproduce import SCALES, STAGES, cost_seeds, plan
 
 
 def run(*args):
@@ -60,12 +61,27 @@ def test_report_rows_come_from_the_files(smoke):
     rows = {r["policy"]: r for r in data["evaluation"]}
     assert rows["downward"]["mean_return"] == base["downward"]["mean_return"]
     assert rows["agent"]["mean_return"] == ours["agent"]["mean_return"]
-    # the cost table's four cells per policy, each from its own evaluation
-    cells = {(c["policy"], c["trained"], c["evaluated"]): c for c in data["cost"]}
-    assert len(cells) == 8 and len({c["folder"] for c in data["cost"]}) == 4
-    truth_eval = json.loads((smoke / "eval/ours-truth-s0-truth/results.json").read_text())["policies"][0]
-    assert cells[("agent", "truth", "truth")]["mean_return"] == truth_eval["mean_return"]
+    # the cost table's four cells per policy and seed the two recipes share, each from its own evaluation:
+    # agent and hybrid for the first seed, the agent for the second
+    assert cost_seeds(SCALES["smoke"]) == (0, 1)
+    cells = {(c["policy"], c["trained"], c["evaluated"], c["seed"]): c for c in data["cost"]}
+    assert len(cells) == 12 and len({c["folder"] for c in data["cost"]}) == 8
+    assert {k[0] for k in cells if k[3] == 1} == {"agent"}
+    returns = {}
+    for seed in (0, 1):
+        for trained, stem in (("truth", "ours-truth"), ("detector", "ours")):
+            for oracle in ("truth", "detector"):
+                ev = json.loads((smoke / f"eval/{stem}-s{seed}-{oracle}/results.json").read_text())["policies"][0]
+                assert cells[("agent", trained, oracle, seed)]["mean_return"] == ev["mean_return"]
+                returns[trained, oracle, seed] = ev["mean_return"]
     assert all(c["views"] > 0 for c in data["cost"])
+    # the truth-trained agent's loss: by seed, and pooled over the seeds
+    for row in data["truth_agent_return_lost_by_seed"]:
+        t, d = returns["truth", "truth", row["seed"]], returns["truth", "detector", row["seed"]]
+        assert row["lost"] == pytest.approx(1 - d / t) if t > 0 else math.isnan(row["lost"])
+    tt, td = sum(returns["truth", "truth", s] for s in (0, 1)), sum(returns["truth", "detector", s] for s in (0, 1))
+    if tt > 0:
+        assert data["truth_agent_return_lost_with_detector"] == pytest.approx(1 - td / tt)
     assert [s["seed"] for s in data["seeds"]] == [0, 1, 2]
     for section in ("The paper's figures beside ours", "What the detector's errors cost the agent", "Seeds of our agent",
                     "Every command"):
