@@ -22,8 +22,8 @@ checkpoint, an evaluation runs again. A folder made at another scale or with oth
 refused, in one line.
 
 Scales (``SCALES``): ``smoke`` (minutes: every stage and every row of the report, at toy sizes),
-``cpu`` (the paper's dataset and detector, five 8-minute agents and every evaluation on 100 plants,
-on two cores) and ``full`` (the paper's scale: 10 000 episodes of training, 800 px observations; a GPU).
+``cpu`` (the paper's dataset and detector, the paper's agent in 30 minutes, four 8-minute agents of
+our recipe and every evaluation on 100 plants, on two cores) and ``full`` (the paper's scale: 10 000 episodes of training, 800 px observations; a GPU).
 """
 
 from __future__ import annotations
@@ -86,17 +86,30 @@ def _recipe(obs: int) -> tuple[str, ...]:
 
 _SMOKE_TRAIN = ("--steps", "32", "--warmup", "16", "--batch", "8", "--max-steps", "8", "--checkpoint-every", "32",
                 "--validate-episodes", "1", "--serial")
-# the paper preset's 10k random warm-up steps would fill an 8-minute budget: 2k, as the modern preset's
-_CPU_TRAIN = ("--steps", "400000", "--warmup", "2000", "--validate-episodes", "6", "--checkpoint-every", "2500",
-              "--max-minutes", "8")
+
+def _cpu_train(minutes: int) -> tuple[str, ...]:
+    """The cpu scale's training options for a ``minutes`` budget (the paper preset's 10k random warm-up
+    steps would fill an 8-minute budget: 2k, as the modern preset's)."""
+    return ("--steps", "400000", "--warmup", "2000", "--validate-episodes", "6", "--checkpoint-every", "2500",
+            "--max-minutes", str(minutes))
+
+
+_CPU_TRAIN = _cpu_train(8)
+# The paper's agent in the cpu scale: the paper's observation and reward, the modern preset (DDPG's
+# settings: at 8 minutes it scores 40.23 against the paper preset's 12.23) and 30 minutes, where a
+# 75-minute run of it had its best checkpoint (docs/experiments/2026-12-17-paper-agent-8min.md).
+_CPU_PAPER_TRAIN = _cpu_train(30)
+
 
 def _agents(paper_obs: int, ours_obs: int, train: tuple[str, ...], paper_label: str,
-            truth_seeds: tuple[int, ...] = (0,)) -> tuple[AgentSpec, ...]:
-    """A scale's three agents: the paper's, our recipe over three seeds, our recipe with the truth oracle
-    (over ``truth_seeds``: the cost table has a row for each seed the two recipes share)."""
+            truth_seeds: tuple[int, ...] = (0,), paper_preset: str = "paper",
+            paper_train: tuple[str, ...] | None = None) -> tuple[AgentSpec, ...]:
+    """A scale's three agents: the paper's (``paper_preset`` with ``paper_train``, by default ``train``),
+    our recipe over three seeds, our recipe with the truth oracle (over ``truth_seeds``: the cost table
+    has a row for each seed the two recipes share)."""
+    paper_args = ("--preset", paper_preset, "--image-size", str(paper_obs)) + (train if paper_train is None else paper_train)
     return (
-        AgentSpec("paper", "paper", "detector", ("--preset", "paper", "--image-size", str(paper_obs)) + train,
-                  label=paper_label),
+        AgentSpec("paper", "paper", "detector", paper_args, label=paper_label),
         AgentSpec("ours", "headline", "detector", _recipe(ours_obs) + train, (0, 1, 2),
                   label="our recipe (modern + confidence)"),
         AgentSpec("ours-truth", "truth", "truth", _recipe(ours_obs) + train, truth_seeds,
@@ -127,10 +140,11 @@ SCALES: dict[str, Scale] = {
         collect=(),
         detector=("--model", "yolov2-tiny", "--width", "0.5", "--img", "416", "--epochs", "6"),
         oracle_size=320,
-        agents=_agents(64, 64, _CPU_TRAIN, "the paper's agent (64 px image + pose, paper preset)"),
+        agents=_agents(64, 64, _CPU_TRAIN, "the paper's agent (64 px image + pose, modern preset, 30 min)",
+                       paper_preset="modern", paper_train=_CPU_PAPER_TRAIN),
         episodes=100,
-        budget="2 CPU cores: the paper's dataset and detector, five 8-minute agents, "
-               "every evaluation on 100 plants"),
+        budget="2 CPU cores: the paper's dataset and detector, the paper's agent (30 min), four 8-minute agents "
+               "of our recipe, every evaluation on 100 plants"),
     "full": Scale(
         name="full",
         collect=(),

@@ -22,9 +22,10 @@ def _ev(folder, d, policy):
     return next(p for p in res["policies"] if p["policy"] == policy)
 
 
-def main():
-    data = {k: _load(d) for k, d in RUNS.items()}
-    keys = list(RUNS)
+def main(runs=RUNS, paper_label="the paper's agent (8 min)"):
+    """Print the tables for ``runs`` (label: record folder), the first one's stage times."""
+    data = {k: _load(d) for k, d in runs.items()}
+    keys = list(runs)
     stages = data[keys[0]][1]  # the 2026-12-16 run was resumed: its stage times are not a run's
     print("| stage | minutes |\n|---|---|")
     for s in ("dataset", "detector", "agents", "evaluations", "report"):
@@ -39,12 +40,12 @@ def main():
     print("| policy (detector oracle) | " + " | ".join(f"{k}: return (95 %), steps, no reward, false / missed" for k in keys)
           + " |\n|---|" + "---|" * len(keys))
     rows = [("baselines-detector", p, NAMES[p]) for p in NAMES] + [
-        ("paper-s0-detector", "agent", "the paper's agent (8 min)"), ("paper-s0-detector", "hybrid", "its hybrid"),
+        ("paper-s0-detector", "agent", paper_label), ("paper-s0-detector", "hybrid", "its hybrid"),
         ("ours-s0-detector", "agent", "our agent, seed 0 (8 min)"), ("ours-s0-detector", "hybrid", "its hybrid")]
     for folder, pol, name in rows:
         cells = []
         for k in keys:
-            e = _ev(f"eval/{folder}", RUNS[k], pol)
+            e = _ev(f"eval/{folder}", runs[k], pol)
             fm = "" if e.get("false_reward_rate") is None else f"{100 * e['false_reward_rate']:.1f} % / {100 * e['missed_reward_rate']:.1f} %"
             cells.append(f"{e['mean_return']:.2f} ± {e['return_ci95']:.2f}, {e['mean_steps_to_reward']:.2f}, "
                          f"{100 * e['share_without_reward']:.0f} %, {fm}")
