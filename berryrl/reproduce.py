@@ -23,7 +23,8 @@ refused, in one line.
 
 Scales (``SCALES``): ``smoke`` (minutes: every stage and every row of the report, at toy sizes),
 ``cpu`` (the paper's dataset and detector, the paper's agent in 30 minutes, four 8-minute agents of
-our recipe and every evaluation on 100 plants, on two cores) and ``full`` (the paper's scale: 10 000 episodes of training, 800 px observations; a GPU).
+our recipe and every evaluation on 100 plants, on two cores) and ``full`` (the paper's scale: 10 000
+episodes of training, 800 px observations; a GPU).
 """
 
 from __future__ import annotations
@@ -107,7 +108,7 @@ def _agents(paper_obs: int, ours_obs: int, train: tuple[str, ...], paper_label: 
     """A scale's three agents: the paper's (``paper_preset`` with ``paper_train``, by default ``train``),
     our recipe over three seeds, our recipe with the truth oracle (over ``truth_seeds``: the cost table
     has a row for each seed the two recipes share)."""
-    paper_args = ("--preset", paper_preset, "--image-size", str(paper_obs)) + (train if paper_train is None else paper_train)
+    paper_args = ("--preset", paper_preset, "--image-size", str(paper_obs)) + (paper_train or train)
     return (
         AgentSpec("paper", "paper", "detector", paper_args, label=paper_label),
         AgentSpec("ours", "headline", "detector", _recipe(ours_obs) + train, (0, 1, 2),
