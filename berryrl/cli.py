@@ -309,7 +309,7 @@ def compare(folders, policy, against, out):
 @click.option("--out", required=True, type=click.Path(file_okay=False), help="Output folder of the whole run.")
 @click.option("--scale", default="smoke", show_default=True, type=click.Choice(["smoke", "cpu", "full"]),
               help="smoke: every stage at toy sizes, minutes; cpu: the paper's dataset and detector, the paper's "
-                   "agent (30 min), four 8-minute agents and 100 evaluation plants on 2 cores "
+                   "agent (25 min), four 8-minute agents and 100 evaluation plants on 2 cores "
                    "(berryrl.reproduce.SCALES); full: the paper's scale, for a GPU machine.")
 @click.option("--stage", "stages", multiple=True, type=click.Choice(["dataset", "detector", "agents", "evaluations",
                                                                      "report"]),

@@ -22,7 +22,7 @@ checkpoint, an evaluation runs again. A folder made at another scale or with oth
 refused, in one line.
 
 Scales (``SCALES``): ``smoke`` (minutes: every stage and every row of the report, at toy sizes),
-``cpu`` (the paper's dataset and detector, the paper's agent in 30 minutes, four 8-minute agents of
+``cpu`` (the paper's dataset and detector, the paper's agent in 25 minutes, four 8-minute agents of
 our recipe and every evaluation on 100 plants, on two cores) and ``full`` (the paper's scale: 10 000
 episodes of training, 800 px observations; a GPU).
 """
@@ -97,9 +97,10 @@ def _cpu_train(minutes: int) -> tuple[str, ...]:
 
 _CPU_TRAIN = _cpu_train(8)
 # The paper's agent in the cpu scale: the paper's observation and reward, the modern preset (DDPG's
-# settings: at 8 minutes it scores 40.23 against the paper preset's 12.23) and 30 minutes, where a
-# 75-minute run of it had its best checkpoint (docs/experiments/2026-12-17-paper-agent-8min.md).
-_CPU_PAPER_TRAIN = _cpu_train(30)
+# settings: at 8 minutes it scores 40.23 against the paper preset's 12.23) and 25 minutes: a 30-minute
+# run of it had its best checkpoint at 25 000 steps, about 24 minutes in
+# (docs/experiments/2026-12-17-paper-agent-8min.md, docs/experiments/2026-12-17-reproduce-cpu-paper-30min.md).
+_CPU_PAPER_TRAIN = _cpu_train(25)
 
 
 def _agents(paper_obs: int, ours_obs: int, train: tuple[str, ...], paper_label: str,
@@ -141,10 +142,10 @@ SCALES: dict[str, Scale] = {
         collect=(),
         detector=("--model", "yolov2-tiny", "--width", "0.5", "--img", "416", "--epochs", "6"),
         oracle_size=320,
-        agents=_agents(64, 64, _CPU_TRAIN, "the paper's agent (64 px image + pose, modern preset, 30 min)",
+        agents=_agents(64, 64, _CPU_TRAIN, "the paper's agent (64 px image + pose, modern preset, 25 min)",
                        paper_preset="modern", paper_train=_CPU_PAPER_TRAIN),
         episodes=100,
-        budget="2 CPU cores: the paper's dataset and detector, the paper's agent (30 min), four 8-minute agents "
+        budget="2 CPU cores: the paper's dataset and detector, the paper's agent (25 min), four 8-minute agents "
                "of our recipe, every evaluation on 100 plants"),
     "full": Scale(
         name="full",
