@@ -10,7 +10,7 @@ with the settings it ran with:
    rewarded by the detector; our recipe, rewarded by the detector, over several seeds; the same
    recipe rewarded by the truth oracle, for the cost of the detector's errors).
 4. ``evaluations``: ``berryrl eval`` of the baselines and of every agent (with its hybrid; the agent
-   alone for the headline's other seeds) on the same evaluation plants with the detector as the oracle,
+   alone for an agent's other seeds) on the same evaluation plants with the detector as the oracle,
    and of our recipe's two agents with the truth oracle too (the cost table, for every seed the two
    recipes share: ``cost_seeds``).
 5. ``report``: ``OUT/REPORT.md``, its figures in ``OUT/figures/``, and ``OUT/report.json``.
@@ -105,13 +105,13 @@ _CPU_PAPER_TRAIN = _cpu_train(25)
 
 def _agents(paper_obs: int, ours_obs: int, train: tuple[str, ...], paper_label: str,
             truth_seeds: tuple[int, ...] = (0,), paper_preset: str = "paper",
-            paper_train: tuple[str, ...] | None = None) -> tuple[AgentSpec, ...]:
-    """A scale's three agents: the paper's (``paper_preset`` with ``paper_train``, by default ``train``),
-    our recipe over three seeds, our recipe with the truth oracle (over ``truth_seeds``: the cost table
-    has a row for each seed the two recipes share)."""
+            paper_train: tuple[str, ...] | None = None, paper_seeds: tuple[int, ...] = (0,)) -> tuple[AgentSpec, ...]:
+    """A scale's three agents: the paper's (``paper_preset`` with ``paper_train``, by default ``train``,
+    over ``paper_seeds``), our recipe over three seeds, our recipe with the truth oracle (over
+    ``truth_seeds``: the cost table has a row for each seed the two recipes share)."""
     paper_args = ("--preset", paper_preset, "--image-size", str(paper_obs)) + (paper_train or train)
     return (
-        AgentSpec("paper", "paper", "detector", paper_args, label=paper_label),
+        AgentSpec("paper", "paper", "detector", paper_args, paper_seeds, label=paper_label),
         AgentSpec("ours", "headline", "detector", _recipe(ours_obs) + train, (0, 1, 2),
                   label="our recipe (modern + confidence)"),
         AgentSpec("ours-truth", "truth", "truth", _recipe(ours_obs) + train, truth_seeds,
@@ -134,7 +134,8 @@ SCALES: dict[str, Scale] = {
         detector=("--model", "yolov2-tiny", "--width", "0.25", "--img", "64", "--epochs", "1", "--batch", "8",
                   "--workers", "0"),
         oracle_size=None,
-        agents=_agents(24, 24, _SMOKE_TRAIN, "the paper's agent (image + pose)", truth_seeds=(0, 1)),
+        agents=_agents(24, 24, _SMOKE_TRAIN, "the paper's agent (image + pose)", truth_seeds=(0, 1),
+                       paper_seeds=(0, 1)),
         episodes=2, eval_args=("--max-steps", "6", "--trajectories", "1"), workers=1,
         budget="every stage and every row of the report in a few minutes on 2 cores (the numbers mean nothing)"),
     "cpu": Scale(
@@ -153,7 +154,7 @@ SCALES: dict[str, Scale] = {
         detector=("--model", "yolov2", "--img", "416", "--epochs", "30"),
         oracle_size=None,
         agents=_agents(800, 128, _FULL_TRAIN, "the paper's agent (800 px image + pose, 10 000 episodes)",
-                       truth_seeds=(0, 1, 2)),
+                       truth_seeds=(0, 1, 2), paper_seeds=(0, 1, 2)),
         episodes=100,
         budget="the paper's scale (10 000 training episodes, 800 px observations): a GPU machine, days"),
 }
@@ -473,22 +474,32 @@ def write_report(out: Path, scale: Scale) -> dict:
 
     heads, pheads = head_of(hrow, he), head_of(prow, pe)
 
-    # seeds of the headline agent
-    seeds = []
-    for s in head.seeds:
-        r = _rows(out / agent_eval(head, s, "detector"), missing=missing)
-        hy = r.get("hybrid", {})
-        seeds.append({"seed": s, "agent_return": r["agent"]["mean_return"],
-                      "agent_steps": r["agent"]["mean_steps_to_reward"],
-                      "agent_no_reward": r["agent"]["share_without_reward"],
-                      "hybrid_return": hy.get("mean_return", float("nan")),
-                      "hybrid_steps": hy.get("mean_steps_to_reward", float("nan")),
-                      "folder": agent_eval(head, s, "detector")})
+    def seed_rows(spec):
+        """The detector-oracle evaluation of each seed of ``spec`` (the hybrid: the first seed's)."""
+        rows = []
+        for s in spec.seeds:
+            r = _rows(out / agent_eval(spec, s, "detector"), missing=missing)
+            hy = r.get("hybrid", {})
+            rows.append({"seed": s, "agent_return": r["agent"]["mean_return"],
+                         "agent_steps": r["agent"]["mean_steps_to_reward"],
+                         "agent_no_reward": r["agent"]["share_without_reward"],
+                         "hybrid_return": hy.get("mean_return", float("nan")),
+                         "hybrid_steps": hy.get("mean_steps_to_reward", float("nan")),
+                         "folder": agent_eval(spec, s, "detector")})
+        return rows
 
-    def spread(key):
-        v = np.array([x[key] for x in seeds], float)
+    def spread(rows, key):
+        """Mean and sample standard deviation over the seeds' ``key``."""
+        v = np.array([x[key] for x in rows], float)
         v = v[np.isfinite(v)]
         return (float(v.mean()), float(v.std(ddof=1)) if v.size > 1 else float("nan")) if v.size else (float("nan"),) * 2
+
+    seeds, paper_seeds = seed_rows(head), seed_rows(paper)
+    if len(paper.seeds) > 1:
+        m, sd = spread(paper_seeds, "agent_return")
+        paper_over_seeds = f"; over seeds {', '.join(map(str, paper.seeds))}: {_fmt(m)} ± {_fmt(sd)} (mean ± sd)"
+    else:
+        paper_over_seeds = ""
 
     # the cost table: trained with truth / with the detector x evaluated with truth / with the detector, for
     # each seed the two recipes share (the hybrid of each recipe's first seed only)
@@ -536,8 +547,8 @@ def write_report(out: Path, scale: Scale) -> dict:
         ("agent return / random's (our agent)", f"{PAPER_FIGURES['agent_return_over_random']}x",
          f"{_fmt(heads.get('agent_return_over_random'), 1)}x", src(base_det, he)),
         ("the paper's agent vs the best baseline on return", "on par",
-         f"{_fmt(prow['agent']['mean_return'])} vs {best_ret.get('policy', '–')} {_fmt(best_ret.get('return'))}",
-         src(base_det, pe)),
+         f"{_fmt(prow['agent']['mean_return'])} vs {best_ret.get('policy', '–')} {_fmt(best_ret.get('return'))}"
+         + paper_over_seeds, src(base_det, pe, *[x["folder"] for x in paper_seeds[1:]])),
         ("hybrid return / agent's (the paper's agent)", f"{PAPER_FIGURES['hybrid_return_over_agent']}x",
          f"{_fmt(prow['hybrid']['mean_return'] / prow['agent']['mean_return'] if prow['agent']['mean_return'] else float('nan'), 2)}x",
          src(pe)),
@@ -586,15 +597,19 @@ def write_report(out: Path, scale: Scale) -> dict:
           "![mean return](figures/avg_return.png) ![timesteps to the first reward](figures/timesteps_to_reward.png)", ""]
     if (figs / "trajectories_agent.png").exists():
         L += ["![our agent's trajectories](figures/trajectories_agent.png)", ""]
-    L += [f"## Seeds of our agent ({head.label})", "",
-          "| seed | agent return | agent steps to first reward | hybrid return | hybrid steps | from |",
-          "|---|---|---|---|---|---|"]
-    L += [f"| {x['seed']} | {_fmt(x['agent_return'])} | {_fmt(x['agent_steps'])} | {_fmt(x['hybrid_return'])} | "
-          f"{_fmt(x['hybrid_steps'])} | {src(x['folder'])} |" for x in seeds]
-    for key, what in (("agent_return", "agent return"), ("agent_steps", "agent steps")):
-        m, sd = spread(key)
-        L.append(f"| mean ± sd over {len(seeds)} seeds: {what} | {_fmt(m)} ± {_fmt(sd)} | | | | |")
-    L += ["", "## What the detector's errors cost the agent", "",
+    for title, spec, rows in (("our agent", head, seeds), ("the paper's agent", paper, paper_seeds)):
+        if len(rows) < 2 and spec is paper:
+            continue  # one seed: its figures are the tables' above
+        L += [f"## Seeds of {title} ({spec.label})", "",
+              "| seed | agent return | agent steps to first reward | hybrid return | hybrid steps | from |",
+              "|---|---|---|---|---|---|"]
+        L += [f"| {x['seed']} | {_fmt(x['agent_return'])} | {_fmt(x['agent_steps'])} | {_fmt(x['hybrid_return'])} | "
+              f"{_fmt(x['hybrid_steps'])} | {src(x['folder'])} |" for x in rows]
+        for key, what in (("agent_return", "agent return"), ("agent_steps", "agent steps")):
+            m, sd = spread(rows, key)
+            L.append(f"| mean ± sd over {len(rows)} seeds: {what} | {_fmt(m)} ± {_fmt(sd)} | | | | |")
+        L.append("")
+    L += ["## What the detector's errors cost the agent", "",
           "Our recipe trained with the truth oracle or with the detector, each evaluated with either (seed"
           f"{'s' if len(shared) > 1 else ''} {', '.join(map(str, shared))}, the same {scale.episodes} plants); "
           "beside it, the detector's verdicts against the "
@@ -625,7 +640,7 @@ def write_report(out: Path, scale: Scale) -> dict:
     atomic_write_text(out / "REPORT.md", text)
     data = {"format": REPORT_FORMAT, "scale": scale.name, "not_evaluated": missing, "paper_rows": paper_rows, "detector": {
         k: det_m[k] for k in ("AP", "AP50", "AP75", "per_class", "operating_point")}, "evaluation": table,
-        "headline": heads, "paper_agent_headline": pheads, "seeds": seeds, "cost": cost,
+        "headline": heads, "paper_agent_headline": pheads, "seeds": seeds, "paper_seeds": paper_seeds, "cost": cost,
         "truth_agent_return_lost_with_detector": loss, "truth_agent_return_lost_by_seed": [
             {"seed": a, "lost": b} for a, b in zip(shared, loss_by_seed)]}
     atomic_write_json(out / "report.json", data, indent=2)

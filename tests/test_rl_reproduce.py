@@ -83,8 +83,15 @@ def test_report_rows_come_from_the_files(smoke):
     if tt > 0:
         assert data["truth_agent_return_lost_with_detector"] == pytest.approx(1 - td / tt)
     assert [s["seed"] for s in data["seeds"]] == [0, 1, 2]
+    # the paper's agent over the scale's two seeds: each seed's row is its own evaluation, the mean in the table
+    assert [s["seed"] for s in data["paper_seeds"]] == [0, 1]
+    for row in data["paper_seeds"]:
+        ev = {r["policy"]: r for r in json.loads((smoke / row["folder"] / "results.json").read_text())["policies"]}
+        assert row["agent_return"] == ev["agent"]["mean_return"]
+    vs_best = next(r for r in data["paper_rows"] if r[0].startswith("the paper's agent vs the best baseline"))
+    assert "over seeds 0, 1" in vs_best[2] and "eval/paper-s1-detector/results.json" in vs_best[3]
     for section in ("The paper's figures beside ours", "What the detector's errors cost the agent", "Seeds of our agent",
-                    "Every command"):
+                    "Seeds of the paper's agent", "Every command"):
         assert f"## {section}" in text
 
 
