@@ -4,7 +4,7 @@
 
 Each configuration is a real ``berrydet.train`` run on DATA's train split (yolov2-tiny x0.5, the
 paper recipe's model), measured side by side in this run, each repeated, the median printed: one
-process with ``--workers`` DataLoader workers, and N processes (``berrydet.distributed.launch``,
+process with ``--workers`` DataLoader workers, and N processes (``berrydet.launch.launch``,
 gloo on a CPU, NCCL on GPUs) with the same global batch and ``workers // N`` workers each (at least
 one), so both use the same number of loader processes. The figure is ``train_s`` of
 ``results.csv``: the training loop of an epoch, validation excluded.
@@ -23,7 +23,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from berrydet.config import TrainConfig  # noqa: E402
-from berrydet.distributed import launch  # noqa: E402
+from berrydet.launch import launch  # noqa: E402
 from berrydet.train import train  # noqa: E402
 
 

@@ -34,7 +34,7 @@ import torch  # noqa: E402
 from berrydet.detector import Detector  # noqa: E402
 from berrydet.loss import Targets, region_loss  # noqa: E402
 from berrydet.model import YOLO  # noqa: E402
-from berrydet.train import pick_device  # noqa: E402
+from berrydet.device import pick_device  # noqa: E402
 
 CONFIGS = [("yolov2-tiny", 0.25), ("yolov2-tiny", 0.5), ("yolov2-tiny", 1.0), ("yolov2-tiny-s16", 0.5), ("yolov2", 0.5),
            ("yolov2", 1.0)]

@@ -216,7 +216,11 @@ def scene_bodies(plant: Plant, leaflet_size: float, config: SceneConfig) -> list
 
 
 def _backend(config: SceneConfig):
-    """The backend object for ``config.renderer`` ("auto" resolved here, in this process)."""
+    """The backend object for ``config.renderer`` ("auto" resolved here, in this process).
+
+    The one import circle of berry, on purpose: this factory imports the backends, which import this
+    module's world description (``Body``, ``Lighting``, ``SceneConfig``, ``scene_textures``), so that
+    nothing above the scene knows which backend renders."""
     name = config.renderer
     if name in ("gl", "auto"):
         from .render_gl import GLBackend

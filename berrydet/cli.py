@@ -14,12 +14,21 @@ from berrydata.atomic import atomic_open, atomic_write_bytes, atomic_write_json
 from berrydata.errors import OneLineGroup, one_line_errors
 
 from . import __version__
-from .config import ANCHOR_SOURCES, BOX_LOSSES, MODEL_NAMES, NUM_ANCHORS, OPTIMIZERS, TrainConfig, default_of
+from berrydata.options import default_of, options_from
+
+from .config import CONFIGS, DEFAULT_CONFIG, NUM_ANCHORS, TrainConfig
 from .errors import DetError
 
 
 def _train_default(name: str):
     return default_of(TrainConfig, name)
+
+
+def _config_defaults() -> dict:
+    """Each field that a named config sets, as --help shows its default: every config's value."""
+    names = {k for c in CONFIGS.values() for k in c}
+    return {n: "the config's: " + ", ".join(f"{c} {v.get(n, default_of(TrainConfig, n))}" for c, v in CONFIGS.items())
+            for n in names}
 
 
 @click.group(cls=OneLineGroup, context_settings={"help_option_names": ["-h", "--help"]})
@@ -35,57 +44,29 @@ def main():
 @main.command()
 @click.argument("data", type=click.Path(exists=True))
 @click.option("--out", required=True, type=click.Path(file_okay=False), help="Run folder.")
-@click.option("--model", default=_train_default("model"), show_default=True, type=click.Choice(MODEL_NAMES))
-@click.option("--width", default=_train_default("width"), show_default=True,
-              type=click.FloatRange(0, 4, min_open=True), help="Channel width multiplier.")
-@click.option("--img", default=_train_default("img"), show_default=True, type=int, help="Input size (multiple of 32).")
-@click.option("--epochs", default=_train_default("epochs"), show_default=True, type=click.IntRange(min=1))
-@click.option("--batch", default=_train_default("batch"), show_default=True, type=click.IntRange(min=1))
-@click.option("--lr", default=_train_default("lr"), show_default=True, type=float, help="Learning rate, in (0, 1].")
-@click.option("--warmup-epochs", default=_train_default("warmup_epochs"), show_default=True, type=click.FloatRange(min=0),
-              help="Linear learning-rate warm-up, in epochs, before the cosine decay to 5 %.")
-@click.option("--optimizer", default=_train_default("optimizer"), show_default=True, type=click.Choice(OPTIMIZERS))
-@click.option("--anchors", "anchors", default=_train_default("anchors"), show_default=True,
-              type=click.Choice(ANCHOR_SOURCES))
-@click.option("--no-augment", is_flag=True, default=not _train_default("augment"), help="No HSV/flip/scale/translate augmentation.")
-@click.option("--multiscale", is_flag=True, default=_train_default("multiscale"), help="A random input size per batch (img +- 96 px).")
-@click.option("--mosaic", default=_train_default("mosaic"), show_default=True, type=click.FloatRange(0, 1),
-              help="Share of training images that are 4-image mosaics (departure from YOLOv2).")
-@click.option("--ema", default=_train_default("ema"), show_default=True, type=click.FloatRange(0, 1, max_open=True),
-              help="Decay of an exponential moving average of the weights, validated and saved (0: none).")
-@click.option("--positive-iou", default=_train_default("positive_iou"), show_default=True, type=click.FloatRange(0, 1),
-              help="Anchors of shape IoU >= this with a box learn it besides the best one (0: the best only).")
-@click.option("--box-loss", default=_train_default("box_loss"), show_default=True, type=click.Choice(BOX_LOSSES),
-              help="mse: YOLOv2's on tx ty tw th; ciou: 1 - complete IoU of the decoded box.")
-@click.option("--workers", default=_train_default("workers"), show_default=True, type=click.IntRange(min=0),
-              help="DataLoader workers.")
-@click.option("--seed", default=_train_default("seed"), show_default=True, type=int)
-@click.option("--device", default=_train_default("device"), help="torch device (default: cuda when present, else cpu).")
-@click.option("--resume", is_flag=True, default=_train_default("resume"), help="Continue the run in --out from its last.pt.")
-@click.option("--tensorboard/--no-tensorboard", default=_train_default("tensorboard"),
-              help="TensorBoard event files in --out (default: when tensorboard is installed).")
+@options_from(TrainConfig, shown=_config_defaults())
+@click.option("--resume", is_flag=True, help="Continue the run in --out from its last.pt (the same config and flags).")
 @click.option("--nproc", default=1, show_default=True, type=click.IntRange(min=1),
               help="Data-parallel processes on this machine (one per GPU, or CPU processes over gloo); --batch is "
                    "the global batch. Several machines: torchrun -m berrydet train (docs/detector.md).")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @one_line_errors
-def train(data, out, model, width, img, epochs, batch, lr, warmup_epochs, optimizer, anchors, no_augment, multiscale, mosaic, ema,
-          positive_iou, box_loss, workers, seed, device, resume, tensorboard, nproc, quiet):
+def train(data, out, resume, nproc, quiet, **given):
     """Train on DATA's train split, validating on val each epoch.
 
-    The run folder gets results.csv (per epoch), steps.csv (per step), results.png (loss and mAP curves),
-    best.pt, last.pt and args.json, and TensorBoard event files when tensorboard is installed.
+    Without flags it trains the best configuration measured (--config berry: yolov2-tiny-s16 x0.5 with
+    CIoU, several positive anchors and a moving average of the weights, 6 epochs); --config yolov2 gives
+    the paper's YOLOv2 settings. Flags override single fields. The run folder gets results.csv (per
+    epoch), steps.csv (per step), results.png (loss and mAP curves), best.pt, last.pt and args.json (the
+    config's name and every resolved field), and TensorBoard event files when tensorboard is installed.
     Under torchrun (torchrun --nproc_per_node N -m berrydet train ...) it trains data-parallel, as --nproc N.
     """
     import os
 
-    from .distributed import launch
+    from .launch import launch
     from .train import train as run
 
-    cfg = TrainConfig(data=data, out=out, model=model, width=width, img=img, epochs=epochs, batch=batch, lr=lr,
-                      warmup_epochs=warmup_epochs, optimizer=optimizer, anchors=anchors, augment=not no_augment,
-                      multiscale=multiscale, mosaic=mosaic, ema=ema, positive_iou=positive_iou, box_loss=box_loss,
-                      workers=workers, seed=seed, device=device, resume=resume, tensorboard=tensorboard)
+    cfg = TrainConfig.named(given.pop("config") or DEFAULT_CONFIG, data=data, out=out, resume=resume, **given)
     if nproc > 1:
         if int(os.environ.get("WORLD_SIZE", "1")) > 1:
             raise DetError("--nproc launches processes itself: leave it out under torchrun")

@@ -1,86 +1,108 @@
-"""Settings without torch: the training configuration and the names it chooses among.
+"""Settings without torch: the training configuration, its named configurations, and the names they
+choose among.
 
-``berrydet.cli`` takes its option defaults and choices from here, so each setting has one default and
-``berrydet --help`` does not import torch. ``berrydet.train`` re-exports ``TrainConfig``.
+``TrainConfig`` is the one source of ``berrydet train``'s defaults, help text and ranges: the command's
+options are generated from its fields (``berrydata.options``), ``args.json`` is its ``asdict`` and a
+resumed run is compared with it. Its defaults are the best configuration measured, ``CONFIGS["berry"]``
+(docs/experiments/2026-12-16-detector-ablation.md); ``CONFIGS["yolov2"]`` is the paper's YOLOv2 with
+every departure off. ``TrainConfig.named(name, **fields)`` builds one; ``berrydet train --config NAME``
+does, and flags override single fields. ``berrydet.train`` re-exports ``TrainConfig``.
 """
 
 from __future__ import annotations
 
-import math
-from dataclasses import MISSING, dataclass, fields
+from dataclasses import asdict, dataclass
+
+from berrydata.options import check_settings, default_of, setting
 
 from .errors import DetError
 
-__all__ = ["TrainConfig", "MODEL_NAMES", "OPTIMIZERS", "ANCHOR_SOURCES", "BOX_LOSSES", "NUM_ANCHORS", "default_of"]
+__all__ = ["TrainConfig", "CONFIGS", "DEFAULT_CONFIG", "MODEL_NAMES", "OPTIMIZERS", "ANCHOR_SOURCES", "BOX_LOSSES",
+           "NUM_ANCHORS", "default_of", "COMPARED_ON_RESUME"]
 
 MODEL_NAMES = ("yolov2-tiny", "yolov2", "yolov2-tiny-s16")  # ``berrydet.model.MODELS`` maps these to their backbones
 OPTIMIZERS = ("adamw", "sgd")
 ANCHOR_SOURCES = ("kmeans", "voc")
 BOX_LOSSES = ("mse", "ciou")  # "mse": YOLOv2's; "ciou": 1 - complete IoU of the decoded box (departure)
 NUM_ANCHORS = 5  # YOLOv2's: k of the k-means, and the length of the VOC anchors
+DEFAULT_CONFIG = "berry"
+
+# The named configurations: each a set of fields that differ from TrainConfig's defaults (which are
+# "berry"'s). A later measured improvement changes TrainConfig's defaults, and "yolov2" keeps the paper's.
+CONFIGS: dict[str, dict] = {
+    # the best measured on the paper recipe's dataset: a stride-16 tiny YOLOv2 at width 0.5 with the three
+    # departures that each helped (CIoU +0.031 AP, several positives +0.008, EMA +0.008), 6 epochs, 41 min on
+    # 2 cores: test AP 0.629, AP75 0.731, ripe AP50 0.979 (docs/experiments/2026-12-16-detector-ablation.md)
+    "berry": {},
+    # the paper's detector settings (tiny YOLOv2 at 416 px, YOLOv2's loss and assignment), every departure off
+    "yolov2": {"model": "yolov2-tiny", "width": 1.0, "epochs": 30, "mosaic": 0.0, "ema": 0.0, "positive_iou": 0.0,
+               "box_loss": "mse"},
+}
 
 
 @dataclass(frozen=True)
 class TrainConfig:
-    data: str
-    out: str
-    model: str = "yolov2-tiny"  # the original's model
-    width: float = 1.0  # channel multiplier
-    img: int = 416  # input size (the original: 416)
-    epochs: int = 30
-    batch: int = 16
-    lr: float = 1e-3  # darknet's 0.001
-    optimizer: str = "adamw"  # departure: AdamW converges in a CPU budget; "sgd" is darknet's (momentum 0.9)
-    weight_decay: float = 5e-4  # darknet's decay
-    warmup_epochs: float = 1.0  # linear warm-up (darknet: burn_in), then cosine to 5 % (departure: darknet steps)
-    anchors: str = "kmeans"  # "kmeans" on the training boxes, or "voc" (the original's unfitted anchors)
-    augment: bool = True
-    multiscale: bool = False  # per batch, a size in [img - 96, img + 96] step 32 (YOLOv2's multi-scale)
-    # -- departures from YOLOv2's recipe, each off by default (docs/detector.md, "Training recipe")
-    mosaic: float = 0.0  # probability that a training image is a mosaic of 4 (YOLOv4's), at native scale
-    ema: float = 0.0  # decay of an exponential moving average of the weights (0: none); validated and saved
-    positive_iou: float = 0.0  # besides the best, the anchors of shape IoU >= this with a box learn it (0: none)
-    box_loss: str = "mse"  # "mse" on tx ty tw th (YOLOv2's) or "ciou" on the decoded box
-    workers: int = 2
-    seed: int = 0
-    device: str | None = None  # default: CUDA when present
-    val_split: str = "val"
-    train_split: str = "train"
-    resume: bool = False
-    tensorboard: bool | None = None  # TensorBoard event files beside results.csv; None: when tensorboard is installed
+    data: str = setting(cli=False)
+    out: str = setting(cli=False)
+    config: str = setting(DEFAULT_CONFIG, "Named configuration the other fields start from: berry (the best "
+                          "measured) or yolov2 (the paper's, every departure off); flags override single fields.",
+                          choices=tuple(CONFIGS))
+    model: str = setting("yolov2-tiny-s16", "Model: tiny YOLOv2 (the original's), its stride-16 variant, or YOLOv2.",
+                         choices=MODEL_NAMES)
+    width: float = setting(0.5, "Channel width multiplier.", min=0, max=4, min_open=True)
+    img: int = setting(416, "Input size, a multiple of 32 (the original: 416).", min=64, max=1024)
+    epochs: int = setting(6, "Training epochs.", min=1)
+    batch: int = setting(16, "Global batch size.", min=1)
+    lr: float = setting(1e-3, "Learning rate (darknet's 0.001).", min=0, max=1, min_open=True)
+    optimizer: str = setting("adamw", "adamw (converges in a CPU budget) or sgd (darknet's, momentum 0.9).",
+                             choices=OPTIMIZERS)
+    weight_decay: float = setting(5e-4, "Weight decay (darknet's).", min=0)
+    warmup_epochs: float = setting(1.0, "Linear learning-rate warm-up, in epochs, before the cosine decay to 5 %.",
+                                   min=0)
+    anchors: str = setting("kmeans", "kmeans on the training boxes, or voc (the original's unfitted anchors).",
+                           choices=ANCHOR_SOURCES)
+    augment: bool = setting(True, "HSV/flip/scale/translate augmentation.")
+    multiscale: bool = setting(False, "A random input size per batch (img +- 96 px, YOLOv2's multi-scale).")
+    # -- departures from YOLOv2's recipe (docs/detector.md, "Training recipe"); "yolov2" turns each off
+    mosaic: float = setting(0.0, "Share of training images that are 4-image mosaics (YOLOv4's; measured -0.029 AP).",
+                            min=0, max=1)
+    ema: float = setting(0.999, "Decay of an exponential moving average of the weights, validated and saved "
+                         "(0: none).", min=0, max=1, max_open=True)
+    positive_iou: float = setting(0.35, "Anchors of shape IoU >= this with a box learn it besides the best one "
+                                  "(0: the best only, YOLOv2's).", min=0, max=1)
+    box_loss: str = setting("ciou", "mse: YOLOv2's on tx ty tw th; ciou: 1 - complete IoU of the decoded box.",
+                            choices=BOX_LOSSES)
+    workers: int = setting(2, "DataLoader workers.", min=0)
+    seed: int = setting(0, "Seed of the weights, the anchors' k-means, the batches and the augmentation.")
+    device: str | None = setting(None, "torch device.", shown="cuda when present, else cpu")
+    val_split: str = setting("val", cli=False)
+    train_split: str = setting("train", cli=False)
+    resume: bool = setting(False, "Continue the run in --out from its last.pt.", cli=False)
+    tensorboard: bool | None = setting(None, "TensorBoard event files in --out.", shown="when tensorboard is installed")
 
     def __post_init__(self):
-        if self.model not in MODEL_NAMES:
-            raise DetError(f"--model must be one of {', '.join(MODEL_NAMES)}, got {self.model!r}")
-        if self.img % 32 or not 64 <= self.img <= 1024:
+        check_settings(self, DetError)
+        if self.img % 32:
             raise DetError(f"--img must be a multiple of 32 in [64, 1024], got {self.img}")
-        if not (0 < self.width <= 4):
-            raise DetError(f"--width must be in (0, 4], got {self.width}")
-        if self.epochs < 1 or self.batch < 1 or self.workers < 0:
-            raise DetError("--epochs and --batch must be >= 1 and --workers >= 0")
-        if not (math.isfinite(self.lr) and 0 < self.lr <= 1.0):
-            raise DetError(f"--lr must be in (0, 1], got {self.lr}")
-        if self.optimizer not in OPTIMIZERS:
-            raise DetError(f"--optimizer must be {' or '.join(map(repr, OPTIMIZERS))}, got {self.optimizer!r}")
-        if not 0.0 <= self.mosaic <= 1.0:
-            raise DetError(f"--mosaic must be a probability in [0, 1], got {self.mosaic}")
-        if not 0.0 <= self.ema < 1.0:
-            raise DetError(f"--ema must be a decay in [0, 1), got {self.ema}")
-        if not 0.0 <= self.positive_iou <= 1.0:
-            raise DetError(f"--positive-iou must be in [0, 1], got {self.positive_iou}")
-        if self.box_loss not in BOX_LOSSES:
-            raise DetError(f"--box-loss must be {' or '.join(map(repr, BOX_LOSSES))}, got {self.box_loss!r}")
-        if self.anchors not in ANCHOR_SOURCES:
-            raise DetError(f"--anchors must be {' or '.join(map(repr, ANCHOR_SOURCES))}, got {self.anchors!r}")
+
+    @classmethod
+    def named(cls, name: str = DEFAULT_CONFIG, **fields_) -> "TrainConfig":
+        """Configuration ``name`` (``CONFIGS``) with ``fields_`` overriding single fields (None: not given)."""
+        if name not in CONFIGS:
+            raise DetError(f"--config must be one of {', '.join(CONFIGS)}, got {name!r}")
+        given = {k: v for k, v in fields_.items() if v is not None}
+        return cls(**{**CONFIGS[name], **given, "config": name})
+
+    def differences(self, args: dict) -> dict:
+        """The fields ``COMPARED_ON_RESUME`` whose value in a run's stored ``args`` (its ``args.json``)
+        differs from this config's: {field: (there, here)}. A run written before the named configurations
+        has no ``config``: it was trained with the defaults of then, ``CONFIGS["yolov2"]``."""
+        here = asdict(self)
+        old = {**asdict(TrainConfig.named("yolov2", data=self.data, out=self.out)), **args} if "config" not in args             else {**here, **args}
+        return {k: (old.get(k), here[k]) for k in COMPARED_ON_RESUME if old.get(k) != here[k]}
 
 
-def default_of(cls, name: str):
-    """The default of dataclass ``cls``'s field ``name`` (a KeyError names a field without one)."""
-    for f in fields(cls):
-        if f.name == name:
-            if f.default is not MISSING:
-                return f.default
-            if f.default_factory is not MISSING:
-                return f.default_factory()
-            raise KeyError(f"{cls.__name__}.{name} has no default")
-    raise KeyError(f"{cls.__name__} has no field {name!r}")
+# what a resumed run must share with the run it continues (the rest: where it runs, its epochs, its data)
+COMPARED_ON_RESUME = tuple(f for f in ("model", "width", "img", "batch", "lr", "optimizer", "weight_decay",
+                                       "warmup_epochs", "anchors", "augment", "multiscale", "mosaic", "ema",
+                                       "positive_iou", "box_loss", "seed"))

@@ -11,15 +11,19 @@ Images are uint8 HWC RGB numpy arrays of any size (a list, or one (N, H, W, 3) a
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import torch
 
 from .checkpoint import load_checkpoint, model_from_checkpoint
 from .data import letterbox, unletterbox
+from .device import pick_device
 from .errors import DetError
 from .model import INPUT_MULTIPLE, Detections, postprocess_scores, scores
+from .onnxfile import OUTPUTS, open_session, providers, read_metadata, track
 
-__all__ = ["Detector"]
+__all__ = ["Detector", "OnnxDetector"]
 
 
 class Detector:
@@ -28,8 +32,6 @@ class Detector:
 
     def __init__(self, model, img_size: int, class_names, device=None, conf_thresh: float = 0.01,
                  nms_iou: float = 0.4, category_ids=None):
-        from .train import pick_device
-
         self.device = pick_device(device)
         self.model = model.to(self.device).eval()
         # on a CPU, convolutions and pools run 1.2-1.3x faster on NHWC tensors (the same outputs to ~1e-6)
@@ -49,8 +51,6 @@ class Detector:
         multiple of the model's stride: the model is fully convolutional); of a ``.onnx`` export
         (``berrydet.export.OnnxDetector``, onnxruntime) at its exported size."""
         if str(ckpt).endswith(".onnx"):
-            from .export import OnnxDetector
-
             return OnnxDetector(ckpt, device, img_size, **kw)
         c = load_checkpoint(ckpt)
         return cls(model_from_checkpoint(c), img_size or c["img_size"], c["class_names"], device,
@@ -99,3 +99,47 @@ class Detector:
         c = self.class_names.index(category)
         x, _ = self._batch(images)
         return self.forward(x)[1][..., c].max(1).values.cpu().numpy().astype(np.float64)
+
+
+class OnnxDetector(Detector):
+    """``Detector`` over an exported file: the same ``detect`` and ``max_confidence`` (letterbox and NMS
+    in Python, the network and its decode in onnxruntime). Outputs are CPU tensors."""
+
+    def __init__(self, path: str | Path, device=None, img_size: int | None = None, conf_thresh: float = 0.01,
+                 nms_iou: float = 0.4):
+        providers_, self.device = providers(device)
+        self.path = Path(path)
+        self.session = open_session(self.path, providers_)
+        self.meta = read_metadata(self.path, self.session)
+        if img_size is not None and int(img_size) != self.meta["img_size"]:
+            raise DetError(f"{self.path} was exported at {self.meta['img_size']} px; export it again with "
+                           f"--img {img_size} to run at {img_size} px")
+        self.model = None  # no torch module: the graph is the session's
+        self.memory_format = torch.contiguous_format
+        self.img_size, self.class_names = int(self.meta["img_size"]), list(self.meta["class_names"])
+        self.category_ids = [int(c) for c in self.meta["category_ids"]]
+        self.conf_thresh, self.nms_iou = conf_thresh, nms_iou
+        self.max_batch = None if self.meta["dynamic_batch"] else 1
+        self._outputs = [o.name for o in self.session.get_outputs()]
+        if set(OUTPUTS) - set(self._outputs):
+            raise DetError(f"{self.path} lacks the outputs {', '.join(sorted(set(OUTPUTS) - set(self._outputs)))}")
+        track(self)
+
+    def at_size(self, img_size: int) -> "Detector":
+        if int(img_size) == self.img_size:
+            return self
+        raise DetError(f"{self.path} was exported at {self.img_size} px; export it again with --img {img_size}")
+
+    def run(self, x: torch.Tensor) -> dict[str, np.ndarray]:
+        """The graph's outputs for a batch of letterboxed inputs (B, 3, S, S) in [0, 1]."""
+        if self.session is None:
+            raise DetError(f"the ONNX detector of {self.path} was loaded before this process forked: "
+                           f"load it again here (onnxruntime sessions do not survive a fork)")
+        x = np.ascontiguousarray(x.cpu().numpy(), dtype=np.float32)
+        step = self.max_batch or len(x)
+        parts = [self.session.run(list(OUTPUTS), {"images": x[i:i + step]}) for i in range(0, len(x), step)]
+        return {n: np.concatenate([p[k] for p in parts]) for k, n in enumerate(OUTPUTS)}
+
+    def forward(self, x: torch.Tensor):
+        o = self.run(x)
+        return torch.from_numpy(o["boxes"]), torch.from_numpy(o["scores"])

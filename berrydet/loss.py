@@ -32,6 +32,7 @@ import torch.nn.functional as F
 from torchvision.ops import complete_box_iou_loss
 
 from .boxes import box_iou, shape_iou
+from .config import CONFIGS
 from .model import TW_CLAMP, decode
 
 __all__ = ["LossConfig", "Targets", "Assigned", "region_loss", "build_targets"]
@@ -46,8 +47,9 @@ class LossConfig:
     ignore_iou: float = 0.6
     prior_scale: float = 0.01
     warmup_images: int = 12800
-    positive_iou: float = 0.0  # 0: the best anchor only (YOLOv2); else also every anchor of shape IoU >= this
-    box_loss: str = "mse"  # or "ciou"
+    # YOLOv2's (the "yolov2" config's); berrydet train passes its TrainConfig's
+    positive_iou: float = CONFIGS["yolov2"]["positive_iou"]  # 0: the best anchor only; else also every anchor of shape IoU >= this
+    box_loss: str = CONFIGS["yolov2"]["box_loss"]  # "mse" or "ciou"
 
 
 @dataclass

@@ -28,6 +28,7 @@ from .anchors import kmeans_anchors, mean_best_iou
 from .checkpoint import load_checkpoint, save_checkpoint
 from .config import NUM_ANCHORS, TrainConfig
 from .data import Augment, CocoDetection, collate, resolve_split
+from .device import pick_device
 from .distributed import Dist, global_batchnorm
 from .errors import DetError
 from .evaluate import coco_metrics, predict_dataset
@@ -36,15 +37,6 @@ from .model import MODELS, VOC_ANCHORS, YOLO
 from .plots import plot_history
 
 __all__ = ["TrainConfig", "train", "pick_device"]
-
-
-def pick_device(name: str | None = None) -> torch.device:
-    if name:
-        try:
-            return torch.device(name)
-        except RuntimeError:
-            raise DetError(f"unknown device {name!r}") from None
-    return torch.device("cuda" if torch.cuda.is_available() else "cpu")
 
 
 def _lr_at(step: float, total: float, warmup: float, lr: float) -> float:
@@ -68,7 +60,11 @@ class WeightEMA:
     def __init__(self, model: torch.nn.Module, decay: float, updates: int = 0):
         import copy
 
-        self.model = copy.deepcopy(model).eval()
+        # a data-parallel model's batch norms hold their process group, which does not copy: the average
+        # (evaluated, so normalising with its running statistics) gets None in its place
+        groups = {id(g): None for m in model.modules() for g in (getattr(m, "group", None),
+                                                                 getattr(m, "process_group", None)) if g is not None}
+        self.model = copy.deepcopy(model, memo=groups).eval()
         for p in self.model.parameters():
             p.requires_grad_(False)
         self.decay, self.updates = float(decay), int(updates)
@@ -141,6 +137,12 @@ def _train(cfg: TrainConfig, d: Dist, progress: bool, log) -> dict:
     ckpt = None
     if cfg.resume:
         ckpt = load_checkpoint(out / "last.pt")
+        diff = cfg.differences(ckpt.get("args") or {})
+        if diff:
+            was = (ckpt.get("args") or {}).get("config", "yolov2 (written before the named configs)")
+            raise DetError(f"{out} was trained with config {was} and other settings ("
+                           + ", ".join(f"{k}: {a!r} there, {b!r} here" for k, (a, b) in diff.items())
+                           + "): give its --config and flags again to resume it")
     elif (out / "last.pt").exists():
         raise DetError(f"{out} already holds a run; pass --resume to continue it or choose another --out")
     # -- anchors: k-means with the 1 - IoU distance on the training boxes (grid cells of the model's stride)

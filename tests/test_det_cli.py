@@ -1,6 +1,7 @@
 """berrydet's CLI and files: one default per setting, category ids from the checkpoint, atomic writes,
 figures without pyplot."""
 
+import dataclasses
 import inspect
 import json
 import shutil
@@ -17,7 +18,9 @@ from click.testing import CliRunner
 from berrydet.anchors import kmeans_anchors
 from berrydet.checkpoint import load_checkpoint, save_checkpoint
 from berrydet.cli import main
-from berrydet.config import ANCHOR_SOURCES, MODEL_NAMES, NUM_ANCHORS, OPTIMIZERS, TrainConfig, default_of
+from berrydet.config import (ANCHOR_SOURCES, CONFIGS, DEFAULT_CONFIG, MODEL_NAMES, NUM_ANCHORS, OPTIMIZERS, TrainConfig,
+                             default_of)
+from berrydet.errors import DetError
 from berrydet.model import MODELS, YOLO
 
 CLI_ONLY = {"out", "quiet", "nproc"}  # train options no TrainConfig field holds
@@ -33,24 +36,82 @@ def _options(command: str) -> dict[str, click.Option]:
     return {p.name: p for p in main.commands[command].params if isinstance(p, click.Option)}
 
 
-def test_train_option_defaults_are_train_config_defaults():
-    fields = set(TrainConfig.__dataclass_fields__)
-    checked = set()
+def _train_config(args: list[str]) -> TrainConfig:
+    """The TrainConfig ``berrydet train DATA --out RUN ARGS`` resolves (parsed by the command, not run)."""
+    cmd = main.commands["train"]
+    ctx = cmd.make_context("train", [".", "--out", "RUN", *args])
+    given = {k: v for k, v in ctx.params.items() if k not in CLI_ONLY | {"data", "resume"}}
+    return TrainConfig.named(given.pop("config") or DEFAULT_CONFIG, data=".", out="RUN", **given)
+
+
+def test_train_options_are_generated_from_train_config():
+    fields = {f.name: f for f in dataclasses.fields(TrainConfig)}
     for name, default in _defaults("train").items():
-        if name in CLI_ONLY:
+        if name in CLI_ONLY | {"resume"}:
             continue
-        if name == "no_augment":
-            assert default is (not default_of(TrainConfig, "augment"))
-        else:
-            assert name in fields, f"--{name} has no TrainConfig field"
-            assert default == default_of(TrainConfig, name) and type(default) is type(default_of(TrainConfig, name)), name
-        checked.add(name)
-    assert checked >= {"model", "width", "img", "epochs", "batch", "lr", "optimizer", "anchors", "no_augment",
-                       "multiscale", "workers", "seed", "device", "resume"}
+        assert name in fields, f"--{name} has no TrainConfig field"
+        assert default is None, f"--{name} has a default of its own"  # not given: the config's
+        help_ = _options("train")[name].help
+        assert fields[name].metadata["help"] in help_, name
     opts = _options("train")
     assert list(opts["model"].type.choices) == list(MODEL_NAMES) == list(MODELS)
     assert list(opts["optimizer"].type.choices) == list(OPTIMIZERS)
     assert list(opts["anchors"].type.choices) == list(ANCHOR_SOURCES)
+    assert list(opts["config"].type.choices) == list(CONFIGS)
+
+
+def test_no_flags_train_the_default_config_and_yolov2_turns_every_departure_off():
+    berry = _train_config([])
+    assert berry == TrainConfig(data=".", out="RUN") and berry.config == DEFAULT_CONFIG == "berry"
+    assert (berry.model, berry.width, berry.epochs, berry.ema, berry.box_loss, berry.positive_iou) == \
+        ("yolov2-tiny-s16", 0.5, 6, 0.999, "ciou", 0.35)
+    paper = _train_config(["--config", "yolov2"])
+    assert paper.config == "yolov2" and all(getattr(paper, k) == v for k, v in CONFIGS["yolov2"].items())
+    assert (paper.ema, paper.positive_iou, paper.box_loss, paper.mosaic) == (0.0, 0.0, "mse", 0.0)
+    one = _train_config(["--config", "yolov2", "--width", "0.5", "--no-augment"])
+    assert (one.model, one.width, one.augment) == ("yolov2-tiny", 0.5, False)  # a flag overrides one field
+    assert dataclasses.replace(one, width=1.0, augment=True) == paper
+
+
+def test_args_json_records_the_config_and_every_field_and_resume_compares_them(tiny_dataset, tmp_path):
+    from berrydet.train import train
+
+    data, _ = tiny_dataset
+    run = tmp_path / "r"
+    small = dict(img=64, width=0.25, batch=4, epochs=1, workers=0, tensorboard=False)
+    train(TrainConfig.named("yolov2", data=str(data), out=str(run), **small), progress=False, log=lambda *a: None)
+    args = json.loads((run / "args.json").read_text())
+    assert args["config"] == "yolov2" and {f.name for f in dataclasses.fields(TrainConfig)} <= set(args)
+    res = CliRunner().invoke(main, ["train", str(data), "--out", str(run), "--resume", "--img", "64", "--width", "0.25",
+                                    "--batch", "4", "--epochs", "2", "--workers", "0", "--quiet"])
+    assert res.exit_code == 2, res.output  # the default config is not the run's: refused, naming the change
+    line = res.output.strip()
+    assert "\n" not in line and "config yolov2" in line and "model: 'yolov2-tiny' there, 'yolov2-tiny-s16' here" in line
+    res = CliRunner().invoke(main, ["train", str(data), "--out", str(run), "--resume", "--config", "yolov2", "--img",
+                                    "64", "--width", "0.25", "--batch", "4", "--epochs", "2", "--workers", "0", "--quiet",
+                                    "--no-tensorboard"])
+    assert res.exit_code == 0, res.output
+
+
+def test_a_run_folder_from_before_the_named_configs_resumes_as_yolov2(tiny_dataset, tmp_path):
+    """A checkpoint whose args have no "config" (written before it existed, with that day's defaults,
+    which are the config yolov2's) resumes with --config yolov2 and is refused without it."""
+    from berrydet.train import train
+
+    data, _ = tiny_dataset
+    run = tmp_path / "old"
+    small = dict(img=64, width=0.25, batch=4, epochs=1, workers=0, tensorboard=False)
+    train(TrainConfig.named("yolov2", data=str(data), out=str(run), **small), progress=False, log=lambda *a: None)
+    c = load_checkpoint(run / "last.pt")
+    c["args"].pop("config")
+    torch.save(c, run / "last.pt")
+    more = {**small, "epochs": 2}
+    with pytest.raises(DetError, match="config yolov2 .written before the named configs.*box_loss"):
+        train(TrainConfig.named("berry", data=str(data), out=str(run), resume=True, **{**more, "width": 0.25}),
+              progress=False, log=lambda *a: None)
+    row = train(TrainConfig.named("yolov2", data=str(data), out=str(run), resume=True, **more), progress=False,
+                log=lambda *a: None)
+    assert row["epoch"] == 2
 
 
 def test_anchors_option_defaults_are_what_train_fits():

@@ -12,7 +12,9 @@ from click.testing import CliRunner
 from berrydet.cli import main
 from berrydet.config import TrainConfig
 from berrydet.detector import Detector
-from berrydet.distributed import GlobalBatchNorm2d, device_count, launch
+from berrydet.device import device_count
+from berrydet.distributed import GlobalBatchNorm2d
+from berrydet.launch import launch
 from berrydet.errors import DetError
 from berrydet.train import train
 
