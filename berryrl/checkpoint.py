@@ -15,6 +15,8 @@ import torch
 
 from berrydata.atomic import atomic_open
 
+from .agent import Agent
+from .config import DDPGConfig
 from .errors import RLError
 
 __all__ = ["AGENT_FORMAT", "CheckpointError", "save_agent", "load_agent", "env_key", "check_resumable"]
@@ -27,7 +29,7 @@ class CheckpointError(RLError):
 
 
 def save_agent(path, agent, env_options: dict, extra: dict | None = None) -> None:
-    """Write ``agent`` (a ``ddpg.Agent``) with its environment options and ``extra`` to ``path``."""
+    """Write ``agent`` (a ``berryrl.agent.Agent``) with its environment options and ``extra`` to ``path``."""
     with atomic_open(path) as f:
         torch.save({"format": AGENT_FORMAT, "config": asdict(agent.cfg), "image_shape": list(agent.image_shape),
                     "joints_dim": agent.joints_dim, "env": env_options, "state": agent.state_dict(),
@@ -36,8 +38,6 @@ def save_agent(path, agent, env_options: dict, extra: dict | None = None) -> Non
 
 def load_agent(path, device="cpu"):
     """(agent, checkpoint dict). Foreign, corrupt or truncated files raise CheckpointError."""
-    from .ddpg import Agent, DDPGConfig  # ddpg's training loop writes checkpoints: imported here, not above
-
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f"agent checkpoint {path} does not exist")
@@ -63,8 +63,6 @@ def env_key(options: dict | None) -> dict:
 def check_resumable(path, c: dict, cfg, env_options: dict | None, image_shape, joints_dim: int) -> None:
     """Raise CheckpointError unless checkpoint ``c`` (read from ``path``) was trained with DDPG config
     ``cfg``, these environment options and this observation shape, and holds its run's state."""
-    from .ddpg import DDPGConfig
-
     for what, there, here in (("DDPG configuration", asdict(DDPGConfig(**c["config"])), asdict(cfg)),
                               ("environment", env_key(c.get("env")), env_key(env_options))):
         if there != here:

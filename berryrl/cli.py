@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import functools
 import json
 from pathlib import Path
 
@@ -10,37 +9,9 @@ import click
 
 from . import __version__
 from berrydata.errors import OneLineGroup, one_line_errors
+from berrydata.options import options_from, resolve
 
 from .errors import RLError
-
-
-def _env_default(name: str):
-    """The default of ``EnvConfig.name``: one default per setting, the library's."""
-    from berrydet.config import default_of
-
-    from .env import EnvConfig
-
-    return default_of(EnvConfig, name)
-
-
-def _train_default(name: str):
-    """The default of ``ddpg.train``'s keyword ``name``."""
-    import inspect
-
-    from .ddpg import train
-
-    return inspect.signature(train).parameters[name].default
-
-
-def _env_options(image_size, render_size, frame_stack, previous_pose, observe_confidence, observe_boxes,
-                 max_steps) -> dict:
-    opts = {"image_size": image_size, "frame_stack": frame_stack, "previous_pose": previous_pose,
-            "observe_confidence": observe_confidence, "max_steps": max_steps}
-    if observe_boxes:
-        opts["observe_boxes"] = observe_boxes
-    if render_size:
-        opts["render_size"] = render_size
-    return opts
 
 
 def _oracle(detector, oracle) -> str:
@@ -55,27 +26,27 @@ def _oracle(detector, oracle) -> str:
     return "truth"
 
 
-def env_options_decorator(fn):
-    for opt in reversed([
-        click.option("--detector", type=click.Path(dir_okay=False), help="berrydet checkpoint: the reward oracle."),
-        click.option("--oracle", type=click.Choice(["truth"]), help="Ground-truth oracle from exact visibility."),
-        click.option("--image-size", default=_env_default("image_size"), show_default=True,
-                     type=click.IntRange(16, 1024), help="Observation side, px."),
-        click.option("--render-size", default=None, type=int,
-                     help="Rendered side, px [default: the detector's input size; with --oracle truth the image size]."),
-        click.option("--frame-stack", default=_env_default("frame_stack"), show_default=True, type=click.IntRange(1, 16),
-                     help="Frames in the observation."),
-        click.option("--previous-pose", is_flag=True, help="Add the previous pose to the joints."),
-        click.option("--observe-confidence", is_flag=True,
-                     help="Add the oracle's ripe confidence on the current frame to the joints (what π4/π5 see)."),
-        click.option("--observe-boxes", default=_env_default("observe_boxes"), show_default=True, type=click.IntRange(0, 8),
-                     help="Add the oracle's K best ripe boxes (cx, cy, w, h, score) to the joints (what π5 steers by)."),
-        click.option("--max-steps", default=_env_default("max_steps"), show_default=True, type=click.IntRange(min=1),
-                     help="Training episode length (truncated, bootstrapped); validation and `berryrl eval` run "
-                          "the paper's 100 steps whatever it is."),
-    ]):
-        fn = opt(fn)
-    return fn
+def _env_config():
+    from .env import EnvConfig
+
+    return EnvConfig
+
+
+def _train_config():
+    from .config import TrainConfig
+
+    return TrainConfig
+
+
+def _preset_defaults() -> dict:
+    """Each environment option that a preset sets, as --help shows its default: every preset's value."""
+    from berrydata.options import default_of
+
+    from .config import PRESET_ENV
+
+    names = {k for env in PRESET_ENV.values() for k in env}
+    return {n: "the preset's: " + ", ".join(f"{p} {env.get(n, default_of(_env_config(), n))}"
+                                            for p, env in PRESET_ENV.items()) for n in names}
 
 
 @click.group(cls=OneLineGroup, context_settings={"help_option_names": ["-h", "--help"]})
@@ -86,124 +57,27 @@ def main():
 
 
 @main.command()
-@env_options_decorator
-@click.option("--preset", default="paper", show_default=True, type=click.Choice(["paper", "modern"]))
-@click.option("--steps", required=True, type=click.IntRange(min=1), help="Environment steps to train for.")
+@click.option("--detector", type=click.Path(dir_okay=False), help="berrydet checkpoint: the reward oracle.")
+@click.option("--oracle", type=click.Choice(["truth"]), help="Ground-truth oracle from exact visibility.")
 @click.option("--out", required=True, type=click.Path(file_okay=False), help="Run folder.")
-@click.option("--seed", default=_train_default("seed"), show_default=True, type=int)
-@click.option("--warmup", default=None, type=int, help="Random warm-up steps [default: the preset's].")
-@click.option("--buffer", default=None, type=int, help="Replay capacity, transitions [default: the preset's].")
-@click.option("--batch", default=None, type=int, help="Batch size [default: the preset's].")
-@click.option("--gamma", default=None, type=float, help="Discount factor [default: the preset's, 0.99].")
-@click.option("--pre-tanh-l2", default=None, type=float,
-              help="Weight of the actor's pre-tanh L2 penalty (keeps it out of saturation) [default: 0, off].")
-@click.option("--updates-per-step", default=None, type=float, help="Updates per environment step [default: 1].")
-@click.option("--demos", default=0, show_default=True, type=click.IntRange(min=0),
-              help="Plan demonstrations on this many training plants first (ways to a first reward, see "
-                   "--demo-planner; cached in OUT/demos.npz) and learn from them too (DDPGfD) [0: off].")
-@click.option("--demo-planner", default="nearest", show_default=True, type=click.Choice(["nearest", "path"]),
-              help="nearest: each plant's own shortest way to a reward (omniscient); path: one search path for "
-                   "every plant, the best on those plants' reward maps (what a policy can follow from the pose "
-                   "and the confidence alone).")
-@click.option("--demo-miss-cost", default=None, type=float,
-              help="The path planner's cost of a plant its path never rewards, in steps: lower favours the "
-                   "plants rewarded near the start over reaching more of them [default: 26, the path's 16 "
-                   "steps + 10].")
-@click.option("--demo-share", default=None, type=float,
-              help="Share of each batch drawn from the demonstrations [default with --demos: 0.25].")
-@click.option("--bc-weight", default=None, type=float,
-              help="Weight of the Q-filtered behaviour-cloning term on them, relative to mean |Q| "
-                   "[default with --demos: berryrl.demos.DEMO_BC_WEIGHT, 0.4, TD3+BC's].")
-@click.option("--serial", is_flag=True,
-              help="One process, deterministic: the learner steps the --actors environments itself, together, "
-                   "one batched oracle call for all (default: actor processes and learner in parallel).")
-@click.option("--actors", default=_train_default("actors"), show_default=True, type=click.IntRange(min=1),
-              help="Environments feeding the one learner, each in its own actor process (with --serial: "
-                   "stepped together in this one); the update ratio stays exact. A bigger machine: cores - 1.")
-@click.option("--max-minutes", default=None, type=float, help="Stop cleanly after this much wall time.")
-@click.option("--checkpoint-every", default=_train_default("checkpoint_every"), show_default=True,
-              type=click.IntRange(min=1), help="Steps between checkpoints.")
-@click.option("--validate-episodes", default=_train_default("validate_episodes"), show_default=True,
-              type=click.IntRange(min=0),
-              help="Validation plants run at each checkpoint; the best by mean return is kept as best.pt (0: off).")
-@click.option("--keep-checkpoints", is_flag=True, help="Also keep every checkpoint as checkpoints/agent-STEP.pt.")
-@click.option("--device", default=None, help="torch device of the learner (default: cuda when present, else cpu).")
-@click.option("--oracle-device", default=None,
-              help="torch device of the detector oracle in the actors (default: --device's).")
-@click.option("--oracle-size", default=None, type=click.IntRange(min=32),
-              help="Run the detector oracle at this input side, px, a multiple of 32 (the frame is "
-                   "rendered at it) [default: the detector's training size].")
-@click.option("--renderer", type=click.Choice(["auto", "gl", "tiny"]), default=None,
-              help="berrydata's renderer: gl (OpenGL, headless EGL), tiny (pybullet TinyRenderer) or auto "
-                   "(gl where a context can be made) [default: auto].")
-@click.option("--resume", is_flag=True, help="Continue the run in --out from its agent.pt.")
+@options_from(_train_config())
+@options_from(_env_config(), shown=_preset_defaults())
+@click.option("--resume", is_flag=True, help="Continue the run in --out from its agent.pt (the same preset and flags).")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @one_line_errors
-def train(detector, oracle, image_size, render_size, frame_stack, previous_pose, observe_confidence, observe_boxes,
-          max_steps, preset, steps, out, seed, warmup, buffer, batch, gamma, pre_tanh_l2, updates_per_step, demos,
-          demo_planner, demo_miss_cost, demo_share, bc_weight, serial, actors, max_minutes,
-          checkpoint_every, validate_episodes, keep_checkpoints, device, oracle_device, oracle_size, renderer, resume,
-          quiet):
+def train(detector, oracle, out, resume, quiet, **given):
     """Train a DDPG agent; OUT gets progress.csv, returns.png, agent.pt (latest), best.pt (best on the
-    validation plants), validation.csv and config.json (and demos.npz with --demos)."""
-    import os
-    import time
+    validation plants), validation.csv and config.json (the preset's name and every resolved field; and
+    demos.npz with --demos).
 
-    from berrydet.train import pick_device
+    Without flags it trains the best preset measured (--preset berry: modern DDPG on a 64 px image and
+    the oracle's confidence); --preset paper is the paper's agent, exact. Flags override single fields."""
+    from .config import TrainConfig
+    from .ddpg import run
 
-    from . import ddpg
-    from .env import ViewpointEnv, evaluation_options
-
-    if not demos and (demo_share or bc_weight or demo_planner != "nearest"):
-        raise RLError("--demo-planner, --demo-share and --bc-weight need --demos N")
-    if demo_miss_cost is not None and demo_planner != "path":
-        raise RLError("--demo-miss-cost needs --demo-planner path")
-    if demo_miss_cost is not None and not (0 < demo_miss_cost < float("inf")):
-        raise RLError(f"--demo-miss-cost must be a positive number, got {demo_miss_cost}")
-    if demos:
-        from .demos import DEMO_BC_WEIGHT, DEMO_SHARE
-
-        demo_share = DEMO_SHARE if demo_share is None else demo_share
-        bc_weight = DEMO_BC_WEIGHT if bc_weight is None else bc_weight
-        if demo_share <= 0:
-            raise RLError(f"--demo-share must be > 0 with --demos, got {demo_share}")
+    cfg = resolve(TrainConfig, given, out=out, resume=resume)
     src = _oracle(detector, oracle)
-    if src == "truth" and (oracle_size or oracle_device):
-        raise RLError("--oracle-size and --oracle-device are a detector oracle's: give --detector CKPT")
-    dev = str(pick_device(device))
-    odev = str(pick_device(oracle_device)) if oracle_device else dev
-    opts = _env_options(image_size, render_size, frame_stack, previous_pose, observe_confidence, observe_boxes,
-                        max_steps)
-    if oracle_size:
-        opts["oracle_size"] = oracle_size
-    if renderer:
-        opts["renderer"] = renderer
-    cfg = ddpg.preset(preset, warmup=warmup, buffer=buffer, batch=batch, gamma=gamma, pre_tanh_l2=pre_tanh_l2,
-                      updates_per_step=updates_per_step, demo_share=demo_share, bc_weight=bc_weight)
-    ViewpointEnv(src, device=odev, **opts).close()  # bad options fail here, in one line
-    out_p = Path(out)
-    if out_p.exists() and any(out_p.iterdir()) and not resume:
-        raise RLError(f"{out} is not empty: use --resume to continue it or choose another --out")
-    make_env = functools.partial(ViewpointEnv, src, device=odev, **opts)
-    make_validation_env = functools.partial(ViewpointEnv, src, device=odev, **evaluation_options(opts))
-    demo_list = None
-    if demos:
-        from . import demos as demos_mod
-
-        t0 = time.monotonic()
-        out_p.mkdir(parents=True, exist_ok=True)
-        demo_list = demos_mod.plan_or_load(out_p / "demos.npz", make_env, demos, {"oracle": src, **opts}, seed,
-                                           workers=min(2, os.cpu_count() or 1), progress=not quiet,
-                                           planner=demo_planner, miss_cost=demo_miss_cost)
-        if not demo_list:
-            raise RLError(f"no demonstration found on {demos} training plants (none rewarded within reach)")
-        if max_minutes is not None:  # planning counts against the training budget
-            max_minutes = max(max_minutes - (time.monotonic() - t0) / 60.0, 0.0)
-    summary = ddpg.train(make_env, cfg, steps, out, seed=seed, parallel=not serial, device=dev, resume=resume,
-                         checkpoint_every=checkpoint_every, env_options={"oracle": src, **opts},
-                         progress=not quiet, max_minutes=max_minutes, validate_episodes=validate_episodes,
-                         keep_checkpoints=keep_checkpoints, make_validation_env=make_validation_env, demos=demo_list,
-                         actors=actors)
+    summary = run(cfg, src, cfg.env(given), progress=not quiet)
     click.echo(json.dumps(summary, indent=2))
 
 

@@ -35,7 +35,7 @@ generator; evaluation plants (``split="eval"``) are ``EVAL_PLANT_BASE + k``, k =
 can be run on the very same plants. Training picks its best checkpoint on validation plants
 ``VALID_PLANT_BASE + k``, disjoint from both.
 
-Oracles (``oracle=``): ``"truth"`` (``TruthOracle``: confidence = the largest visible fraction of a
+Oracles (``oracle=``, ``berryrl.oracles``): ``"truth"`` (``TruthOracle``: confidence = the largest visible fraction of a
 ripe berry, exact, from the segmentation; fast, for ablations and tests), a berrydet checkpoint path
 or ``berrydet.Detector`` (``DetectorOracle``: the paper's scheme, the frame rendered at the
 detector's input size), or any object with the ``Oracle`` protocol.
@@ -48,7 +48,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, fields, replace
-from typing import Any, Protocol
+from typing import Any
 
 import cv2
 import gymnasium as gym
@@ -56,22 +56,24 @@ import numpy as np
 from gymnasium import spaces
 
 from berrydata.annotate import berry_visibility
-from berrydata.camera import Camera, CameraConfig, Workspace
+from berrydata.camera import CameraConfig, Workspace
+from berrydata.options import check_settings, setting
 from berrydata.seeds import plant_rng
 from berrydata.plant import PlantConfig, generate_plant
-from berrydata.scene import RENDERERS, Lighting, Render, Scene, SceneConfig
+from berrydata.scene import RENDERERS, Lighting, Scene, SceneConfig
 
 from .episode import Episode
 from .errors import RLError
+from .oracles import (MIN_PICK_PIXELS, RIPE, DetectorOracle, Oracle, TruthOracle, Verdict, box_features,
+                      empty_verdict, make_oracle)
 
-__all__ = ["EnvConfig", "PAPER_EPISODE_STEPS", "evaluation_options", "ViewpointEnv", "Verdict", "Oracle",
+__all__ = ["EnvConfig", "PAPER_EPISODE_STEPS", "evaluation_options", "option_dict", "ViewpointEnv", "Verdict", "Oracle",
            "TruthOracle", "DetectorOracle", "make_oracle", "step_many",
            "EVAL_PLANT_BASE", "VALID_PLANT_BASE", "RIPE", "box_features", "rollout", "encode_joints", "wrap_angle"]
 
 PAPER_EPISODE_STEPS = 100  # the paper's episode; evaluation runs it whatever length an agent was trained on
 EVAL_PLANT_BASE = 1 << 30  # plant ids at or above this are evaluation plants ("previously unseen")
 VALID_PLANT_BASE = EVAL_PLANT_BASE + (1 << 29)  # validation plants (model selection during training)
-RIPE = 2  # berrydata's category id of ripe berries
 
 
 def wrap_angle(a: float) -> float:
@@ -86,21 +88,34 @@ def encode_joints(theta: float, phi: float) -> np.ndarray:
 
 @dataclass(frozen=True)
 class EnvConfig:
-    """The environment's numbers; defaults from the paper and its original implementation."""
+    """The environment's numbers; defaults from the paper and its original implementation. The fields
+    with a help text are ``berryrl train``'s options (``berrydata.options``); ``berryrl.config``'s
+    presets set some of them."""
 
-    image_size: int = 256  # observation side, pixels (the original resized its frames to 256)
-    render_size: int | None = None  # rendered side, pixels; None: the oracle's (detector input size), else image_size
-    max_steps: int = PAPER_EPISODE_STEPS  # the paper's episode length
+    image_size: int = setting(256, "Observation side, px (the original resized its frames to 256).",
+                              min=16, max=1024)
+    render_size: int | None = setting(None, "Rendered side, px.", min=16, max=2048,
+                                      shown="the detector's input size; with --oracle truth the image size")
+    max_steps: int = setting(PAPER_EPISODE_STEPS, "Training episode length (truncated, bootstrapped); validation "
+                             "and `berryrl eval` run the paper's 100 steps whatever it is.", min=1)
     action_bound: float = 0.05  # rad per step and joint, the paper's
     start: tuple[float, float] = (-math.pi / 4, 0.1)  # j0 (theta, phi) rad, the paper's
     r_invalid: float = -1.0
     r_detect: float = 1.0
     r_exist: float = -0.1
     p_thresh: float = 0.6  # the paper's detection threshold on the ripe confidence
-    frame_stack: int = 1  # k last frames in the observation (the paper: 1)
-    previous_pose: bool = False  # append the previous pose to the joints (the paper: no)
-    observe_confidence: bool = False  # append the oracle's current ripe confidence to the joints (the paper: no)
-    observe_boxes: int = 0  # append the oracle's k best ripe boxes (cx, cy, w, h, score) to the joints (the paper: 0)
+    frame_stack: int = setting(1, "Frames in the observation (the paper: 1).", min=1, max=16)
+    previous_pose: bool = setting(False, "Add the previous pose to the joints (the paper: no).")
+    observe_confidence: bool = setting(False, "Add the oracle's ripe confidence on the current frame to the "
+                                       "joints (what π4/π5 see; the paper: no).")
+    observe_boxes: int = setting(0, "Add the oracle's K best ripe boxes (cx, cy, w, h, score) to the joints "
+                                 "(what π5 steers by; the paper: 0).", min=0, max=8)
+    renderer: str | None = setting(None, "berrydata's renderer: gl (OpenGL, headless EGL), tiny (pybullet "
+                                   "TinyRenderer) or auto (gl where a context can be made).", choices=RENDERERS,
+                                   shown="the scene's, auto")
+    oracle_size: int | None = setting(None, "Run the detector oracle at this input side, px, a multiple of 32 "
+                                      "(the frame is rendered at it).", min=32,
+                                      shown="the detector's training size")
     split: str = "train"  # "train": random training plants; "eval": evaluation plants in order
     plant_seed: int = 0  # the plant generator's seed (plants are plant_rng(plant_seed, plant_id))
     camera: CameraConfig = field(default_factory=CameraConfig)
@@ -112,134 +127,19 @@ class EnvConfig:
         def bad(name, what):
             raise RLError(f"env.{name} must be {what}, got {getattr(self, name)!r}")
 
-        if not (isinstance(self.image_size, int) and 16 <= self.image_size <= 1024):
-            bad("image_size", "an integer in [16, 1024] pixels")
-        if self.render_size is not None and not (isinstance(self.render_size, int) and 16 <= self.render_size <= 2048):
-            bad("render_size", "None or an integer in [16, 2048] pixels")
-        if not (isinstance(self.max_steps, int) and self.max_steps >= 1):
-            bad("max_steps", "an integer >= 1")
+        for name in ("image_size", "render_size", "max_steps", "frame_stack", "observe_boxes", "oracle_size"):
+            v = getattr(self, name)
+            if v is not None and not (isinstance(v, int) and not isinstance(v, bool)):
+                bad(name, "an integer")
+        check_settings(self, RLError, prefix="env.")
         if not (0 < self.action_bound <= 1):
             bad("action_bound", "in (0, 1] rad")
-        if not (isinstance(self.frame_stack, int) and 1 <= self.frame_stack <= 16):
-            bad("frame_stack", "an integer in [1, 16]")
-        if not (isinstance(self.observe_boxes, int) and 0 <= self.observe_boxes <= 8):
-            bad("observe_boxes", "an integer in [0, 8]")
         if self.split not in ("train", "eval"):
             bad("split", "'train' or 'eval'")
         if not (0 <= self.p_thresh <= 1):
             bad("p_thresh", "in [0, 1]")
         if not self.workspace.contains(*self.start):
             bad("start", "a pose inside the workspace J")
-
-
-@dataclass
-class Verdict:
-    """An oracle's answer for one frame: the maximum ripe confidence and the ripe boxes.
-
-    boxes: (K, 4) xyxy in [0, 1] image units; scores: (K,) confidences.
-    """
-
-    confidence: float
-    boxes: np.ndarray
-    scores: np.ndarray
-
-
-class Oracle(Protocol):
-    """How confident is it that a ripe berry is in this frame?"""
-
-    render_size: int | None  # the size it wants frames rendered at (None: any)
-
-    def __call__(self, render: Render, camera: Camera, scene: Scene) -> Verdict: ...
-
-
-def box_features(verdict: Verdict, k: int) -> np.ndarray:
-    """The k highest-scoring boxes of a verdict as (cx, cy, w, h, score) in [0, 1], best first, zeros
-    where there are fewer: (5k,) float32. What π5 steers by, as an observation."""
-    out = np.zeros((k, 5), np.float32)
-    order = np.argsort(-np.asarray(verdict.scores), kind="stable")[:k]
-    for row, i in enumerate(order):
-        x0, y0, x1, y1 = np.clip(verdict.boxes[i], 0.0, 1.0)
-        out[row] = ((x0 + x1) / 2, (y0 + y1) / 2, x1 - x0, y1 - y0, min(max(float(verdict.scores[i]), 0.0), 1.0))
-    return out.reshape(-1)
-
-
-def _empty_verdict() -> Verdict:
-    return Verdict(0.0, np.zeros((0, 4), np.float32), np.zeros(0, np.float32))
-
-
-MIN_PICK_PIXELS = 4   # a ripe berry with fewer visible pixels is too small to pick: it neither rewards
-                      # under the truth oracle nor counts in info["visible_ripe"]
-
-
-class TruthOracle:
-    """Ground truth from exact visibility: each ripe berry in frame scores its visible fraction
-    (segmentation pixels / unoccluded silhouette, as berrydata's annotation), so at P_thresh 0.6
-    a reward means a ripe berry at least 60 % unoccluded. Berries with fewer than ``min_pixels``
-    visible pixels do not count (too small to pick)."""
-
-    render_size = None
-
-    def __init__(self, min_pixels: int = MIN_PICK_PIXELS):
-        self.min_pixels = int(min_pixels)
-        self.key = ("truth", self.min_pixels)
-
-    def __call__(self, render: Render, camera: Camera, scene: Scene) -> Verdict:
-        vis = [v for v in berry_visibility(scene.plant, camera, render.berry_mask, scene.berry_meshes, RIPE)
-               if v.visible_pixels >= self.min_pixels]
-        if not vis:
-            return _empty_verdict()
-        w, h = camera.size
-        boxes = np.array([v.bbox_visible for v in vis], np.float32) / np.array([w, h, w, h], np.float32)
-        scores = np.array([v.visible_fraction for v in vis], np.float32)
-        return Verdict(float(scores.max()), boxes, scores)
-
-    def batch(self, looks: list) -> list[Verdict]:
-        """Verdicts for several (render, camera, scene) at once (one by one: nothing to batch)."""
-        return [self(*look) for look in looks]
-
-
-class DetectorOracle:
-    """The paper's oracle: a berrydet detector's ripe confidences (objectness x class probability,
-    after class-wise NMS) on the frame rendered at the detector's input size. One forward pass a
-    frame, or one for several frames (``batch``); confidences below ``conf_thresh`` are not kept (the
-    confidence is then reported as 0). ``input_size`` runs the detector at another input side than it
-    was trained at (a multiple of 32; the frame is then rendered at that size)."""
-
-    def __init__(self, detector, category: str = "ripe", conf_thresh: float = 0.01, device=None,
-                 input_size: int | None = None):
-        from berrydet import Detector
-
-        if isinstance(detector, Detector):
-            self.detector = detector
-            if input_size is not None:
-                self.detector = detector.at_size(input_size)
-        else:
-            self.detector = Detector.load(detector, device=device, img_size=input_size)
-        if category not in self.detector.class_names:
-            raise RLError(f"the detector has no class {category!r} (it has {', '.join(self.detector.class_names)})")
-        self.category = self.detector.class_names.index(category)
-        self.conf_thresh = conf_thresh
-        self.render_size = self.detector.img_size
-        self.key = ("detector", str(detector) if not isinstance(detector, Detector) else id(detector),
-                    self.render_size, self.category, conf_thresh, str(self.detector.device))
-
-    def __call__(self, render: Render, camera: Camera, scene: Scene) -> Verdict:
-        return self.batch([(render, camera, scene)])[0]
-
-    def batch(self, looks: list) -> list[Verdict]:
-        """Verdicts for several (render, camera, scene) in one forward pass."""
-        dets = self.detector.detect([r.rgb for r, _, _ in looks], conf_thresh=self.conf_thresh)
-        out = []
-        for (r, _, _), d in zip(looks, dets):
-            keep = d.classes == self.category
-            if not bool(keep.any()):
-                out.append(_empty_verdict())
-                continue
-            h, w = r.rgb.shape[:2]
-            boxes = (d.boxes[keep].numpy() / np.array([w, h, w, h], np.float32)).clip(0, 1).astype(np.float32)
-            scores = d.scores[keep].numpy().astype(np.float32)
-            out.append(Verdict(float(scores.max()), boxes, scores))
-        return out
 
 
 def step_many(envs: list, actions) -> list[tuple]:
@@ -259,6 +159,12 @@ def step_many(envs: list, actions) -> list[tuple]:
         for i, v in zip(idx, verdicts):
             results[i] = envs[i]._finish(*looks[i], v)
     return results
+
+
+def option_dict(cfg: EnvConfig) -> dict:
+    """The command-line fields of ``cfg`` (those with a help text) as a dict: what a run's config.json and
+    its checkpoints record of the environment, and what ``ViewpointEnv(**...)`` takes back."""
+    return {f.name: getattr(cfg, f.name) for f in fields(EnvConfig) if f.metadata.get("cli")}
 
 
 def evaluation_options(options: dict, max_steps: int = PAPER_EPISODE_STEPS) -> dict:
@@ -283,49 +189,27 @@ def rollout(env, act, seed: int | None, plant_id: int, until_first_reward: bool 
             return ep
 
 
-def make_oracle(oracle, device=None, input_size: int | None = None) -> Oracle:
-    """``"truth"``, a checkpoint path, a ``berrydet.Detector`` or an object with ``__call__`` and
-    ``render_size``. ``device`` and ``input_size`` are a detector's (``DetectorOracle``)."""
-    if isinstance(oracle, str):
-        if oracle == "truth":
-            if input_size is not None:
-                raise RLError("an oracle input size is a detector's: the truth oracle has none")
-            return TruthOracle()
-        return DetectorOracle(oracle, device=device, input_size=input_size)
-    try:
-        from berrydet import Detector
-
-        if isinstance(oracle, Detector):
-            return DetectorOracle(oracle, device=device, input_size=input_size)
-    except ImportError:  # pragma: no cover
-        pass
-    if callable(oracle) and hasattr(oracle, "render_size"):
-        return oracle
-    raise RLError(f"oracle must be 'truth', a detector checkpoint or an Oracle, got {oracle!r}")
-
-
 class ViewpointEnv(gym.Env):
     """See the module docstring for the table of observation, action, reward and episode ends."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 
     def __init__(self, oracle: Any = "truth", config: EnvConfig | None = None, render_mode: str | None = None,
-                 device=None, renderer: str | None = None, oracle_size: int | None = None, **overrides):
+                 device=None, **overrides):
         config = config or EnvConfig()
-        if renderer is not None:  # "auto", "gl" or "tiny": berrydata's scene.renderer
-            if renderer not in RENDERERS:
-                raise RLError(f"renderer must be one of {', '.join(RENDERERS)}, got {renderer!r}")
-            config = replace(config, scene=replace(config.scene, renderer=renderer))
         names = {f.name for f in fields(EnvConfig)}
         unknown = sorted(set(overrides) - names)
         if unknown:
             raise RLError(f"unknown environment option(s): {', '.join(unknown)}")
         overrides = {k: tuple(v) if isinstance(v, list) else v for k, v in overrides.items()}
-        self.config = cfg = replace(config, **overrides)
+        cfg = replace(config, **overrides)
+        if cfg.renderer is not None:  # "auto", "gl" or "tiny": berrydata's scene.renderer
+            cfg = replace(cfg, scene=replace(cfg.scene, renderer=cfg.renderer))
+        self.config = cfg
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise RLError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.render_mode = render_mode
-        self.oracle = make_oracle(oracle, device=device, input_size=oracle_size)
+        self.oracle = make_oracle(oracle, device=device, input_size=cfg.oracle_size)
         size = cfg.render_size or self.oracle.render_size or cfg.image_size
         self.camera_config = replace(cfg.camera, image_size=int(size))
         self.workspace = cfg.workspace
@@ -351,7 +235,7 @@ class ViewpointEnv(gym.Env):
         self.theta = self.phi = 0.0
         self._frames: list[np.ndarray] = []
         self._last_rgb = None
-        self._last_verdict = _empty_verdict()
+        self._last_verdict = empty_verdict()
         self._last_truth = 0.0
         self._left_workspace = None
 

@@ -25,10 +25,10 @@ from berrydata import pool
 from .env import EVAL_PLANT_BASE, VALID_PLANT_BASE, rollout
 from .episode import Episode
 from .errors import RLError
+from .report import BASELINE_IMAGE_SIZE
 
 __all__ = ["run_episode", "evaluate", "make_policies", "run_evaluation", "BASELINE_IMAGE_SIZE", "PLANTS"]
 
-BASELINE_IMAGE_SIZE = 64  # the observation side when no agent is evaluated: the baselines read only the oracle
 PLANTS = {"evaluation": EVAL_PLANT_BASE, "validation": VALID_PLANT_BASE}
 
 

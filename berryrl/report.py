@@ -27,7 +27,8 @@ from .errors import RLError
 from .stats import PAPER, fixation
 
 __all__ = ["write_results", "read_episodes", "read_eval", "merge_evals", "OBSERVATION_OPTIONS", "plot_bars",
-           "plot_trajectories", "summary_table", "paired_table", "LABELS"]
+           "plot_trajectories", "summary_table", "paired_table", "LABELS", "policy_rows", "episodes_by_plant", "read_csv",
+           "markdown_table", "BASELINE_IMAGE_SIZE"]
 
 LABELS = {"random": "π1 random", "random_in_bounds": "π2 random\nin bounds", "downward": "π3 downward",
           "frozen_detector": "π4 frozen\ndetector", "proportional_detector": "π5 proportional\ndetector",
@@ -58,6 +59,7 @@ def write_results(out, results: list[Episode], rows: list[dict], meta: dict) -> 
 
 # Environment options that change only what a policy observes, not the plants, the camera or the reward:
 # evaluations that differ only in these ran the same episodes for every policy that does not look at them.
+BASELINE_IMAGE_SIZE = 64  # the observation side of an evaluation without an agent: the baselines read only the oracle
 OBSERVATION_OPTIONS = ("image_size", "frame_stack", "previous_pose", "observe_confidence", "observe_boxes")
 
 
@@ -84,6 +86,34 @@ def read_eval(out) -> tuple[list[Episode], dict]:
     except (OSError, ValueError, KeyError, TypeError) as e:
         raise RLError(f"{out} is not a berryrl eval folder (results.json and episodes.csv): {e}") from None
     return eps, meta
+
+
+def policy_rows(folder) -> dict[str, dict]:
+    """The per-policy rows of an evaluation folder's results.json (``write_results``), by policy name.
+    Raises RLError naming the folder when it has none."""
+    path = Path(folder) / "results.json"
+    try:
+        return {r["policy"]: r for r in json.loads(path.read_text())["policies"]}
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise RLError(f"{folder} is not a berryrl eval folder ({path.name}: {e})") from None
+
+
+def episodes_by_plant(folder, policy: str) -> dict[int, Episode]:
+    """One policy's episodes of an evaluation folder (its episodes.csv), by plant id."""
+    return {e.plant_id: e for e in read_episodes(Path(folder) / "episodes.csv") if e.policy == policy}
+
+
+def read_csv(path) -> list[dict]:
+    """The rows of a run folder's CSV log (progress.csv, validation.csv, results.csv) as dicts of strings."""
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def markdown_table(header: list[str], rows: list[list]) -> str:
+    """A GitHub markdown table: ``header`` and ``rows`` of cells (each cell as given, str() of it)."""
+    lines = ["| " + " | ".join(map(str, header)) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(map(str, r)) + " |" for r in rows]
+    return "\n".join(lines)
 
 
 def oracle_digest(path) -> str:
@@ -119,10 +149,8 @@ def _world(meta: dict, folder=".") -> dict:
     (the render size defaulting to the image size)."""
     env = dict(meta.get("env") or {})
     if env.get("render_size") is None and meta.get("oracle") == "truth":
-        from .evaluate import BASELINE_IMAGE_SIZE
-
         env["render_size"] = env.get("image_size", BASELINE_IMAGE_SIZE)
-    env = {k: v for k, v in env.items() if k not in OBSERVATION_OPTIONS}
+    env = {k: v for k, v in env.items() if k not in OBSERVATION_OPTIONS and v is not None}  # None: the default
     return {"seed": meta.get("seed"), "oracle": _oracle_of(meta, folder), "plants": meta.get("plants", "evaluation"), **env}
 
 
@@ -227,28 +255,25 @@ def plot_trajectories(results: list[Episode], policy: str, path, plant_for: Call
 
 def summary_table(rows: list[dict]) -> str:
     """A Markdown table of the per-policy figures."""
-    lines = ["| policy | mean return (95 %) | steps to first reward (95 %) | no reward | long eps: high / low / no fixation "
-             "| oracle vs truth on visited views: false / missed rewards |",
-             "|---|---|---|---|---|---|"]
-
     def pct(x):
         return "–" if x is None or not math.isfinite(float(x)) else f"{100 * float(x):.1f} %"
 
-    for r in rows:
-        lines.append(f"| {r['policy']} | {r['mean_return']:.2f} ± {r['return_ci95']:.2f} | "
-                     f"{r['mean_steps_to_reward']:.1f} ± {r['steps_ci95']:.1f} | {100 * r['share_without_reward']:.0f} % | "
-                     f"{r['fixation_high']} / {r['fixation_low']} / {r['fixation_none']} of {r['long_episodes']} | "
-                     f"{pct(r.get('false_reward_rate'))} / {pct(r.get('missed_reward_rate'))} of {r.get('views', 0)} |")
-    return "\n".join(lines)
+    return markdown_table(
+        ["policy", "mean return (95 %)", "steps to first reward (95 %)", "no reward",
+         "long eps: high / low / no fixation", "oracle vs truth on visited views: false / missed rewards"],
+        [[r["policy"], f"{r['mean_return']:.2f} ± {r['return_ci95']:.2f}",
+          f"{r['mean_steps_to_reward']:.1f} ± {r['steps_ci95']:.1f}", f"{100 * r['share_without_reward']:.0f} %",
+          f"{r['fixation_high']} / {r['fixation_low']} / {r['fixation_none']} of {r['long_episodes']}",
+          f"{pct(r.get('false_reward_rate'))} / {pct(r.get('missed_reward_rate'))} of {r.get('views', 0)}"]
+         for r in rows])
 
 
 def paired_table(rows: list[dict]) -> str:
     """A Markdown table of ``paired_first_reward`` results, one policy against each of the others."""
     a = rows[0]["a"] if rows else "policy"
-    lines = [f"| {a} vs | plants both reward | {a} steps | other's steps | difference (95 %) | "
-             f"{a} faster / other faster / tie | only {a} / only other rewards |", "|---|---|---|---|---|---|---|"]
-    for r in rows:
-        lines.append(f"| {r['b']} | {r['plants_both_reward']} of {r['plants']} | {r['a_mean_steps']:.2f} | "
-                     f"{r['b_mean_steps']:.2f} | {r['mean_difference']:+.2f} ± {r['difference_ci95']:.2f} | "
-                     f"{r['a_faster']} / {r['b_faster']} / {r['ties']} | {r['only_a_rewards']} / {r['only_b_rewards']} |")
-    return "\n".join(lines)
+    return markdown_table(
+        [f"{a} vs", "plants both reward", f"{a} steps", "other's steps", "difference (95 %)",
+         f"{a} faster / other faster / tie", f"only {a} / only other rewards"],
+        [[r["b"], f"{r['plants_both_reward']} of {r['plants']}", f"{r['a_mean_steps']:.2f}", f"{r['b_mean_steps']:.2f}",
+          f"{r['mean_difference']:+.2f} ± {r['difference_ci95']:.2f}", f"{r['a_faster']} / {r['b_faster']} / {r['ties']}",
+          f"{r['only_a_rewards']} / {r['only_b_rewards']}"] for r in rows])

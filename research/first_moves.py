@@ -1,6 +1,6 @@
 """Where does an agent go first? Its first action at j0 on the validation plants (a measurement, not a test).
 
-    python -m berryrl.experiments.first_moves runs/x/best.pt [runs/x/checkpoints/agent-0010000.pt ...] [--episodes 20]
+    python -m research.first_moves runs/x/best.pt [runs/x/checkpoints/agent-0010000.pt ...] [--episodes 20]
 
 For each checkpoint, the deterministic actor's first action (in units of the action bound) on
 validation plants ``VALID_PLANT_BASE + k`` (the plants ``berryrl train`` validates on, with its seeds),
@@ -45,7 +45,7 @@ def first_moves(path: str, episodes: int) -> dict:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m berryrl.experiments.first_moves",
+    ap = argparse.ArgumentParser(prog="python -m research.first_moves",
                                  description=__doc__.splitlines()[0])
     ap.add_argument("checkpoints", nargs="+")
     ap.add_argument("--episodes", type=int, default=20)

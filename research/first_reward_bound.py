@@ -1,7 +1,7 @@
 """How fast could any policy reach its first reward? An omniscient planner on the evaluation plants
 (a measurement, not a test).
 
-    python -m berryrl.experiments.first_reward_bound [--agent agent.pt | --image-size 64 --render-size 128]
+    python -m research.first_reward_bound [--agent agent.pt | --image-size 64 --render-size 128]
                                                      [--episodes 100] [--max-steps 20] [--grid 2] [--workers 2]
                                                      [--seed 0] [--compare runs/x/eval/episodes.csv ...]
                                                      [--out bound.csv]
@@ -72,7 +72,7 @@ def main(argv=None):
     from berrydata.atomic import atomic_open
     from berryrl.report import read_episodes
 
-    ap = argparse.ArgumentParser(prog="python -m berryrl.experiments.first_reward_bound", description=__doc__,
+    ap = argparse.ArgumentParser(prog="python -m research.first_reward_bound", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--agent", default=None, help="take the environment options from this agent checkpoint")
     ap.add_argument("--image-size", type=int, default=64)

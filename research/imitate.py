@@ -1,7 +1,7 @@
 """Can an actor aim its first move from the observation alone? Behaviour cloning on planner
 demonstrations, judged on plants it never saw (a measurement, not a test).
 
-    python -m berryrl.experiments.imitate runs/x/demos.npz [--updates 4000] [--holdout 10] [--episodes 20] [--seed 0]
+    python -m research.imitate runs/x/demos.npz [--updates 4000] [--holdout 10] [--episodes 20] [--seed 0]
 
 Reads the demonstrations ``berryrl train --demos N`` planned (``OUT/demos.npz``), holds out every
 ``--holdout``-th plant, and fits the paper's actor (its own encoder, random-shift augmentation) to the
@@ -23,7 +23,7 @@ import numpy as np
 
 
 def main(argv=None) -> None:
-    p = argparse.ArgumentParser(prog="python -m berryrl.experiments.imitate", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="python -m research.imitate", description=__doc__.split("\n\n")[0])
     p.add_argument("demos")
     p.add_argument("--updates", type=int, default=4000)
     p.add_argument("--holdout", type=int, default=10)

@@ -1,7 +1,7 @@
 """The "path" planner's search path as a scripted policy on the 100 evaluation plants (a measurement,
 not a test): the teacher of a ``berryrl train --demos N --demo-planner path`` run, scored like ``berryrl eval``.
 
-    python -m berryrl.experiments.path_teacher runs/x/demos.npz [--episodes 100] [--workers 2] [--seed 0]
+    python -m research.path_teacher runs/x/demos.npz [--episodes 100] [--workers 2] [--seed 0]
 
 The policy is what the demonstrations did: stand while the view is rewarded (the oracle's confidence
 >= P_thresh), else, when the pose is a vertex of the path (rounded to the action bound's grid around
@@ -51,7 +51,7 @@ def _policies(env, path):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(prog="python -m berryrl.experiments.path_teacher",
+    ap = argparse.ArgumentParser(prog="python -m research.path_teacher",
                                  description=__doc__.split("\n")[0])
     ap.add_argument("demos")
     ap.add_argument("--episodes", type=int, default=100)

@@ -1,6 +1,6 @@
 """Pick the best of a run's saved agent snapshots on the validation plants (a measurement, not a test).
 
-    python -m berryrl.experiments.select_snapshot SNAPSHOT.pt ... [--episodes 20] [--rule return|targets|steps]
+    python -m research.select_snapshot SNAPSHOT.pt ... [--episodes 20] [--rule return|claims|steps]
                                                   [--workers 2] [--out best.pt] [--cache results.json]
 
 Validation plants are VALID_PLANT_BASE + k, disjoint from the training and the evaluation plants, with
@@ -8,12 +8,12 @@ the seeds ``ddpg.validate`` uses (so ``--rule return`` reproduces ``berryrl trai
 
 - ``--rule return``: the rule ``berryrl train`` applies at each checkpoint: the best mean return of the
   deterministic actor.
-- ``--rule targets``: the two targets (the agent faster to its first reward than every baseline, the
-  hybrid above every baseline on return), on the validation plants: the baselines π1-π5 run once,
+- ``--rule claims``: the paper's two claims (the agent faster to its first reward than every baseline,
+  the hybrid above every baseline on return), on the validation plants: the baselines π1-π5 run once,
   each snapshot runs as the agent and as the hybrid; a snapshot's margin is the smaller of
   (best baseline's mean steps to first reward - the agent's) / best baseline's, and
   (hybrid's mean return - best baseline's) / |best baseline's|; the largest margin wins.
-- ``--rule steps``: the steps target alone, cheap enough for many validation plants: every episode
+- ``--rule steps``: the first of them alone, cheap enough for many validation plants: every episode
   stops at its first reward (the steps metric does not need the rest, so the returns printed are only
   the prefixes'), the baselines run once for reference, and the agent with the fewest mean steps to
   first reward wins (episodes without a reward excluded, as ``berryrl eval`` does; their share is
@@ -95,12 +95,12 @@ def main(argv=None):
     from berrydata.atomic import atomic_write_json
     from berryrl.stats import BASELINES
 
-    ap = argparse.ArgumentParser(prog="python -m berryrl.experiments.select_snapshot", description=__doc__,
+    ap = argparse.ArgumentParser(prog="python -m research.select_snapshot", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("snapshots", nargs="+")
     ap.add_argument("--episodes", type=int, default=20)
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--rule", choices=["return", "targets", "steps"], default="return")
+    ap.add_argument("--rule", choices=["return", "claims", "steps"], default="return")
     ap.add_argument("--out", default=None, help="copy the chosen snapshot here")
     ap.add_argument("--cache", default=None, help="JSON file of finished results, read and extended")
     a = ap.parse_args(argv)
@@ -110,7 +110,7 @@ def main(argv=None):
     jobs = [(p, "agent") for p in a.snapshots]
     if a.rule != "return":
         jobs = [(a.snapshots[0], b) for b in BASELINES] + jobs
-    if a.rule == "targets":
+    if a.rule == "claims":
         jobs += [(p, "hybrid") for p in a.snapshots]
     keys = {job: _key(job, a.episodes, BASELINES, short) for job in jobs}
     cache = json.loads(Path(a.cache).read_text()) if a.cache and Path(a.cache).exists() else {}
@@ -137,7 +137,7 @@ def main(argv=None):
     for p in sorted(a.snapshots, key=lambda p: by[(p, "agent")][2]):
         ag = by[(p, "agent")]
         print(fmt.format("agent " + Path(p).name, ag[2], *ag[3:]))
-        if a.rule == "targets":
+        if a.rule == "claims":
             hy = by[(p, "hybrid")]
             print(fmt.format("hybrid " + Path(p).name, hy[2], *hy[3:]))
             score[p] = min((b_steps - ag[4]) / b_steps, (hy[3] - b_ret) / abs(b_ret))

@@ -86,6 +86,7 @@ def _sphere_views(n, rng):
     return out
 
 
+@pytest.mark.slow
 def test_sphere_box_equals_rendered_mask_within_one_pixel(scene):
     sphere = trimesh.creation.icosphere(subdivisions=5, radius=1.0)  # finely tessellated, unlike pybullet's
     rng = np.random.default_rng(7)

@@ -2,6 +2,7 @@
 
 import json
 
+import pytest
 
 from berrydata.coco import annotation_path
 from berrydata.collect import assign_splits, collect
@@ -14,6 +15,7 @@ def _docs(out):
     return {s: annotation_path(out, s).read_bytes() for s in ("train", "val", "test")}
 
 
+@pytest.mark.slow
 def test_same_seed_identical_annotations_any_workers(tmp_path, tiny_dataset):
     ref, _ = tiny_dataset  # collected with 2 workers
     again = tmp_path / "again"
@@ -26,6 +28,7 @@ def test_same_seed_identical_annotations_any_workers(tmp_path, tiny_dataset):
     assert all(x.read_bytes() == y.read_bytes() for x, y in zip(a, b))
 
 
+@pytest.mark.slow
 def test_different_seed_gives_different_plants(tmp_path, tiny_dataset):
     ref, _ = tiny_dataset
     other = tmp_path / "other"
@@ -44,6 +47,7 @@ def test_split_assignment_follows_fractions():
     assert s != assign_splits(r.override(**{"dataset.seed": 1}))
 
 
+@pytest.mark.slow
 def test_drop_rejected_and_visible_boxes(tmp_path):
     out = tmp_path / "drop"
     r = tiny_recipe(**{"dataset.num_plants": 1, "dataset.num_views": 2, "dataset.splits": {"train": 1.0},
@@ -59,6 +63,7 @@ def test_drop_rejected_and_visible_boxes(tmp_path):
     assert 0 <= hv["precision"] <= 1 and 0 <= hv["recall"] <= 1
 
 
+@pytest.mark.slow
 def test_recycled_worker_processes_give_the_same_dataset(tmp_path, tiny_dataset, monkeypatch):
     """Rendering processes are replaced every PLANTS_PER_PROCESS plants (pybullet leaks): no hang, same bytes."""
     import berrydata.pool as pool_mod

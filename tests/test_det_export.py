@@ -176,6 +176,7 @@ print(answer, p.exitcode, bool(torch.equal(det.forward(x)[1], before)))
 """
 
 
+@pytest.mark.slow
 def test_an_onnx_detector_inherited_through_a_fork_refuses_and_the_parent_goes_on(tmp_path):
     """In a fresh interpreter (a fork inside the test process would inherit pytest's torch threads)."""
     import subprocess

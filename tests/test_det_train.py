@@ -124,6 +124,7 @@ def test_cli_errors_are_one_line(tmp_path, tiny_dataset):
         assert res.output.startswith("error: ") and msg in res.output
 
 
+@pytest.mark.slow
 def test_an_image_missing_in_a_loader_worker_is_a_one_line_error(tmp_path, tiny_dataset):
     import shutil
     import subprocess

@@ -123,3 +123,68 @@ def test_readme_quickstart_commands():
     text = README.read_text(encoding="utf-8")
     assert "pip install -e . && berrydata collect --out datasets/demo\n" in text
     assert "pip install -e '.[test]' && python -m pytest\n" in text
+
+
+def readme_command_lines() -> list[tuple[str, list[str]]]:
+    """(cli, argv after it) of each berrydata/berrydet/berryrl command in the README's shell blocks,
+    continuation lines (a trailing backslash) joined, trailing comments dropped."""
+    import shlex
+
+    _, blocks = split_code(README.read_text(encoding="utf-8"))
+    out = []
+    for info, lines in blocks:
+        if info.startswith(("python", "py", "toml", "json")):
+            continue
+        joined, cur = [], ""
+        for line in lines:
+            code = re.split(r"\s#", " " + line, maxsplit=1)[0].strip()
+            if code.endswith("\\"):
+                cur += code[:-1] + " "
+                continue
+            joined.append(cur + code)
+            cur = ""
+        for code in joined:
+            for segment in re.split(r"&&|\|\||;", code):
+                words = shlex.split(segment.strip().removeprefix("$").strip())
+                if words and words[0] in ("berrydata", "berrydet", "berryrl"):
+                    out.append((words[0], words[1:]))
+    return out
+
+
+def test_readme_commands_parse_and_their_help_runs():
+    """Every README command names real options with the right number of values (parsed by the command's
+    own click parser, nothing run), and its subcommand's --help runs."""
+    import click
+    from click.testing import CliRunner
+
+    groups = cli_groups()
+    found = readme_command_lines()
+    assert len(found) >= 15, found
+    helped = set()
+    for cli, argv in found:
+        sub = groups[cli].commands[argv[0]]
+        parser = sub.make_parser(click.Context(sub, info_name=argv[0]))
+        try:
+            parser.parse_args(list(argv[1:]))
+        except Exception as e:  # noqa: BLE001 - the failure names the command
+            raise AssertionError(f"README: `{cli} {' '.join(argv)}` does not parse: {e}") from None
+        if (cli, argv[0]) not in helped:
+            res = CliRunner().invoke(groups[cli], [argv[0], "--help"])
+            assert res.exit_code == 0 and "Usage:" in res.output, (cli, argv[0], res.output)
+            helped.add((cli, argv[0]))
+
+
+def test_readme_reproduce_commands_dry_run(tmp_path):
+    """Each README `berryrl reproduce` runs as a dry run: its plan prints and nothing is written."""
+    from click.testing import CliRunner
+
+    from berryrl.cli import main
+
+    runs = [argv for cli, argv in readme_command_lines() if cli == "berryrl" and argv[0] == "reproduce"]
+    assert runs
+    for argv in runs:
+        argv = [a if not a.startswith("runs/") else str(tmp_path / a) for a in argv]
+        res = CliRunner().invoke(main, [*argv, "--dry-run"])
+        assert res.exit_code == 0, res.output
+        assert "# agents" in res.output and "berrydet train" in res.output
+    assert not any(tmp_path.iterdir())

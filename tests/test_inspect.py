@@ -149,6 +149,7 @@ docs = json_values | st.fixed_dictionaries({"images": st.lists(image | json_valu
                                             "categories": st.lists(cat | json_values, max_size=3)})
 
 
+@pytest.mark.slow
 @settings(max_examples=300, deadline=None)
 @given(docs)
 def test_fuzzed_documents_give_problems_never_crashes(doc):

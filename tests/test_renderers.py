@@ -30,6 +30,7 @@ def _pair(**kw):
     return Scene(replace(cfg, renderer="tiny")), Scene(replace(cfg, renderer="gl"))
 
 
+@pytest.mark.slow
 def test_gl_agrees_with_tinyrenderer_on_seeded_plants_and_views():
     """50 views (10 plants x 5) at 416 px with shadows: masks, visibility, keep decisions, boxes."""
     tiny, gl = _pair()
@@ -152,6 +153,7 @@ def test_gl_frames_are_the_same_in_another_process():
     assert out == here.rgb.tobytes() + here.seg.tobytes()
 
 
+@pytest.mark.slow
 def test_tiny_collections_are_the_same_for_any_workers(tmp_path):
     r = tiny_recipe(**{"scene.renderer": "tiny", "dataset.num_plants": 3, "dataset.num_views": 2,
                        "camera.image_size": 96})
@@ -189,6 +191,7 @@ def test_gl_without_a_context_is_one_line_and_nothing_written(tmp_path):
     assert p.returncode == 2 and "egl" in p.stderr
 
 
+@pytest.mark.slow
 def test_auto_falls_back_to_tiny_and_says_so(tmp_path):
     out = tmp_path / "ds"
     p = _cli("collect", "--out", str(out), "--plants", "1", "--views", "1", "--image-size", "64", "--quiet",
@@ -198,6 +201,7 @@ def test_auto_falls_back_to_tiny_and_says_so(tmp_path):
     assert json.loads((out / "dataset.json").read_text())["renderer"] == {"backend": "tiny"}
 
 
+@pytest.mark.slow
 def test_shards_or_a_resume_of_another_renderer_are_refused(tmp_path, monkeypatch):
     base = {"dataset.num_plants": 2, "dataset.num_views": 1, "camera.image_size": 64,
             "dataset.splits": {"train": 1.0}}
@@ -279,6 +283,7 @@ def test_a_worker_whose_renderer_cannot_start_fails_its_first_task(tmp_path):
         list(pool.imap(PlantRenderer, (bad, str(tmp_path), ["train"] * 5), _render_and_store, [0, 1], 2, inline=False))
 
 
+@pytest.mark.slow
 def test_a_process_that_renders_with_gl_can_then_load_torchs_compiler():
     """triton's bundled LLVM loaded after Mesa's libLLVM crashes the process; the renderer loads it first."""
     import importlib.util

@@ -76,6 +76,7 @@ def test_killed_collection_resumes_to_the_same_dataset(tmp_path, tiny_dataset):
             assert p.stat().st_mtime_ns == t
 
 
+@pytest.mark.slow
 def test_unfinished_collection_of_another_recipe_is_refused(tmp_path):
     out = tmp_path / "ds"
     r = tiny_recipe(**{"dataset.num_plants": 1, "dataset.num_views": 1, "dataset.splits": {"train": 1.0}})
@@ -87,6 +88,7 @@ def test_unfinished_collection_of_another_recipe_is_refused(tmp_path):
     assert json.loads((out / MANIFEST).read_text())["complete"] is True
 
 
+@pytest.mark.slow
 def test_shards_merge_into_the_single_run(tmp_path, tiny_dataset):
     ref, _ = tiny_dataset
     shards = []

@@ -128,6 +128,7 @@ def _weights_hash(path) -> str:
     return h.hexdigest()
 
 
+@pytest.mark.slow
 def test_two_serial_actors_are_deterministic_and_exact(tmp_path):
     mk = functools.partial(ViewpointEnv, "truth", **SMALL)
     cfg = ddpg.preset("paper", warmup=16, batch=8)
@@ -145,6 +146,7 @@ def test_two_serial_actors_are_deterministic_and_exact(tmp_path):
     assert json.loads((tmp_path / "a" / "config.json").read_text())["actors"] == 2
 
 
+@pytest.mark.slow
 def test_two_actor_processes_feed_one_learner(tmp_path):
     mk = functools.partial(ViewpointEnv, "truth", **SMALL)
     cfg = ddpg.preset("paper", warmup=16, batch=8)

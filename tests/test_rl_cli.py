@@ -66,6 +66,7 @@ def test_train_resume_continues(trained, tmp_path):
     assert json.loads(r.output[r.output.index("{"):])["steps"] == 50
 
 
+@pytest.mark.slow
 def test_eval_every_policy_on_the_same_plants(trained, tmp_path):
     out = tmp_path / "ev"
     r = run("eval", "--agent", trained / "agent.pt", "--oracle", "truth", "--episodes", 3, "--out", out, "--workers", 1,
@@ -141,7 +142,7 @@ def test_eval_on_the_validation_plants_is_train_s_validation(trained, tmp_path):
     (["train", "--detector", "nope.pt", "--steps", 10, "--out", "X"], "does not exist"),
     (["train", "--oracle", "truth", "--steps", 0, "--out", "X"], "--steps"),
     (["train", "--oracle", "truth", "--steps", 5, "--image-size", 4, "--out", "X"], "--image-size"),
-    (["train", "--oracle", "truth", "--steps", 5, "--gamma", 1.5, "--out", "X"], "ddpg.gamma"),
+    (["train", "--oracle", "truth", "--steps", 5, "--gamma", 1.5, "--out", "X"], "--gamma"),
     (["train", "--oracle", "truth", "--steps", 5, "--bc-weight", 1, "--out", "X"], "need --demos"),
     (["train", "--oracle", "truth", "--steps", 5, "--demos", -1, "--out", "X"], "--demos"),
     (["train", "--oracle", "truth", "--steps", 5, "--demo-planner", "path", "--out", "X"], "need --demos"),
@@ -160,6 +161,7 @@ def test_bad_input_is_one_line_and_status_2(args, msg, tmp_path, monkeypatch):
     assert msg in line and "\n" not in line and "Traceback" not in line
 
 
+@pytest.mark.slow
 def test_train_with_demonstrations_plans_once_and_resumes(tmp_path):
     out = tmp_path / "demo-run"
     args = ["train", "--oracle", "truth", *TINY, "--preset", "modern", "--warmup", 8, "--batch", 8, "--serial", "--quiet",
@@ -179,6 +181,7 @@ def test_train_with_demonstrations_plans_once_and_resumes(tmp_path):
     assert r.exit_code == 2 and "other settings" in r.output
 
 
+@pytest.mark.slow
 def test_train_with_path_demonstrations_keeps_the_search_path(tmp_path):
     from berryrl import demos as D
     from berryrl.planners import PATH_STEPS
@@ -266,7 +269,7 @@ def test_summary_statistics():
 
 
 def test_bench_first_moves_reports_each_checkpoint(trained, capsys):
-    from berryrl.experiments import first_moves as fm
+    from research import first_moves as fm
 
     from berryrl.checkpoint import load_agent
     from berryrl.env import VALID_PLANT_BASE, ViewpointEnv, evaluation_options
@@ -284,12 +287,13 @@ def test_bench_first_moves_reports_each_checkpoint(trained, capsys):
     assert fm.main([str(trained / "missing.pt")]) == 2
 
 
+@pytest.mark.slow
 def test_bench_select_snapshot_steps_rule_stops_episodes_at_the_first_reward(trained, tmp_path, capsys):
     from pathlib import Path
 
     from berryrl.env import VALID_PLANT_BASE, ViewpointEnv, evaluation_options
     from berryrl.evaluate import make_policies, run_episode
-    from berryrl.experiments import select_snapshot as mod
+    from research import select_snapshot as mod
 
     snaps = sorted(str(p) for p in (trained / "checkpoints").iterdir())
     cache = tmp_path / "cache.json"
@@ -339,7 +343,7 @@ def test_bench_first_reward_bound_is_the_planners_and_resumes(tmp_path):
     from berryrl.planners import shortest_first_reward
 
     def bench(*args):  # as a user runs it: python -m, its pool pickles the module's own functions
-        return subprocess.run([sys.executable, "-m", "berryrl.experiments.first_reward_bound", *map(str, args)],
+        return subprocess.run([sys.executable, "-m", "research.first_reward_bound", *map(str, args)],
                               capture_output=True, text=True)
 
     out = tmp_path / "bound.csv"

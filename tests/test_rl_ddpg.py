@@ -180,6 +180,7 @@ def _tiny_env(split="train"):
     return ViewpointEnv("truth", image_size=32, render_size=64, max_steps=15, split=split)
 
 
+@pytest.mark.slow
 def test_serial_training_is_deterministic_and_resumes(tmp_path):
     cfg = preset("paper", warmup=20, buffer=500)
     a = train(_tiny_env, cfg, 60, tmp_path / "a", seed=1, parallel=False, progress=False, checkpoint_every=30)

@@ -103,7 +103,7 @@ def test_training_draws_its_share_of_each_batch_from_the_demonstrations(planned,
 
 
 def test_bench_imitate_reads_a_run_folders_demonstrations(planned, tmp_path, capsys):
-    from berryrl.experiments import imitate as mod
+    from research import imitate as mod
 
     env_opts = {"env.image_size": 24, "env.render_size": 48, "env.observe_confidence": True, "env.max_steps": 15}
     D.save(tmp_path / "demos.npz", planned, {"plants": 6, **env_opts})
@@ -162,6 +162,7 @@ def _all_paths(steps, r, j_min):
     return paths
 
 
+@pytest.mark.slow
 def test_a_path_demonstration_follows_the_path_and_stands_on_rewards():
     env = _env()
     path = [(0, 0), (1, 1), (2, 2), (2, 3), (1, 4)]
@@ -191,7 +192,7 @@ def test_a_path_demonstration_follows_the_path_and_stands_on_rewards():
 
 def test_bench_path_teacher_follows_the_kept_path(planned, tmp_path, capsys):
     from berrydata.camera import Workspace
-    from berryrl.experiments import path_teacher as mod
+    from research import path_teacher as mod
 
     path = [(0, 0), (1, 1), (1, 2)]
     pol = mod.PathPolicy(path, (-0.785398, 0.1), 0.05, 0.6, Workspace())

@@ -41,16 +41,23 @@ def _cli_defaults(command) -> dict:
 
 
 def test_cli_defaults_are_the_librarys():
+    """berryrl train's options are generated from TrainConfig and EnvConfig (no default of their own);
+    ddpg.train's keywords default to TrainConfig's; berryrl eval's to run_evaluation's."""
+    from berrydata.options import default_of
     from berryrl.cli import main
+    from berryrl.config import TrainConfig
     from berryrl.ddpg import train
 
     train_opts = _cli_defaults(main.commands["train"])
-    env = {f.name: f.default for f in fields(EnvConfig)}
-    for name in ("image_size", "frame_stack", "observe_boxes", "max_steps"):
-        assert train_opts[name] == env[name], name
+    config_fields = {f.name for f in fields(TrainConfig)} | {f.name for f in fields(EnvConfig)}
+    own = {"detector", "oracle", "out", "resume", "quiet"}
+    for name, default in train_opts.items():
+        if name not in own:
+            assert name in config_fields, f"--{name} has no config field"
+            assert default is None, f"--{name} has a default of its own: {default!r}"
     sig = inspect.signature(train).parameters
     for name in ("checkpoint_every", "validate_episodes", "seed"):
-        assert train_opts[name] == sig[name].default, name
+        assert sig[name].default == default_of(TrainConfig, name), name
     from berryrl.evaluate import run_evaluation
 
     ev = _cli_defaults(main.commands["eval"])

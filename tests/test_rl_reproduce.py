@@ -14,6 +14,8 @@ from click.testing import CliRunner
 from berryrl.cli import main
 from berryrl.reproduce import SCALES, STAGES, cost_seeds, plan
 
+pytestmark = pytest.mark.slow  # the smoke scale: about 24 subprocesses, two minutes
+
 
 def run(*args):
     return CliRunner().invoke(main, [str(a) for a in args], catch_exceptions=False)
@@ -126,4 +128,6 @@ def test_dry_run_lists_every_stage():
     assert r.exit_code == 0
     for stage in STAGES[:-1]:
         assert f"# {stage}" in r.output
-    assert "berrydet train dataset --out detector --model yolov2-tiny --width 0.5 --img 416 --epochs 6" in r.output
+    # the cpu scale's oracle: the paper's tiny YOLOv2 at width 0.5 (the config yolov2), 6 epochs
+    assert "berrydet train dataset --out detector --config yolov2 --width 0.5 --epochs 6" in r.output
+    assert "--preset berry" in r.output and "--preset modern" in r.output

@@ -1,0 +1,39 @@
+"""``berryrl reproduce``: the paper's loop end to end, in resumable stages, and its report.
+
+Stages, each a list of the real commands (``python -m berrydata|berrydet|berryrl ...``, run as
+subprocesses, their output in ``OUT/logs/``), each finished stage marked in ``OUT/stages/NAME.json``
+with the settings it ran with:
+
+1. ``dataset``: ``berrydata collect`` of the paper's recipe (Algorithm 1; the embedded recipe "paper").
+2. ``detector``: ``berrydet train`` on it, ``berrydet eval`` on its test split (the PR curves).
+3. ``agents``: ``berryrl train`` of every agent of the scale (the paper's agent: image and pose only,
+   rewarded by the detector; the default preset ``berry``, rewarded by the detector, over several
+   seeds; the same preset rewarded by the truth oracle, for the cost of the detector's errors).
+4. ``evaluations``: ``berryrl eval`` of the baselines and of every agent (with its hybrid; the agent
+   alone for an agent's other seeds) on the same evaluation plants with the detector as the oracle,
+   and of the default preset's two agents with the truth oracle too (the cost table, for every seed the two
+   share: ``cost_seeds``).
+5. ``report``: ``OUT/REPORT.md``, its figures in ``OUT/figures/``, and ``OUT/report.json``.
+
+Rerunning skips the stages marked finished (and writes the report afresh). In a stage that was killed,
+the commands that had finished (``OUT/stages/NAME.partial.json``) are skipped and the one that was
+killed continues from what it wrote: collection resumes, training runs ``--resume`` from its last
+checkpoint, an evaluation runs again. A folder made at another scale or with other settings is
+refused, in one line.
+
+Modules: ``scales`` (the scales as config instances, and the run folder's layout), ``plan`` (every
+command of every stage), ``stages`` (the runner), ``report`` (REPORT.md).
+
+Scales (``SCALES``): ``smoke`` (minutes: every stage and every row of the report, at toy sizes),
+``cpu`` (the paper's dataset and detector, the paper's agent in 25 minutes, four 8-minute agents of
+the default preset and every evaluation on 100 plants, on two cores) and ``full`` (the paper's scale: 10 000
+episodes of training, 800 px observations; a GPU).
+"""
+
+from .report import write_report
+from .scales import PAPER_FIGURES, REPORT_FORMAT, SCALES, STAGES, AgentSpec, Scale, cost_seeds
+from .plan import command_line, plan
+from .stages import reproduce
+
+__all__ = ["AgentSpec", "Scale", "SCALES", "STAGES", "reproduce", "plan", "cost_seeds", "REPORT_FORMAT", "command_line",
+           "write_report", "PAPER_FIGURES"]

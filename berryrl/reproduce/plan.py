@@ -1,0 +1,61 @@
+"""``berryrl reproduce``'s plan: every command of every stage, written from the scale's configs."""
+
+from __future__ import annotations
+
+import shlex
+from pathlib import Path
+
+from .scales import DATASET, DETECTOR, Scale, agent_dir, cost_seeds, eval_dir, render_size
+
+__all__ = ["plan", "command_line"]
+
+
+def _cmd(tool: str, *args) -> list[str]:
+    return [tool, *[str(a) for a in args]]
+
+
+def plan(scale: Scale) -> dict[str, list[list[str]]]:
+    """The commands of every stage, paths relative to the output folder (``berrydata``, ``berrydet`` and
+    ``berryrl`` are each ``python -m`` that package)."""
+    det = f"{DETECTOR}/best.pt"
+    osz = ("--oracle-size", scale.oracle_size) if scale.oracle_size else ()
+    size = render_size(scale)
+    stages = {
+        "dataset": [_cmd("berrydata", "collect", "--recipe", "paper", "--out", DATASET, *scale.collect_args(),
+                         "--quiet")],
+        "detector": [_cmd("berrydet", "train", DATASET, "--out", DETECTOR, *scale.detector_args(), "--quiet"),
+                     _cmd("berrydet", "eval", det, "dataset", "--split", "test", "--out", "detector/eval")],
+        "agents": [],
+        "evaluations": [],
+    }
+    workers = ("--workers", scale.workers) if scale.workers else ()
+    common = ("--episodes", scale.episodes, "--render-size", size, *scale.eval_args, *workers, "--quiet")
+    stages["evaluations"].append(
+        _cmd("berryrl", "eval", "--detector", det, *osz, *common, "--out", eval_dir("baselines", "detector")))
+    # evaluations in the order the report needs them most: each recipe's first seed with the detector, the
+    # truth-oracle evaluations of the cost table's first seed (the truth-trained agent's first), then the
+    # other seeds
+    first, truth, more = [], [], []
+    shared = cost_seeds(scale)
+    for spec in scale.agents:
+        oracle = ("--detector", det, *osz) if spec.oracle == "detector" else ("--oracle", "truth", "--render-size", size)
+        for seed in spec.seeds:
+            run = agent_dir(spec, seed)
+            stages["agents"].append(_cmd("berryrl", "train", *oracle, *spec.args(), "--seed", seed, "--out", run, "--quiet"))
+            # the hybrid of the first seed only: the other seeds' evaluations are the agent's
+            agent = ("--agent", f"{run}/best.pt", "--policies", "agent,hybrid" if seed == spec.seeds[0] else "agent")
+            (first if seed == spec.seeds[0] else more).append(
+                _cmd("berryrl", "eval", *agent, "--detector", det, *osz, *common, "--out", eval_dir(Path(run).name, "detector")))
+            if seed in shared and spec.role in ("headline", "truth"):  # the cost table's cells of this seed
+                cmd = _cmd("berryrl", "eval", *agent, "--oracle", "truth", *common, "--out", eval_dir(Path(run).name, "truth"))
+                if seed == shared[0]:
+                    truth.insert(0 if spec.role == "truth" else len(truth), cmd)
+                else:
+                    more.append(cmd)
+    stages["evaluations"] += first + truth + more
+    return stages
+
+
+def command_line(cmd: list[str]) -> str:
+    """A stage command as a user types it in the output folder."""
+    return shlex.join(cmd)

@@ -1,0 +1,172 @@
+"""The scales of ``berryrl reproduce``: each a set of config instances (the detector's
+``berrydet.config.TrainConfig``, each agent's ``berryrl.config.TrainConfig`` and environment fields),
+from which the stages' command lines are written (``berrydata.options.to_argv``); and the run
+folder's layout (``agent_dir``, ``eval_dir``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from berrydata.options import to_argv
+from berrydet.config import TrainConfig as DetectorConfig
+
+from ..config import TrainConfig
+
+__all__ = ["AgentSpec", "Scale", "SCALES", "STAGES", "REPORT_FORMAT", "PAPER_FIGURES", "cost_seeds", "agent_dir",
+           "eval_dir", "render_size"]
+
+STAGES = ("dataset", "detector", "agents", "evaluations", "report")
+REPORT_FORMAT = "berryrl-reproduce-1"
+DATASET, DETECTOR = "dataset", "detector"  # the run folder's dataset and detector folders
+
+
+@dataclass(frozen=True)
+class AgentSpec:
+    """One agent of a scale: ``berryrl train`` of ``train`` (its preset and options) in an environment with
+    ``env``'s fields (``berryrl.env.EnvConfig``, beyond the preset's) and reward oracle ``oracle``
+    ("detector" or "truth"), once per seed; ``role`` says what the report does with it: "paper" (the
+    paper's agent), "headline" (the default preset with the detector reward, over the seeds), "truth" (the
+    same preset with the truth oracle, for the cost table)."""
+
+    name: str
+    role: str
+    oracle: str
+    train: TrainConfig
+    env: dict = field(default_factory=dict)
+    seeds: tuple[int, ...] = (0,)
+    label: str = ""
+
+    def args(self) -> list[str]:
+        """The ``berryrl train`` flags of this agent (besides its oracle, seed and folder)."""
+        base = TrainConfig(out=self.train.out, preset=self.train.preset)
+        env = self.train.env(self.env)
+        return ["--preset", self.train.preset, *to_argv(self.train, base), *to_argv(env, self.train.env())]
+
+
+@dataclass(frozen=True)
+class Scale:
+    name: str
+    collect: dict  # berrydata collect's options (with the recipe "paper"), as {flag name: value}
+    detector: DetectorConfig  # berrydet train of the dataset
+    oracle_size: int | None  # the detector's input side inside the environment (None: its training size)
+    agents: tuple[AgentSpec, ...]
+    episodes: int  # evaluation plants, the same for every policy
+    eval_args: tuple[str, ...] = ()  # more berryrl eval options (the smoke scale shortens its episodes)
+    workers: int | None = None  # evaluation processes (None: the usable cores)
+    budget: str = ""  # what it is sized for, in words
+    notes: tuple[str, ...] = field(default_factory=tuple)
+
+    def collect_args(self) -> list[str]:
+        return [a for k, v in self.collect.items() for a in (f"--{k.replace('_', '-')}", str(v))]
+
+    def detector_args(self) -> list[str]:
+        """The ``berrydet train`` flags of the detector (besides its data and folder)."""
+        c = self.detector
+        return ["--config", c.config, *to_argv(c, DetectorConfig.named(c.config, data=c.data, out=c.out))]
+
+
+def _detector(config: str, **fields) -> DetectorConfig:
+    return DetectorConfig.named(config, data=DATASET, out=DETECTOR, **fields)
+
+
+def _train(**fields) -> TrainConfig:
+    return TrainConfig(out="", **fields)
+
+
+_SMOKE_TRAIN = dict(steps=32, warmup=16, batch=8, checkpoint_every=32, validate_episodes=1, serial=True)
+_SMOKE_ENV = {"max_steps": 8}
+
+
+def _cpu_train(minutes: int) -> dict:
+    """The cpu scale's training options for a ``minutes`` budget (the paper preset's 10k random warm-up
+    steps would fill an 8-minute budget: 2k, as the modern preset's)."""
+    return dict(steps=400_000, warmup=2000, validate_episodes=6, checkpoint_every=2500, max_minutes=minutes)
+
+
+_FULL_TRAIN = dict(steps=1_000_000, validate_episodes=20, checkpoint_every=20_000)
+
+
+def _agents(paper_obs: int, ours_obs: int, train: dict, paper_label: str, env: dict | None = None,
+            truth_seeds: tuple[int, ...] = (0,), paper_preset: str = "paper", paper_train: dict | None = None,
+            paper_seeds: tuple[int, ...] = (0,)) -> tuple[AgentSpec, ...]:
+    """A scale's three agents: the paper's (``paper_preset`` with ``paper_train``, by default ``train``,
+    over ``paper_seeds``), the default preset over three seeds, the same with the truth oracle (over
+    ``truth_seeds``: the cost table has a row for each seed the two share)."""
+    env = env or {}
+    ours = _train(preset="berry", **train)
+    return (
+        AgentSpec("paper", "paper", "detector", _train(preset=paper_preset, **(paper_train or train)),
+                  {"image_size": paper_obs, **env}, paper_seeds, label=paper_label),
+        AgentSpec("ours", "headline", "detector", ours, {"image_size": ours_obs, **env}, (0, 1, 2),
+                  label="our agent (preset berry: modern DDPG + the oracle's confidence)"),
+        AgentSpec("ours-truth", "truth", "truth", ours, {"image_size": ours_obs, **env}, truth_seeds,
+                  label="the same preset, trained with the truth oracle"),
+    )
+
+
+def cost_seeds(scale: Scale) -> tuple[int, ...]:
+    """The seeds of the cost table: those both the headline agent and its truth-trained twin have."""
+    roles = {s.role: s for s in scale.agents}
+    return tuple(s for s in roles["headline"].seeds if s in roles["truth"].seeds)
+
+
+SCALES: dict[str, Scale] = {
+    "smoke": Scale(
+        name="smoke",
+        collect={"plants": 6, "views": 4, "image_size": 128},
+        detector=_detector("yolov2", width=0.25, img=64, epochs=1, batch=8, workers=0),
+        oracle_size=None,
+        agents=_agents(24, 24, _SMOKE_TRAIN, "the paper's agent (image + pose)", env=_SMOKE_ENV, truth_seeds=(0, 1),
+                       paper_seeds=(0, 1)),
+        episodes=2, eval_args=("--max-steps", "6", "--trajectories", "1"), workers=1,
+        budget="every stage and every row of the report in a few minutes on 2 cores (the numbers mean nothing)"),
+    "cpu": Scale(
+        name="cpu",
+        collect={},
+        # the oracle of the RL records: tiny YOLOv2 x0.5 with the paper's loss, 6 epochs, run at 320 px
+        # (docs/experiments/2026-12-16-detector-oracle-sizes.md)
+        detector=_detector("yolov2", width=0.5, epochs=6),
+        oracle_size=320,
+        # the paper's agent: the paper's observation and reward with the modern preset's DDPG (at 8 minutes it
+        # scores 40.23 against the paper preset's 12.23) for 25 minutes (a 30-minute run of it had its best
+        # checkpoint at 25 000 steps, about 24 minutes in: docs/experiments/2026-12-17-paper-agent-8min.md,
+        # docs/experiments/2026-12-17-reproduce-cpu-paper-30min.md)
+        agents=_agents(64, 64, _cpu_train(8), "the paper's agent (64 px image + pose, preset modern, 25 min)",
+                       paper_preset="modern", paper_train=_cpu_train(25)),
+        episodes=100,
+        budget="2 CPU cores: the paper's dataset and detector, the paper's agent (25 min), four 8-minute agents "
+               "of the default preset, every evaluation on 100 plants"),
+    "full": Scale(
+        name="full",
+        collect={},
+        detector=_detector("yolov2", model="yolov2"),
+        oracle_size=None,
+        agents=_agents(800, 128, _FULL_TRAIN, "the paper's agent (800 px image + pose, 10 000 episodes)",
+                       truth_seeds=(0, 1, 2), paper_seeds=(0, 1, 2)),
+        episodes=100,
+        budget="the paper's scale (10 000 training episodes, 800 px observations): a GPU machine, days"),
+}
+
+# The paper's figures (Sather & Zhang), each beside ours in the report.
+PAPER_FIGURES = {
+    "agent_return_over_random": 8.7,
+    "hybrid_return_over_agent": 2.5,
+    "agent_faster_than_best_baseline": 0.088,
+    "fixation": {"high": 82, "low": 64, "none": 67, "long_episodes": 213},
+}
+
+
+def agent_dir(spec: AgentSpec, seed: int) -> str:
+    return f"agents/{spec.name}-s{seed}"
+
+
+def eval_dir(what: str, oracle: str) -> str:
+    return f"eval/{what}-{oracle}"
+
+
+def render_size(scale: Scale) -> int:
+    """Every evaluation renders at the detector's input size in the environment, truth ones too, so the
+    two oracles judge the same frames."""
+    return scale.oracle_size or scale.detector.img
+
