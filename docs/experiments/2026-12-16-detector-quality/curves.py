@@ -1,14 +1,18 @@
 """val AP and AP50 by epoch and by minute of training, for several berrydet runs (a run folder or its
 results.csv). Usage: python curves.py OUT.png LABEL=RUN ..."""
-import csv, sys
+import sys
 from pathlib import Path
+
 from matplotlib.figure import Figure
+
+from berryrl.report import read_csv
+
 out = Path(sys.argv[1]); runs = sys.argv[2:]
 fig = Figure(figsize=(10, 3.6)); axes = fig.subplots(1, 2)
 for spec in runs:
     label, path = spec.split("=", 1)
     path = Path(path)
-    rows = list(csv.DictReader(open(path / "results.csv" if path.is_dir() else path)))
+    rows = read_csv(path / "results.csv" if path.is_dir() else path)
     ep = [int(r["epoch"]) for r in rows]
     mins, t = [], 0.0
     for r in rows:

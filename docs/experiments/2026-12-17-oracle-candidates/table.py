@@ -6,6 +6,8 @@ from this record's evaluations and 2026-12-16-detector-oracle-sizes' (the stride
 import json
 from pathlib import Path
 
+from berryrl.report import markdown_table
+
 HERE = Path(__file__).resolve().parent
 SIZES = HERE.parent / "2026-12-16-detector-oracle-sizes"
 RUNS = [  # (label, detector metrics on the test split, evaluation results, evaluation wall seconds)
@@ -32,20 +34,21 @@ def _seconds() -> dict[str, float]:
 
 def main():
     secs = _seconds()
-    print("| detector | test AP / ripe AP50 | test ripe P / R at 0.6 | policy | views | false-reward rate | "
-          "missed-reward rate | mean return | steps/s (wall) |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    rows = []
     for label, metrics, results, key in RUNS:
         m = json.loads(metrics.read_text())
+        # not policy_rows: 2026-12-16-detector-oracle-sizes keeps its evaluations' results.json renamed
         pols = json.loads(results.read_text())["policies"]
         steps = sum(p["views"] - p["episodes"] for p in pols)  # an episode's first view is its reset
         for i, p in enumerate(pols):
+            # the detector's three columns, as one cell (as printed before: blank on a detector's later rows)
             head = (f"{label} | {m['AP']:.3f} / {m['per_class']['ripe']['AP50']:.3f} | "
                     f"{m['operating_point']['precision']:.3f} / {m['operating_point']['recall']:.3f}") if i == 0 else " | | "
             rate = f"{steps / secs[key]:.1f}" if i == 0 else ""
-            print(f"| {head} | {NAMES[p['policy']]} | {p['views']} | {100 * p['false_reward_rate']:.1f} % | "
-                  f"{100 * p['missed_reward_rate']:.1f} % | {p['mean_return']:.2f} | {rate} |")
-
+            rows.append([head, NAMES[p["policy"]], p["views"], f"{100 * p['false_reward_rate']:.1f} %",
+                         f"{100 * p['missed_reward_rate']:.1f} %", f"{p['mean_return']:.2f}", rate])
+    print(markdown_table(["detector", "test AP / ripe AP50", "test ripe P / R at 0.6", "policy", "views",
+                          "false-reward rate", "missed-reward rate", "mean return", "steps/s (wall)"], rows))
 
 if __name__ == "__main__":
     main()

@@ -3,7 +3,10 @@
     python docs/experiments/2026-12-17-reproduce-cpu-one-run/table.py
 """
 import json
+import statistics as st
 from pathlib import Path
+
+from berryrl.report import markdown_table, policy_rows
 
 HERE = Path(__file__).resolve().parent
 RUNS = {"2026-12-17 (one run)": HERE, "2026-12-16": HERE.parent / "2026-12-16-reproduce-cpu"}
@@ -17,56 +20,51 @@ def _load(d):
     return rep, stages
 
 
-def _ev(folder, d, policy):
-    res = json.loads((d / folder / "results.json").read_text())
-    return next(p for p in res["policies"] if p["policy"] == policy)
-
-
 def main(runs=RUNS, paper_label="the paper's agent (8 min)"):
     """Print the tables for ``runs`` (label: record folder), the first one's stage times."""
     data = {k: _load(d) for k, d in runs.items()}
     keys = list(runs)
     stages = data[keys[0]][1]  # the 2026-12-16 run was resumed: its stage times are not a run's
-    print("| stage | minutes |\n|---|---|")
-    for s in ("dataset", "detector", "agents", "evaluations", "report"):
-        print(f"| {s} | {stages[s]['minutes']:.1f} |")
-    print(f"| all | {sum(v['minutes'] for v in stages.values()):.1f} |\n")
-    print("| detector (test split) | " + " | ".join(keys) + " |\n|---|" + "---|" * len(keys))
-    for label, f in (("AP / AP50 / AP75", lambda r: f"{r['AP']:.3f} / {r['AP50']:.3f} / {r['AP75']:.3f}"),
-                     ("ripe / unripe AP50", lambda r: f"{r['per_class']['ripe']['AP50']:.3f} / {r['per_class']['unripe']['AP50']:.3f}"),
-                     ("ripe P / R at 0.6", lambda r: f"{r['operating_point']['precision']:.3f} / {r['operating_point']['recall']:.3f}")):
-        print(f"| {label} | " + " | ".join(f(data[k][0]["detector"]) for k in keys) + " |")
+    rows = [[s, f"{stages[s]['minutes']:.1f}"] for s in ("dataset", "detector", "agents", "evaluations", "report")]
+    rows.append(["all", f"{sum(v['minutes'] for v in stages.values()):.1f}"])
+    print(markdown_table(["stage", "minutes"], rows) + "\n")
+    rows = [[label] + [f(data[k][0]["detector"]) for k in keys] for label, f in (
+        ("AP / AP50 / AP75", lambda r: f"{r['AP']:.3f} / {r['AP50']:.3f} / {r['AP75']:.3f}"),
+        ("ripe / unripe AP50", lambda r: f"{r['per_class']['ripe']['AP50']:.3f} / {r['per_class']['unripe']['AP50']:.3f}"),
+        ("ripe P / R at 0.6", lambda r: f"{r['operating_point']['precision']:.3f} / {r['operating_point']['recall']:.3f}"))]
+    print(markdown_table(["detector (test split)", *keys], rows))
     print()
-    print("| policy (detector oracle) | " + " | ".join(f"{k}: return (95 %), steps, no reward, false / missed" for k in keys)
-          + " |\n|---|" + "---|" * len(keys))
-    rows = [("baselines-detector", p, NAMES[p]) for p in NAMES] + [
+    policies = [("baselines-detector", p, NAMES[p]) for p in NAMES] + [
         ("paper-s0-detector", "agent", paper_label), ("paper-s0-detector", "hybrid", "its hybrid"),
         ("ours-s0-detector", "agent", "our agent, seed 0 (8 min)"), ("ours-s0-detector", "hybrid", "its hybrid")]
-    for folder, pol, name in rows:
+    rows = []
+    for folder, pol, name in policies:
         cells = []
         for k in keys:
-            e = _ev(f"eval/{folder}", runs[k], pol)
+            e = policy_rows(runs[k] / "eval" / folder)[pol]
             fm = "" if e.get("false_reward_rate") is None else f"{100 * e['false_reward_rate']:.1f} % / {100 * e['missed_reward_rate']:.1f} %"
             cells.append(f"{e['mean_return']:.2f} ± {e['return_ci95']:.2f}, {e['mean_steps_to_reward']:.2f}, "
                          f"{100 * e['share_without_reward']:.0f} %, {fm}")
-        print(f"| {name} | " + " | ".join(cells) + " |")
+        rows.append([name, *cells])
+    print(markdown_table(["policy (detector oracle)", *(f"{k}: return (95 %), steps, no reward, false / missed" for k in keys)],
+                         rows))
     print()
-    print("| seeds of our agent | " + " | ".join(keys) + " |\n|---|" + "---|" * len(keys))
-    for i in range(3):
-        print(f"| seed {i} | " + " | ".join(f"{data[k][0]['seeds'][i]['agent_return']:.2f}, {data[k][0]['seeds'][i]['agent_steps']:.2f} steps" for k in keys) + " |")
-    import statistics as st
-    print("| mean ± sd | " + " | ".join(
+    rows = [[f"seed {i}"] + [f"{data[k][0]['seeds'][i]['agent_return']:.2f}, {data[k][0]['seeds'][i]['agent_steps']:.2f} steps"
+                             for k in keys] for i in range(3)]
+    rows.append(["mean ± sd"] + [
         f"{st.mean(s['agent_return'] for s in data[k][0]['seeds']):.2f} ± {st.stdev(s['agent_return'] for s in data[k][0]['seeds']):.2f}, "
-        f"{st.mean(s['agent_steps'] for s in data[k][0]['seeds']):.2f} ± {st.stdev(s['agent_steps'] for s in data[k][0]['seeds']):.2f} steps" for k in keys) + " |\n")
-    print("| cost: policy, trained, evaluated | " + " | ".join(keys) + " |\n|---|" + "---|" * len(keys))
+        f"{st.mean(s['agent_steps'] for s in data[k][0]['seeds']):.2f} ± {st.stdev(s['agent_steps'] for s in data[k][0]['seeds']):.2f} steps" for k in keys])
+    print(markdown_table(["seeds of our agent", *keys], rows) + "\n")
+    rows = []
     for c in data[keys[0]][0]["cost"]:
         cells = []
         for k in keys:
             m = next(x for x in data[k][0]["cost"] if (x["policy"], x["trained"], x["evaluated"]) == (c["policy"], c["trained"], c["evaluated"]))
             cells.append(f"{m['mean_return']:.2f} ± {m['return_ci95']:.2f}, {m['mean_steps_to_reward']:.2f} steps")
-        print(f"| {c['policy']}, {c['trained']}, {c['evaluated']} | " + " | ".join(cells) + " |")
-    print("| truth-trained agent's return lost with the detector | " + " | ".join(
-        f"{100 * data[k][0]['truth_agent_return_lost_with_detector']:.1f} %" for k in keys) + " |")
+        rows.append([f"{c['policy']}, {c['trained']}, {c['evaluated']}", *cells])
+    rows.append(["truth-trained agent's return lost with the detector"] + [
+        f"{100 * data[k][0]['truth_agent_return_lost_with_detector']:.1f} %" for k in keys])
+    print(markdown_table(["cost: policy, trained, evaluated", *keys], rows))
 
 
 if __name__ == "__main__":
