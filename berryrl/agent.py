@@ -39,15 +39,35 @@ class Agent:
                                       self.critic_target.enc if share else None).to(self.device)
         self.actor_target.load_state_dict(self.actor.state_dict())
         self.critic_target.load_state_dict(self.critic.state_dict())
-        self.actor_opt = torch.optim.Adam(self.actor.head_parameters(), lr=cfg.lr_actor)
-        # coupled L2 (Adam's weight_decay adds critic_l2 * w to the gradient: an L2 penalty in the loss)
-        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=cfg.lr_critic, weight_decay=cfg.critic_l2)
+        self._opts = None  # (actor's, critic's), made on first use: an agent that only acts never imports
+        self._opt_states = None  # the optimisers' machinery (torch.optim pulls in torch._dynamo: 1.6 s)
         # soft-updated pairs, each parameter once (a shared encoder belongs to the critic)
         self._soft = [(p, pt) for p, pt in zip(self.critic.parameters(), self.critic_target.parameters())]
         self._soft += [(p, pt) for p, pt in zip(self.actor.head_parameters(), self.actor_target.head_parameters())]
         self.gen = torch.Generator().manual_seed(seed)
         self.pad = max(1, s // 32) if cfg.augment else 0
         self.updates = 0
+
+    def _optimisers(self):
+        if self._opts is None:
+            cfg = self.cfg
+            actor_opt = torch.optim.Adam(self.actor.head_parameters(), lr=cfg.lr_actor)
+            # coupled L2 (Adam's weight_decay adds critic_l2 * w to the gradient: an L2 penalty in the loss)
+            critic_opt = torch.optim.Adam(self.critic.parameters(), lr=cfg.lr_critic, weight_decay=cfg.critic_l2)
+            if self._opt_states is not None:  # loaded with the checkpoint before they were made
+                actor_opt.load_state_dict(self._opt_states[0])
+                critic_opt.load_state_dict(self._opt_states[1])
+                self._opt_states = None
+            self._opts = (actor_opt, critic_opt)
+        return self._opts
+
+    @property
+    def actor_opt(self) -> torch.optim.Optimizer:
+        return self._optimisers()[0]
+
+    @property
+    def critic_opt(self) -> torch.optim.Optimizer:
+        return self._optimisers()[1]
 
     # -- acting --------------------------------------------------------------------------------
     @torch.no_grad()
@@ -137,6 +157,9 @@ class Agent:
     def load_state_dict(self, sd: dict) -> None:
         for k in ("actor", "critic", "actor_target", "critic_target"):
             getattr(self, k).load_state_dict(sd[k])
-        self.actor_opt.load_state_dict(sd["actor_opt"])
-        self.critic_opt.load_state_dict(sd["critic_opt"])
+        if self._opts is None:
+            self._opt_states = (sd["actor_opt"], sd["critic_opt"])
+        else:
+            self.actor_opt.load_state_dict(sd["actor_opt"])
+            self.critic_opt.load_state_dict(sd["critic_opt"])
         self.updates = int(sd["updates"])

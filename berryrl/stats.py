@@ -56,9 +56,9 @@ def mean_ci95(x) -> tuple[float, float]:
         return float("nan"), float("nan")
     if x.size == 1:
         return float(x[0]), float("nan")
-    from scipy import stats
+    from scipy.special import stdtrit  # Student t's quantile (scipy.stats.t.ppf's, without scipy.stats' import)
 
-    return float(x.mean()), float(stats.t.ppf(0.975, x.size - 1) * x.std(ddof=1) / math.sqrt(x.size))
+    return float(x.mean()), float(stdtrit(x.size - 1, 0.975) * x.std(ddof=1) / math.sqrt(x.size))
 
 
 def summarize(results: list[Episode], order: list[str] | None = None) -> list[dict]:

@@ -188,3 +188,17 @@ def test_readme_reproduce_commands_dry_run(tmp_path):
         assert res.exit_code == 0, res.output
         assert "# agents" in res.output and "berrydet train" in res.output
     assert not any(tmp_path.iterdir())
+
+
+@pytest.mark.slow
+def test_every_records_table_script_runs_on_its_own_files():
+    """The records' table.py scripts read their result files through berryrl.report and print tables."""
+    import subprocess
+    import sys
+
+    scripts = sorted((ROOT / "docs" / "experiments").glob("2026-12-17-*/table.py"))
+    assert len(scripts) >= 6
+    for script in scripts:
+        p = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, cwd=ROOT, timeout=120)
+        assert p.returncode == 0, f"{script.relative_to(ROOT)}: {p.stderr[-400:]}"
+        assert "|---" in p.stdout, script

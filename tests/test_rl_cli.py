@@ -66,6 +66,30 @@ def test_train_resume_continues(trained, tmp_path):
     assert json.loads(r.output[r.output.index("{"):])["steps"] == 50
 
 
+def test_a_run_from_before_the_presets_resumes_with_its_preset_named(trained, tmp_path):
+    """An agent.pt written before the presets existed (berryrl train then defaulted to the preset paper, its
+    environment dict had no renderer or oracle size) is refused without --preset paper, naming the preset,
+    and resumes with it; an evaluation takes it as it is."""
+    import shutil
+
+    from berryrl.checkpoint import load_agent
+
+    out = tmp_path / "old"
+    shutil.copytree(trained, out)
+    _, c = load_agent(out / "agent.pt")
+    c["env"] = {k: v for k, v in c["env"].items() if k not in ("renderer", "oracle_size")}
+    torch.save(c, out / "agent.pt")
+    args = ["train", "--oracle", "truth", *TINY, "--steps", 50, "--warmup", 16, "--serial", "--gamma", 0.9,
+            "--out", out, "--quiet", "--resume"]
+    r = run(*args)  # the default preset is berry now
+    assert r.exit_code == 2 and "preset: 'paper' there, 'berry' here" in r.output and "\n" not in r.output.strip()
+    r = run(*args, "--preset", "paper")
+    assert r.exit_code == 0, r.output
+    r = run("eval", "--agent", out / "agent.pt", "--oracle", "truth", "--episodes", 1, "--workers", 1, "--quiet",
+            "--trajectories", 0, "--max-steps", 4, "--policies", "agent", "--out", tmp_path / "ev")
+    assert r.exit_code == 0, r.output
+
+
 @pytest.mark.slow
 def test_eval_every_policy_on_the_same_plants(trained, tmp_path):
     out = tmp_path / "ev"

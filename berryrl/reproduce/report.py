@@ -233,6 +233,9 @@ def write_report(out: Path, scale: Scale) -> dict:
          "## The paper's figures beside ours", "",
          markdown_table(["figure", "the paper", "ours", "from"], paper_rows)]
     L += ["", "## The detector", "", "![ripe PR curves](figures/pr_curve_ripe.png)", "",
+          f"`berrydet train {' '.join(scale.detector_args())}` (the config {scale.detector.config}: "
+          f"{scale.detector.model} x{scale.detector.width:g}, {scale.detector.epochs} epochs"
+          + (f"; run at {scale.oracle_size} px as the oracle" if scale.oracle_size else "") + "). "
           f"{det_m['images']} test images: AP {_fmt(det_m['AP'], 3)}, AP50 {_fmt(det_m['AP50'], 3)}, AP75 "
           f"{_fmt(det_m['AP75'], 3)}; ripe AP50 {_fmt(ripe.get('AP50'), 3)}; at the reward's operating point "
           f"(confidence 0.6, IoU 0.5) ripe precision {_fmt(op['precision'], 3)}, recall {_fmt(op['recall'], 3)}. "
