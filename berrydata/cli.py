@@ -191,6 +191,44 @@ def export(dataset, fmt, out, overwrite):
     click.echo(f"wrote {out}: {parts}")
 
 
+@main.command("import")
+@click.argument("source", type=click.Path(exists=True))
+@click.option("--format", "fmt", type=click.Choice(["yolo", "coco"]), required=True,
+              help="yolo: a YOLO/Roboflow folder (data.yaml, images/, labels/); coco: a COCO file, or a folder of "
+                   "split folders with _annotations.coco.json.")
+@click.option("--out", required=True, type=click.Path(file_okay=False), help="The dataset folder to write.")
+@click.option("--map", "class_map", default=None,
+              help="Class names: SOURCE=NAME pairs, source class id or name (e.g. 0=ripe) [default: the source's].")
+@click.option("--splits", default=None,
+              help="Draw the splits afresh by --seed, e.g. train=0.7,val=0.15,test=0.15 [default: the source's].")
+@click.option("--seed", default=0, show_default=True, type=int, help="Seed of the drawn splits.")
+@click.option("--partial-labels", is_flag=True,
+              help="Some objects are not labelled: berrydet eval reports recall as the headline, precision as a "
+                   "lower bound.")
+@click.option("--missing-labels", type=click.Choice(["refuse", "empty"]), default="refuse", show_default=True,
+              help="An image without a label file: refused, or an image without objects.")
+@click.option("--images", type=click.Path(file_okay=False, exists=True), default=None,
+              help="coco: the folder its file names are relative to [default: the file's folder].")
+@click.option("--name", default=None, help="The dataset's name [default: the source's].")
+@click.option("--overwrite", is_flag=True, help="Replace a dataset already in --out.")
+@one_line_errors
+def import_cmd(source, fmt, out, class_map, splits, seed, partial_labels, missing_labels, images, name, overwrite):
+    """Import real photographs (a YOLO/Roboflow folder or a COCO file) as a berrydata dataset in OUT.
+
+    Images are copied as they are; splits and classes are the source's unless --splits and --map say
+    otherwise; `validate`, `stats`, `show` and berrydet read the result unchanged. A bad source (a
+    missing label, a box outside its image, an unknown class id, a label file without an image) is
+    refused in one line, and nothing is written.
+    """
+    from .importer import import_dataset, parse_class_map, parse_splits
+
+    fractions = parse_splits(splits)
+    m = import_dataset(source, out, fmt, parse_class_map(class_map), fractions, seed, partial_labels, missing_labels,
+                       images, name, overwrite)
+    parts = ", ".join(f"{s} {c['images']} images / {c['annotations']} boxes" for s, c in m["counts"].items())
+    click.echo(f"wrote {out}: {parts}" + (" (partially labelled)" if partial_labels else ""))
+
+
 @main.command("compare-renderers")
 @click.option("--recipe", "recipe_path", type=click.Path(dir_okay=False), default=None,
               help="TOML recipe (default: the embedded demo recipe).")

@@ -277,10 +277,10 @@ def dataset_splits(root: str | os.PathLike) -> list[str]:
         raise DatasetError(f"{root} is not a berrydata dataset (no {MANIFEST})")
     if m.get("complete") is not True:
         raise DatasetError(f"{root} is not complete (an interrupted collection?); run its collect command again")
-    try:
-        return [str(s) for s in m["recipe"]["dataset"]["splits"]]
+    try:  # an imported dataset lists its splits; a collected one has its recipe's
+        return [str(s) for s in (m["splits"] if "splits" in m else m["recipe"]["dataset"]["splits"])]
     except (KeyError, TypeError):
-        raise DatasetError(f"{root}/{MANIFEST} has no recipe.dataset.splits") from None
+        raise DatasetError(f"{root}/{MANIFEST} has no splits (recipe.dataset.splits)") from None
 
 
 def image_size(path: Path) -> tuple[int, int] | None:

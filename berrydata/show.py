@@ -143,7 +143,8 @@ def contact_sheet(root: str | Path, out: str | Path, split: str = "train", n: in
             raise DatasetError(f"cannot read image {img['file_name']} of split {split!r}")
         scale = tile / max(img["width"], img["height"])
         t = draw_annotations(bgr, by_image.get(img["id"], []), scale)
-        cv2.putText(t, f"plant {img['plant_id']} view {img['view_id']}", (4, t.shape[0] - 6), cv2.FONT_HERSHEY_SIMPLEX,
+        label = f"plant {img['plant_id']} view {img['view_id']}" if "plant_id" in img else img["file_name"][:40]
+        cv2.putText(t, label, (4, t.shape[0] - 6), cv2.FONT_HERSHEY_SIMPLEX,
                     0.4, (255, 255, 255), 1, cv2.LINE_AA)
         tiles.append(t)
     if not tiles:

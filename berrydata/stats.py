@@ -42,7 +42,7 @@ def dataset_stats(root) -> dict:
         vis = np.array([a["visible_fraction"] for a in anns if "visible_fraction" in a], float)
         out["splits"][split] = {
             "images": len(doc["images"]),
-            "plants": len({img.get("plant_id") for img in doc["images"]}),
+            "plants": len({img["plant_id"] for img in doc["images"] if "plant_id" in img}),  # 0: photographs
             "boxes": len(boxes),
             "ignored": len(anns) - len(boxes),
             "per_class": {name: sum(1 for a in boxes if a["category_id"] == cid) for cid, name in names.items()},
@@ -62,13 +62,15 @@ def format_stats(st: dict) -> str:
     for split, s in st["splits"].items():
         pc = ", ".join(f"{k} {v}" for k, v in s["per_class"].items())
         b = s["boxes_per_image"]
-        lines.append(f"{split}: {s['images']} images of {s['plants']} plants, {s['boxes']} boxes ({pc}), "
-                     f"{s['ignored']} ignore regions")
+        of = f" of {s['plants']} plants" if s["plants"] else ""  # photographs have no plant ids
+        lines.append(f"{split}: {s['images']} images{of}, {s['boxes']} boxes ({pc}), {s['ignored']} ignore regions")
         lines.append(f"  boxes per image: mean {b['mean']}, max {b['max']}, {b['empty_images']} images without a box")
         e, c = s["box_size_px"]["edges"], s["box_size_px"]["counts"]
         lines.append("  box size sqrt(w*h) px: " + "  ".join(f"[{e[k]},{e[k + 1]}) {c[k]}" for k in range(len(c)))
                      + f"   median {s['box_size_px']['median']}")
         e, c = s["visible_fraction"]["edges"], s["visible_fraction"]["counts"]
+        if not sum(c):
+            continue  # photographs: no visible fractions
         peak = max(c) if c and max(c) else 1
         lines.append("  visible fraction (all annotations, ignore regions included):")
         for k in range(len(c)):

@@ -17,7 +17,7 @@ from berrydata.atomic import atomic_open
 from .errors import DetError
 from .model import YOLO
 
-__all__ = ["FORMAT", "save_checkpoint", "load_checkpoint", "model_from_checkpoint"]
+__all__ = ["FORMAT", "save_checkpoint", "load_checkpoint", "model_from_checkpoint", "init_weights"]
 
 FORMAT = "berrydet-1"
 REQUIRED = ("model", "width", "img_size", "anchors", "class_names", "category_ids", "state_dict")
@@ -54,3 +54,31 @@ def model_from_checkpoint(ckpt: dict) -> YOLO:
     except (ValueError, RuntimeError, KeyError, TypeError) as e:
         raise DetError(f"checkpoint does not fit its model: {e}") from None
     return model
+
+
+def init_weights(model: YOLO, ckpt: dict, class_names: list[str]) -> list[str]:
+    """Fine-tuning's start: ``model``'s weights from checkpoint ``ckpt`` (the same model, width and number
+    of anchors), its head mapped class by class by name: each anchor's box and objectness outputs come
+    from the checkpoint, a class of ``class_names`` that the checkpoint has gets its class output, any
+    other keeps the fresh head's. Returns the names kept."""
+    src = {k: v for k, v in ckpt["state_dict"].items()}
+    own = model.state_dict()
+    a, c_src, c_dst = model.num_anchors, len(ckpt["class_names"]), model.num_classes
+    if len(ckpt["anchors"]) != a:
+        raise DetError(f"the checkpoint has {len(ckpt['anchors'])} anchors, the model {a}")
+    kept = [n for n in class_names if n in ckpt["class_names"]]
+    for key, value in own.items():
+        if key.startswith("head."):
+            w = src[key].reshape(a, 5 + c_src, *src[key].shape[1:])
+            out = value.clone().reshape(a, 5 + c_dst, *value.shape[1:])
+            out[:, :5] = w[:, :5]
+            for k, name in enumerate(class_names):
+                if name in ckpt["class_names"]:
+                    out[:, 5 + k] = w[:, 5 + ckpt["class_names"].index(name)]
+            own[key] = out.reshape(value.shape)
+        elif key in src and src[key].shape == value.shape:
+            own[key] = src[key]
+        else:
+            raise DetError(f"the checkpoint's {key} does not fit the model (another model or width?)")
+    model.load_state_dict(own)
+    return kept

@@ -123,6 +123,9 @@ def anchors(data, split, img, k, seed):
 def evaluate(ckpt, data, split, out, category, device):
     """COCO AP (AP, AP50, AP75, per class) and the paper's precision-recall curves on DATA's SPLIT.
 
+    On a dataset imported with --partial-labels the headline is the recall of the labelled objects at
+    the reward point; precision and AP are then lower bounds.
+
     Writes metrics.json, pr_curve.csv and pr_curve.png (one curve per IoU 0.1 ... 0.9, confidence 0.01 ... 1.0).
     """
     from .data import CocoDetection, resolve_split
@@ -144,7 +147,11 @@ def evaluate(ckpt, data, split, out, category, device):
     metrics.update({"split": split, "images": len(ds), "category": category,
                     "operating_point": {"confidence": 0.6, "iou": 0.5, "precision": pr["precision"][i5][j6],
                                         "recall": pr["recall"][i5][j6]},
-                    "pr_curve": pr})
+                    "pr_curve": pr, "partial_labels": _partially_labelled(data)})
+    if metrics["partial_labels"]:
+        metrics["headline"] = {"recall": metrics["operating_point"]["recall"],
+                               "precision_lower_bound": metrics["operating_point"]["precision"],
+                               "note": "partially labelled: precision and AP are lower bounds"}
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_json(out / "metrics.json", metrics, indent=2)
@@ -155,6 +162,10 @@ def evaluate(ckpt, data, split, out, category, device):
                 f.write(f"{t},{c},{pr['precision'][i][j]:.6f},{pr['recall'][i][j]:.6f}\n")
     plot_pr(pr, out / "pr_curve.png", title=f"{category}, {split} split ({len(ds)} images)")
     op = metrics["operating_point"]
+    if metrics.get("partial_labels"):
+        click.echo(f"partially labelled: {category} recall of the labelled objects {op['recall']:.3f} at confidence "
+                   f"0.6, IoU 0.5; precision {op['precision']:.3f} and AP are lower bounds (an unlabelled object "
+                   "found counts as a false detection)")
     click.echo(f"AP {metrics['AP']:.3f}  AP50 {metrics['AP50']:.3f}  AP75 {metrics['AP75']:.3f}  "
                f"{category}: AP50 {metrics['per_class'].get(category, {}).get('AP50', 0):.3f}, "
                f"precision {op['precision']:.3f} / recall {op['recall']:.3f} at confidence 0.6, IoU 0.5")
@@ -163,6 +174,17 @@ def evaluate(ckpt, data, split, out, category, device):
         click.echo(f"{category} AP50 by size (sqrt(area) px): " + ", ".join(
             f"{b} {v['AP50']:.3f} ({v['boxes']} boxes)" for b, v in sizes.items()))
     click.echo(f"wrote {out}: metrics.json, pr_curve.csv, pr_curve.png")
+
+
+def _partially_labelled(data) -> bool:
+    """Whether DATA is a berrydata dataset marked partially labelled (``berrydata import --partial-labels``)."""
+    from berrydata.coco import read_manifest
+
+    try:
+        m = read_manifest(data) if Path(data).is_dir() else None
+    except Exception:  # noqa: BLE001 - a foreign COCO folder: fully labelled, as COCO assumes
+        return False
+    return bool(m and m.get("partial_labels"))
 
 
 @main.command()

@@ -72,6 +72,11 @@ class TrainConfig:
                                   "(0: the best only, YOLOv2's).", min=0, max=1)
     box_loss: str = setting("ciou", "mse: YOLOv2's on tx ty tw th; ciou: 1 - complete IoU of the decoded box.",
                             choices=BOX_LOSSES)
+    init: str | None = setting(None, "Start from this checkpoint's weights (fine-tuning, e.g. on photographs after "
+                               "rendered plants): the same model and width, its anchors kept, its head mapped to "
+                               "DATA's classes by name.", shown="none: fresh weights")
+    refit_anchors: bool = setting(False, "With --init: fit the anchors on DATA's boxes (--anchors) instead of "
+                                  "keeping the checkpoint's.")
     workers: int = setting(2, "DataLoader workers.", min=0)
     seed: int = setting(0, "Seed of the weights, the anchors' k-means, the batches and the augmentation.")
     device: str | None = setting(None, "torch device.", shown="cuda when present, else cpu")
@@ -84,6 +89,8 @@ class TrainConfig:
         check_settings(self, DetError)
         if self.img % 32:
             raise DetError(f"--img must be a multiple of 32 in [64, 1024], got {self.img}")
+        if self.refit_anchors and not self.init:
+            raise DetError("--refit-anchors needs --init CKPT")
 
     @classmethod
     def named(cls, name: str = DEFAULT_CONFIG, **fields_) -> "TrainConfig":

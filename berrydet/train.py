@@ -25,7 +25,7 @@ import torch.nn.functional as F
 from berrydata.atomic import atomic_open, atomic_write_json
 
 from .anchors import kmeans_anchors, mean_best_iou
-from .checkpoint import load_checkpoint, save_checkpoint
+from .checkpoint import init_weights, load_checkpoint, save_checkpoint
 from .config import NUM_ANCHORS, TrainConfig
 from .data import Augment, CocoDetection, collate, resolve_split
 from .device import pick_device
@@ -148,8 +148,17 @@ def _train(cfg: TrainConfig, d: Dist, progress: bool, log) -> dict:
     # -- anchors: k-means with the 1 - IoU distance on the training boxes (grid cells of the model's stride)
     stride = MODELS[cfg.model].stride
     voc = np.asarray(VOC_ANCHORS) * 32 / stride  # VOC's anchors are cells of 32 px
+    init = None
+    if cfg.init and ckpt is None:  # fine-tuning: the starting weights (a resumed run has its own)
+        init = load_checkpoint(cfg.init)
+        if (init["model"], float(init["width"])) != (cfg.model, float(cfg.width)):
+            raise DetError(f"--init {cfg.init} is {init['model']} x{init['width']:g}, this run {cfg.model} "
+                           f"x{cfg.width:g}: give its --model and --width (or its --config)")
     if ckpt is not None:
         anchors = np.asarray(ckpt["anchors"])
+    elif init is not None and not cfg.refit_anchors:
+        anchors = np.asarray(init["anchors"])
+        log(f"anchors of {cfg.init} (grid cells of {stride} px): {np.round(anchors, 2).tolist()}")
     elif cfg.anchors == "voc":
         anchors = voc
     else:
@@ -159,7 +168,11 @@ def _train(cfg: TrainConfig, d: Dist, progress: bool, log) -> dict:
         log(f"anchors (k-means, grid cells of {stride} px): {np.round(anchors, 2).tolist()}; mean best IoU "
             f"{mean_best_iou(wh, anchors * stride):.3f} (VOC anchors: {mean_best_iou(wh, voc * stride):.3f})"
             if enough else f"fewer than {NUM_ANCHORS} boxes: VOC anchors")
-    model = global_batchnorm(YOLO(cfg.model, len(train_ds.class_names), anchors.tolist(), cfg.width), d).to(device)
+    model = YOLO(cfg.model, len(train_ds.class_names), anchors.tolist(), cfg.width)
+    if init is not None:
+        kept = init_weights(model, init, train_ds.class_names)
+        log(f"weights of {cfg.init}; classes by name: " + (", ".join(kept) if kept else "none in common (a new head)"))
+    model = global_batchnorm(model, d).to(device)
     if cfg.optimizer == "adamw":
         opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     else:
