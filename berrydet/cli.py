@@ -119,8 +119,12 @@ def anchors(data, split, img, k, seed):
 @click.option("--out", required=True, type=click.Path(file_okay=False), help="Folder for metrics and curves.")
 @click.option("--category", default="ripe", show_default=True, help="Class of the PR curves.")
 @click.option("--device", default=None)
+@click.option("--unmatched", default=0, show_default=True, type=click.IntRange(min=0),
+              help="Also draw the N highest-scoring detections at the reward point (confidence 0.6) that no "
+                   "labelled box takes (IoU 0.5) on unmatched.png, listed in unmatched.json: on a partially "
+                   "labelled set, are they unlabelled objects?")
 @one_line_errors
-def evaluate(ckpt, data, split, out, category, device):
+def evaluate(ckpt, data, split, out, category, device, unmatched):
     """COCO AP (AP, AP50, AP75, per class) and the paper's precision-recall curves on DATA's SPLIT.
 
     On a dataset imported with --partial-labels the headline is the recall of the labelled objects at
@@ -161,6 +165,16 @@ def evaluate(ckpt, data, split, out, category, device):
             for j, c in enumerate(pr["confidences"]):
                 f.write(f"{t},{c},{pr['precision'][i][j]:.6f},{pr['recall'][i][j]:.6f}\n")
     plot_pr(pr, out / "pr_curve.png", title=f"{category}, {split} split ({len(ds)} images)")
+    if unmatched:
+        from .evaluate import unmatched_detections
+        from .plots import detection_sheet
+
+        cid = ds.category_ids[ds.class_names.index(category)]
+        miss = unmatched_detections(doc, results, cid, conf=0.6, iou=0.5)
+        metrics["unmatched_at_reward_point"] = len(miss)
+        atomic_write_json(out / "unmatched.json", miss[:unmatched], indent=1)
+        detection_sheet(miss[:unmatched], doc, root, out / "unmatched.png")
+        atomic_write_json(out / "metrics.json", metrics, indent=2)
     op = metrics["operating_point"]
     if metrics.get("partial_labels"):
         click.echo(f"partially labelled: {category} recall of the labelled objects {op['recall']:.3f} at confidence "
@@ -173,7 +187,9 @@ def evaluate(ckpt, data, split, out, category, device):
     if sizes:
         click.echo(f"{category} AP50 by size (sqrt(area) px): " + ", ".join(
             f"{b} {v['AP50']:.3f} ({v['boxes']} boxes)" for b, v in sizes.items()))
-    click.echo(f"wrote {out}: metrics.json, pr_curve.csv, pr_curve.png")
+    click.echo(f"wrote {out}: metrics.json, pr_curve.csv, pr_curve.png"
+               + (f", unmatched.json and unmatched.png ({metrics['unmatched_at_reward_point']} unmatched at the "
+                  "reward point)" if unmatched else ""))
 
 
 def _partially_labelled(data) -> bool:

@@ -17,7 +17,8 @@ import torch
 
 from .boxes import box_ioa, box_iou
 
-__all__ = ["predict_dataset", "coco_metrics", "pr_curves", "greedy_matches", "PR_IOUS", "PR_CONFIDENCES"]
+__all__ = ["predict_dataset", "coco_metrics", "pr_curves", "greedy_matches", "greedy_pairs", "unmatched_detections",
+           "PR_IOUS", "PR_CONFIDENCES"]
 
 PR_IOUS = tuple(round(0.1 * k, 1) for k in range(1, 10))
 PR_CONFIDENCES = tuple(np.round(np.arange(0.01, 1.0001, 0.01), 2).tolist())
@@ -104,19 +105,47 @@ def coco_metrics(ann_file, results: list[dict]) -> dict:
             "by_size": by_size}
 
 
-def greedy_matches(ious: np.ndarray, thresh: float) -> int:
-    """Number of one-to-one matches with IoU >= thresh, taking the highest IoU pairs first."""
+def greedy_pairs(ious: np.ndarray, thresh: float) -> list[tuple[int, int]]:
+    """The one-to-one (detection, ground truth) matches with IoU >= thresh, the highest IoU pairs first."""
     pairs = np.argwhere(ious >= thresh)
     if not len(pairs):
-        return 0
+        return []
     order = np.argsort(-ious[pairs[:, 0], pairs[:, 1]], kind="stable")
-    used_d, used_g, n = set(), set(), 0
+    used_d, used_g, out = set(), set(), []
     for d, g in pairs[order]:
         if d not in used_d and g not in used_g:
             used_d.add(d)
             used_g.add(g)
-            n += 1
-    return n
+            out.append((int(d), int(g)))
+    return out
+
+
+def greedy_matches(ious: np.ndarray, thresh: float) -> int:
+    """Number of one-to-one matches with IoU >= thresh, taking the highest IoU pairs first."""
+    return len(greedy_pairs(ious, thresh))
+
+
+def unmatched_detections(gt_doc: dict, results: list[dict], category_id: int, conf: float = 0.6,
+                         iou: float = 0.5) -> list[dict]:
+    """The detections of ``category_id`` with score >= ``conf`` that no labelled box of the class takes
+    (greedy one-to-one matching at ``iou``, as ``pr_curves``), highest score first: on a partially
+    labelled set, the unlabelled objects a detector finds are among them."""
+    xyxy = lambda b: [b[0], b[1], b[0] + b[2], b[1] + b[3]]  # noqa: E731
+    gts = {}
+    for a in gt_doc["annotations"]:
+        if a["category_id"] == category_id and not a.get("iscrowd", 0):
+            gts.setdefault(a["image_id"], []).append(xyxy(a["bbox"]))
+    dets = {}
+    for r in results:
+        if r["category_id"] == category_id and r["score"] >= conf:
+            dets.setdefault(r["image_id"], []).append(r)
+    out = []
+    for img, ds in dets.items():
+        g = np.asarray(gts.get(img, []), float).reshape(-1, 4)
+        d = np.asarray([xyxy(r["bbox"]) for r in ds], float).reshape(-1, 4)
+        taken = {k for k, _ in greedy_pairs(box_iou(d, g), iou)} if len(g) else set()
+        out += [r for k, r in enumerate(ds) if k not in taken]
+    return sorted(out, key=lambda r: -r["score"])
 
 
 def pr_curves(gt_doc: dict, results: list[dict], category_id: int, ious=PR_IOUS, confidences=PR_CONFIDENCES) -> dict:

@@ -158,8 +158,10 @@ def test_eval_on_partial_labels_heads_with_recall_and_fine_tuning_maps_classes_b
     res = r.invoke(det_main, ["train", str(ds), "--out", str(tmp_path / "synth"), *small])
     assert res.exit_code == 0, res.output
     synth = tmp_path / "synth" / "best.pt"
-    res = r.invoke(det_main, ["eval", str(synth), str(field), "--split", "test", "--out", str(tmp_path / "ev")])
+    res = r.invoke(det_main, ["eval", str(synth), str(field), "--split", "test", "--out", str(tmp_path / "ev"),
+                              "--unmatched", "4"])
     assert res.exit_code == 0, res.output
+    assert (tmp_path / "ev" / "unmatched.json").is_file() and "unmatched at the reward point" in res.output
     assert "partially labelled" in res.output and "lower bounds" in res.output
     m = json.loads((tmp_path / "ev" / "metrics.json").read_text())
     assert m["partial_labels"] and m["headline"]["recall"] == m["operating_point"]["recall"]
@@ -177,3 +179,18 @@ def test_eval_on_partial_labels_heads_with_recall_and_fine_tuning_maps_classes_b
     src = c["state_dict"]["head.weight"].reshape(5, 7, -1)
     got = m2.state_dict()["head.weight"].reshape(5, 7, -1)
     assert torch.equal(got[:, :5], src[:, :5]) and torch.equal(got[:, 5], src[:, 6])
+
+
+def test_unmatched_detections_are_those_no_labelled_box_takes():
+    from berrydet.evaluate import unmatched_detections
+
+    doc = {"images": [{"id": 1}, {"id": 2}],
+           "annotations": [{"image_id": 1, "category_id": 2, "bbox": [10, 10, 10, 10]},
+                           {"image_id": 1, "category_id": 2, "bbox": [50, 50, 10, 10], "iscrowd": 1}]}
+    res = [{"image_id": 1, "category_id": 2, "bbox": [10, 10, 10, 10], "score": 0.9},   # matched
+           {"image_id": 1, "category_id": 2, "bbox": [11, 11, 10, 10], "score": 0.8},   # a duplicate: unmatched
+           {"image_id": 2, "category_id": 2, "bbox": [0, 0, 5, 5], "score": 0.95},      # nothing labelled there
+           {"image_id": 2, "category_id": 2, "bbox": [0, 0, 5, 5], "score": 0.5},       # under the threshold
+           {"image_id": 2, "category_id": 1, "bbox": [0, 0, 5, 5], "score": 0.99}]      # another class
+    got = unmatched_detections(doc, res, 2, conf=0.6, iou=0.5)
+    assert [r["score"] for r in got] == [0.95, 0.8]

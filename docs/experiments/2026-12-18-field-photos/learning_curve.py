@@ -1,0 +1,91 @@
+"""The learning curve of 2026-12-18-field-photos.md: the default detector (config berry) fine-tuned on
+N real training photos of the field set, from its synthetic pre-training (--init) or from scratch, at
+one budget of images seen; each chosen on the validation photos, scored on the test photos once.
+
+    python docs/experiments/2026-12-18-field-photos/learning_curve.py DATA INIT OUT [--sizes 10,30,100,302]
+
+DATA is `berrydata import` of the field set (datasets/field), INIT the synthetic detector's best.pt,
+OUT a folder for the subsets and the runs. Each subset's train split is N photos drawn by seed 0 from
+DATA's train split, listed ceil(BUDGET / N) times (so one epoch shows about BUDGET images, augmented
+afresh each time); val and test are DATA's. Prints one row per run and writes OUT/curve.json.
+"""
+import argparse
+import json
+import math
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+BUDGET, EPOCHS = 500, 3  # images per epoch, epochs: 1500 images seen by every run
+
+
+def subset(data: Path, out: Path, n: int) -> Path:
+    d = out / f"field-{n}"
+    if (d / "dataset.json").exists():
+        return d
+    (d / "annotations").mkdir(parents=True, exist_ok=True)
+    (d / "images").mkdir(exist_ok=True)
+    for split in ("val", "test"):
+        shutil.copy(data / "annotations" / f"instances_{split}.json", d / "annotations")
+        (d / "images" / split).symlink_to((data / "images" / split).resolve())
+    (d / "images" / "train").symlink_to((data / "images" / "train").resolve())
+    doc = json.loads((data / "annotations" / "instances_train.json").read_text())
+    pick = sorted(np.random.default_rng(0).permutation(len(doc["images"]))[:n].tolist())
+    chosen = [doc["images"][k] for k in pick]
+    reps = math.ceil(BUDGET / n)
+    images, anns = [], []
+    by_image = {}
+    for a in doc["annotations"]:
+        by_image.setdefault(a["image_id"], []).append(a)
+    for r in range(reps):
+        for img in chosen:
+            new = {**img, "id": len(images) + 1}
+            images.append(new)
+            for a in by_image.get(img["id"], []):
+                anns.append({**a, "id": len(anns) + 1, "image_id": new["id"]})
+    (d / "annotations" / "instances_train.json").write_text(json.dumps({**doc, "images": images, "annotations": anns}))
+    m = json.loads((data / "dataset.json").read_text())
+    m["counts"]["train"] = {"images": len(images), "annotations": len(anns), "ignored": 0}
+    m["name"], m["subset"] = f"field-{n}", {"photos": n, "repeats": reps, "seed": 0}
+    (d / "dataset.json").write_text(json.dumps(m, indent=2))
+    return d
+
+
+def run(*args):
+    print("$", " ".join(map(str, args)), flush=True)
+    subprocess.run([sys.executable, "-m", *map(str, args)], check=True)
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("data", type=Path)
+    ap.add_argument("init", type=Path)
+    ap.add_argument("out", type=Path)
+    ap.add_argument("--sizes", default="10,30,100,302")
+    a = ap.parse_args()
+    rows = []
+    for n in [int(s) for s in a.sizes.split(",")]:
+        d = subset(a.data, a.out, n)
+        for start in ("synthetic", "scratch"):
+            r = a.out / f"{start}-{n}"
+            if not (r / "best.pt").exists():
+                init = ["--init", a.init] if start == "synthetic" else []
+                run("berrydet", "train", d, "--out", r, "--epochs", EPOCHS, "--quiet", "--no-tensorboard", *init)
+            for split in ("val", "test"):
+                if not (r / f"eval-{split}" / "metrics.json").exists():
+                    run("berrydet", "eval", r / "best.pt", d, "--split", split, "--out", r / f"eval-{split}")
+            row = {"photos": n, "start": start}
+            for split in ("val", "test"):
+                m = json.loads((r / f"eval-{split}" / "metrics.json").read_text())
+                row[split] = {"recall": m["operating_point"]["recall"], "precision": m["operating_point"]["precision"],
+                              "AP50": m["per_class"]["ripe"]["AP50"]}
+            rows.append(row)
+            print(json.dumps(row), flush=True)
+    (a.out / "curve.json").write_text(json.dumps(rows, indent=2))
+
+
+if __name__ == "__main__":
+    main()
