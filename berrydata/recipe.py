@@ -9,6 +9,7 @@ configures and validates itself (``RecipeError`` names the bad field)::
     [plant]      plant.PlantConfig             the plant generator's distributions
     [scene]      scene.SceneConfig             renderer, lighting ranges, pixel noise
     [annotate]   annotate.AnnotateConfig       occlusion filter, threshold, rejected berries
+    [photo]      photo.PhotoConfig             the camera's effects: exposure, white balance, blur, noise, JPEG
 
 ``Recipe()`` -- every default -- is the embedded demo recipe (``datasets/demo.toml`` spells it out).
 """
@@ -25,6 +26,7 @@ from pathlib import Path
 from .annotate import AnnotateConfig
 from .camera import CameraConfig, Workspace
 from .errors import RecipeError
+from .photo import PhotoConfig
 from .plant import PlantConfig
 from .scene import SceneConfig
 
@@ -86,6 +88,7 @@ _SECTIONS: dict[str, type] = {
     "plant": PlantConfig,
     "scene": SceneConfig,
     "annotate": AnnotateConfig,
+    "photo": PhotoConfig,
 }
 
 
@@ -97,6 +100,7 @@ class Recipe:
     plant: PlantConfig = field(default_factory=PlantConfig)
     scene: SceneConfig = field(default_factory=SceneConfig)
     annotate: AnnotateConfig = field(default_factory=AnnotateConfig)
+    photo: PhotoConfig = field(default_factory=PhotoConfig)
 
     def to_dict(self) -> dict:
         """Plain JSON/TOML-ready dict (tuples as lists, splits as a table)."""

@@ -1,5 +1,7 @@
 """Algorithm 1 for one plant: generate it, then for each view sample a viewpoint uniformly in the
-workspace J, render, annotate (``annotate.annotate_view``) and encode the image, in memory.
+workspace J, render, annotate (``annotate.annotate_view``), take the camera's photograph of the
+render (``photo``: the recipe's exposure, white balance, blur, noise and JPEG quality; by default
+nothing) and encode it, in memory.
 
 ``render_views`` yields each view's render and annotations (also used by ``calibrate``);
 ``render_plant`` turns them into the plant's ``output.PlantResult`` (COCO records built by ``coco``)
@@ -20,7 +22,8 @@ from .coco import annotation_record, image_name, image_record
 from .output import PlantResult, store_plant
 from .plant import generate_plant
 from .recipe import Recipe
-from .seeds import plant_rng, view_rng
+from .photo import apply_photo, sample_photo
+from .seeds import photo_rng, plant_rng, view_rng
 
 __all__ = ["render_views", "render_plant", "PlantRenderer"]
 
@@ -48,15 +51,20 @@ def render_plant(recipe: Recipe, scene, plant_id: int, split: str) -> tuple[Plan
     ds = recipe.dataset
     res = PlantResult(plant_id, split)
     files: dict[str, bytes] = {}
-    params = [cv2.IMWRITE_JPEG_QUALITY, ds.jpeg_quality] if ds.image_format == "jpg" else []
     for plant, view_id, cam, render, anns in render_views(recipe, scene, plant_id):
         res.berries, res.dropped_berries = len(plant.berries), plant.dropped_berries
         name = image_name(plant_id, view_id, ds.image_format)
-        ok, buf = cv2.imencode("." + ds.image_format, render.rgb[..., ::-1], params)
+        photo = sample_photo(recipe.photo, photo_rng(ds.seed, plant_id, view_id))  # {} for the identity
+        rgb = apply_photo(render.rgb, photo)
+        quality = photo.get("jpeg_quality") or ds.jpeg_quality
+        params = [cv2.IMWRITE_JPEG_QUALITY, quality] if ds.image_format == "jpg" else []
+        ok, buf = cv2.imencode("." + ds.image_format, rgb[..., ::-1], params)
         if not ok:  # pragma: no cover - OpenCV failure
             raise RuntimeError(f"could not encode {name}")
         files[f"images/{split}/{name}"] = buf.tobytes()
         res.images.append(image_record(plant_id, view_id, ds.num_views, name, cam, render.lighting))
+        if photo:
+            res.images[-1]["photo"] = photo
         kept = [a for a in anns if a.keep or recipe.annotate.rejected == "ignore"]
         res.annotations.append([annotation_record(a, plant.berries[a.berry_id], recipe.annotate.bbox) for a in kept])
     return res, files

@@ -7,7 +7,9 @@ number, so any plant or view can be recomputed alone, in any process, in any ord
 * stream 1, ``view_rng(seed, i, k)``: view k of plant i -- its pose (``camera.Workspace.sample``),
   then its lighting and pixel noise (``scene.Scene.render``), drawn in that order;
 * stream 2, ``split_rng(seed)``: the permutation that splits the plants into train/val/test
-  (``collect.assign_splits``).
+  (``collect.assign_splits``);
+* stream 3, ``photo_rng(seed, i, k)``: the camera effects of view k of plant i (``photo.sample_photo``;
+  nothing is drawn from it when the recipe's ``[photo]`` is the identity).
 
 ``seed`` is the recipe's ``dataset.seed`` (berryrl's environment passes its ``plant_seed`` to
 ``plant_rng``). Changing a stream number or the order of the draws changes every dataset.
@@ -17,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["plant_rng", "view_rng", "split_rng"]
+__all__ = ["plant_rng", "view_rng", "split_rng", "photo_rng"]
 
 
 def plant_rng(seed: int, plant_id: int) -> np.random.Generator:
@@ -33,3 +35,8 @@ def view_rng(seed: int, plant_id: int, view_id: int) -> np.random.Generator:
 def split_rng(seed: int) -> np.random.Generator:
     """The generator of the plants' split permutation."""
     return np.random.default_rng(np.random.SeedSequence([seed, 2]))
+
+
+def photo_rng(seed: int, plant_id: int, view_id: int) -> np.random.Generator:
+    """The generator of one view's camera effects (``berrydata.photo``)."""
+    return np.random.default_rng(np.random.SeedSequence([seed, 3, plant_id, view_id]))

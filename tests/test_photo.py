@@ -1,0 +1,68 @@
+"""berrydata.photo: the camera's effects, seeded per view, recorded, identity by default."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from berrydata.collect import collect
+from berrydata.errors import RecipeError
+from berrydata.photo import PhotoConfig, apply_photo, sample_photo
+
+from .conftest import tiny_recipe
+
+WIDE = {"photo.exposure_ev": [-1.0, 1.0], "photo.gain_red": [0.8, 1.2], "photo.gain_blue": [0.8, 1.2],
+        "photo.defocus_p": 0.5, "photo.defocus_px": [0.5, 1.5], "photo.motion_p": 0.5, "photo.motion_px": [2.0, 6.0],
+        "photo.sensor_noise": [0.0, 0.02], "photo.jpeg_quality": [60, 90]}
+
+
+def test_the_default_is_the_identity_and_draws_nothing():
+    rng = np.random.default_rng(0)
+    state = rng.bit_generator.state
+    assert sample_photo(PhotoConfig(), rng) == {} and rng.bit_generator.state == state
+    img = np.random.default_rng(1).integers(0, 256, (8, 8, 3), dtype=np.uint8)
+    assert apply_photo(img, {}) is img
+
+
+def test_each_effect_does_what_it_says():
+    img = np.full((32, 32, 3), 100, np.uint8)
+    base = {"exposure_ev": 0.0, "gain_red": 1.0, "gain_blue": 1.0, "defocus_px": 0.0, "motion_px": 0.0,
+            "motion_deg": 0.0, "sensor_noise": 0.0, "jpeg_quality": 0, "noise_seed": 0}
+    assert np.array_equal(apply_photo(img, base), img)
+    brighter = apply_photo(img, {**base, "exposure_ev": 1.0})
+    assert brighter.mean() > 120  # twice the linear light
+    warm = apply_photo(img, {**base, "gain_red": 1.5, "gain_blue": 0.7})
+    assert warm[..., 0].mean() > 100 > warm[..., 2].mean() and abs(float(warm[..., 1].mean()) - 100) < 1
+    edge = np.zeros((32, 32, 3), np.uint8)
+    edge[:, 16:] = 200
+    assert apply_photo(edge, {**base, "defocus_px": 2.0})[:, 15].mean() > 20  # the edge spreads
+    noisy = apply_photo(img, {**base, "sensor_noise": 0.05})
+    assert noisy.std() > 5 and np.array_equal(noisy, apply_photo(img, {**base, "sensor_noise": 0.05}))
+
+
+@pytest.mark.parametrize("bad", [{"exposure_ev": (1.0, -1.0)}, {"defocus_p": 2.0}, {"jpeg_quality": (50.5, 60)},
+                                 {"sensor_noise": (0.0, 9.0)}, {"gain_red": "warm"}])
+def test_bad_ranges_name_the_field(bad):
+    with pytest.raises(RecipeError, match="photo." + next(iter(bad))):
+        PhotoConfig(**bad)
+
+
+@pytest.mark.slow
+def test_a_recipe_with_photo_effects_changes_the_images_not_the_labels_and_is_seeded(tmp_path):
+    small = {"dataset.num_plants": 3, "dataset.num_views": 2, "camera.image_size": 96}
+    off, on, again = tmp_path / "off", tmp_path / "on", tmp_path / "again"
+    collect(tiny_recipe(**small), off, workers=1)
+    collect(tiny_recipe(**small, **WIDE), on, workers=1)
+    collect(tiny_recipe(**small, **WIDE), again, workers=1)
+    for split in ("train", "val", "test"):
+        a = json.loads((off / "annotations" / f"instances_{split}.json").read_text())
+        b = json.loads((on / "annotations" / f"instances_{split}.json").read_text())
+        assert a["annotations"] == b["annotations"]  # the labels are the scene's
+        assert all("photo" not in i for i in a["images"]) and all("photo" in i for i in b["images"])
+        for i, j in zip(a["images"], b["images"]):
+            assert (off / "images" / split / i["file_name"]).read_bytes() != (on / "images" / split / j["file_name"]).read_bytes()
+            assert (on / "images" / split / j["file_name"]).read_bytes() == (again / "images" / split / j["file_name"]).read_bytes()
+    m = json.loads((on / "dataset.json").read_text())
+    assert m["recipe"]["photo"]["motion_px"] == [2.0, 6.0]  # recorded in the manifest
