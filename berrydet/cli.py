@@ -119,12 +119,14 @@ def anchors(data, split, img, k, seed):
 @click.option("--out", required=True, type=click.Path(file_okay=False), help="Folder for metrics and curves.")
 @click.option("--category", default="ripe", show_default=True, help="Class of the PR curves.")
 @click.option("--device", default=None)
+@click.option("--img", default=None, type=click.IntRange(min=32),
+              help="Run the detector at this input side, a multiple of its stride [default: its training size].")
 @click.option("--unmatched", default=0, show_default=True, type=click.IntRange(min=0),
               help="Also draw the N highest-scoring detections at the reward point (confidence 0.6) that no "
                    "labelled box takes (IoU 0.5) on unmatched.png, listed in unmatched.json: on a partially "
                    "labelled set, are they unlabelled objects?")
 @one_line_errors
-def evaluate(ckpt, data, split, out, category, device, unmatched):
+def evaluate(ckpt, data, split, out, category, device, img, unmatched):
     """COCO AP (AP, AP50, AP75, per class) and the paper's precision-recall curves on DATA's SPLIT.
 
     On a dataset imported with --partial-labels the headline is the recall of the labelled objects at
@@ -137,7 +139,7 @@ def evaluate(ckpt, data, split, out, category, device, unmatched):
     from .evaluate import coco_metrics, pr_curves, predict_dataset
     from .plots import plot_pr
 
-    det = Detector.load(ckpt, device)
+    det = Detector.load(ckpt, device, img_size=img)
     ann, root = resolve_split(data, split)
     ds = CocoDetection(ann, root, det.img_size)
     if category not in ds.class_names:
@@ -148,7 +150,7 @@ def evaluate(ckpt, data, split, out, category, device, unmatched):
     pr = pr_curves(doc, results, ds.category_ids[ds.class_names.index(category)])
     i5 = pr["ious"].index(0.5)
     j6 = pr["confidences"].index(0.6)
-    metrics.update({"split": split, "images": len(ds), "category": category,
+    metrics.update({"split": split, "images": len(ds), "category": category, "img_size": det.img_size,
                     "operating_point": {"confidence": 0.6, "iou": 0.5, "precision": pr["precision"][i5][j6],
                                         "recall": pr["recall"][i5][j6]},
                     "pr_curve": pr, "partial_labels": _partially_labelled(data)})
