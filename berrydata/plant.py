@@ -16,7 +16,7 @@ import numpy as np
 
 from .errors import RecipeError
 
-__all__ = ["Stage", "STAGES", "CATEGORIES", "PlantConfig", "Berry", "LeafStem", "Plant", "generate_plant"]
+__all__ = ["Stage", "STAGES", "CATEGORIES", "PlantConfig", "Berry", "LeafStem", "Flower", "Plant", "generate_plant"]
 
 #: COCO categories: ids and names. The original's darknet classes were 0 = unripe, 1 = ripe.
 CATEGORIES = ({"id": 1, "name": "unripe", "supercategory": "strawberry"},
@@ -83,15 +83,30 @@ class PlantConfig:
     leaflet_size: float = 0.11  # metres: leaflet length at scale 1 (ours: 6 cm at the mean scale)
     leaflet_yaw_noise: float = 0.1  # N(0, .) radians added to the offsets -pi/2, 0, pi/2
     crown_height: float = 0.04  # metres (ours)
+    # -- flowers and buds (ours; none in the original, whose plants had none): white five-petalled flowers
+    # with a yellow centre, and closed green buds, each on a stalk from the crown: the look-alikes of
+    # berries in field photographs. (0, 0): none, and nothing drawn (the paper's plants are exact)
+    flower_count: tuple[float, float] = (0.0, 0.0)  # N(mean, std), truncated to integers >= 0
+    bud_share: float = 0.3  # share of them that are closed buds
+    flower_radius: tuple[float, float] = (0.011, 0.016)  # U(range) metres, petal tips (a bud: half of it)
+    flower_reach: tuple[float, float] = (0.05, 0.2)  # U(range) metres from the crown, horizontally
+    flower_height: tuple[float, float] = (0.05, 0.15)  # U(range) metres above the bed
 
     def __post_init__(self):
         for name in ("ripe_count", "unripe_count", "green_count", "stem_length", "leaf_stems",
-                     "leaf_length", "leaflet_scale", "berry_height", "leaf_pitch"):
+                     "leaf_length", "leaflet_scale", "berry_height", "leaf_pitch", "flower_count", "flower_radius",
+                     "flower_reach", "flower_height"):
             v = getattr(self, name)
             if not (isinstance(v, (tuple, list)) and len(v) == 2 and all(isinstance(x, (int, float)) for x in v)):
                 raise RecipeError(f"plant.{name} must be a pair of numbers, got {v!r}")
             object.__setattr__(self, name, (float(v[0]), float(v[1])))
-        for name in ("ripe_count", "unripe_count", "green_count", "leaf_stems"):
+        for name in ("flower_radius", "flower_reach", "flower_height"):
+            lo, hi = getattr(self, name)
+            if not 0 < lo <= hi:
+                raise RecipeError(f"plant.{name} must satisfy 0 < low <= high metres, got {getattr(self, name)}")
+        if not (isinstance(self.bud_share, (int, float)) and 0 <= self.bud_share <= 1):
+            raise RecipeError(f"plant.bud_share must be in [0, 1], got {self.bud_share!r}")
+        for name in ("ripe_count", "unripe_count", "green_count", "leaf_stems", "flower_count"):
             m, s = getattr(self, name)
             if m < 0 or s < 0:
                 raise RecipeError(f"plant.{name} must have mean >= 0 and std >= 0, got {getattr(self, name)}")
@@ -144,12 +159,25 @@ class LeafStem:
 
 
 @dataclass(frozen=True)
+class Flower:
+    """A flower (open: five white petals round a yellow centre) or a closed bud, on a stalk."""
+
+    center: tuple[float, float, float]  # metres
+    normal: tuple[float, float, float]  # the unit direction it faces
+    radius: float  # metres: petal tips (a bud's sphere: half of it)
+    stalk: np.ndarray  # (M, 3) polyline from the crown top to the flower, metres
+    is_open: bool
+    spin: float  # radians: the petals' rotation about the normal
+
+
+@dataclass(frozen=True)
 class Plant:
     plant_id: int
     berries: tuple[Berry, ...]
     leaf_stems: tuple[LeafStem, ...]
     crown_height: float
     dropped_berries: int = 0  # berries that could not be placed without overlap
+    flowers: tuple[Flower, ...] = ()
 
 
 def _count(rng: np.random.Generator, mean_std: tuple[float, float]) -> int:
@@ -268,4 +296,17 @@ def generate_plant(cfg: PlantConfig, rng: np.random.Generator, plant_id: int = 0
                              s))
         curl = tuple(float(rng.uniform(0.1, 0.5)) for _ in leaflets)
         leaf_stems.append(LeafStem(path, tuple(leaflets), curl))
-    return Plant(plant_id, tuple(berries), tuple(leaf_stems), cfg.crown_height, dropped)
+    # -- flowers and buds, drawn last (a plant without them draws exactly what it drew before they existed)
+    flowers: list[Flower] = []
+    for _ in range(_count(rng, cfg.flower_count)):
+        yaw, reach = rng.uniform(-math.pi, math.pi), rng.uniform(*cfg.flower_reach)
+        center = np.array([reach * math.cos(yaw), reach * math.sin(yaw), rng.uniform(*cfg.flower_height)])
+        tilt, turn = rng.uniform(0.0, 0.7), rng.uniform(-math.pi, math.pi)  # faces the sky, leaning (ours)
+        normal = np.array([math.sin(tilt) * math.cos(turn), math.sin(tilt) * math.sin(turn), math.cos(tilt)])
+        peak = crown_top + 0.5 * (center - crown_top)
+        peak[2] = max(crown_top[2], center[2]) + rng.uniform(0.0, 0.03)
+        is_open = bool(rng.random() >= cfg.bud_share)
+        radius = rng.uniform(*cfg.flower_radius) * (1.0 if is_open else 0.5)
+        flowers.append(Flower(tuple(center.tolist()), tuple(normal.tolist()), float(radius),
+                              _bezier(crown_top, peak, center, 6), is_open, float(rng.uniform(0, 2 * math.pi))))
+    return Plant(plant_id, tuple(berries), tuple(leaf_stems), cfg.crown_height, dropped, tuple(flowers))

@@ -29,6 +29,7 @@ import numpy as np
 from . import mesh as meshes
 from .camera import Camera
 from .errors import RecipeError, RendererError
+from .flowers import flower_texture, flowers_mesh
 from .plant import STAGES, Plant
 
 __all__ = ["SceneConfig", "Render", "Lighting", "Scene", "Body", "RENDERERS", "scene_bodies", "scene_textures",
@@ -170,7 +171,7 @@ class Render:
 class Body:
     """One body of the world: a textured trimesh in world metres, static.
 
-    ``texture`` names one of ``scene_textures`` ("plant", "dirt", "mulch", "berry_<stage>_<k>");
+    ``texture`` names one of ``scene_textures`` ("plant", "flower", "dirt", "mulch", "berry_<stage>_<k>");
     ``berry_id`` is the berry it is, or None.
     """
 
@@ -191,6 +192,7 @@ def scene_textures() -> dict[str, np.ndarray]:
     for si in range(len(STAGES)):
         for k in range(N_BERRY_TEXTURE_VARIANTS):
             tex[f"berry_{si}_{k}"] = meshes.berry_texture(si, rng)
+    tex["flower"] = flower_texture(rng)  # drawn last: the textures before it are as they were without it
     for a in tex.values():
         a.setflags(write=False)
     return tex
@@ -207,6 +209,9 @@ def scene_bodies(plant: Plant, leaflet_size: float, config: SceneConfig) -> list
     static = meshes.plant_static_mesh(plant, leaflet_size)
     order = np.argsort(-static.vertices[static.faces].mean(1)[:, 2], kind="stable")
     bodies = [Body(meshes.reordered(static, order), "plant")]
+    blossoms = flowers_mesh(plant.flowers)
+    if blossoms is not None:
+        bodies.append(Body(blossoms, "flower"))
     for berry in plant.berries:
         bodies.append(Body(meshes.berry_world_mesh(berry), f"berry_{berry.stage}_{berry.texture_variant}", berry.berry_id))
     bodies.append(Body(meshes.disc_mesh(0.06, 0.0008, uv_scale=0.1), "dirt", caster=False))  # planting hole, over the plastic
