@@ -66,3 +66,13 @@ def test_a_recipe_with_photo_effects_changes_the_images_not_the_labels_and_is_se
             assert (on / "images" / split / j["file_name"]).read_bytes() == (again / "images" / split / j["file_name"]).read_bytes()
     m = json.loads((on / "dataset.json").read_text())
     assert m["recipe"]["photo"]["motion_px"] == [2.0, 6.0]  # recorded in the manifest
+
+
+def test_the_field_recipe_turns_on_flowers_and_camera_effects_and_the_paper_recipe_stays_exact():
+    from berrydata.recipe import Recipe, embedded_recipes, load_recipe
+
+    assert {"paper", "field"} <= set(embedded_recipes())
+    field, paper = load_recipe("field"), load_recipe("paper")
+    assert field.photo.active and field.plant.flower_count[0] > 0 and field.workspace.phi_max < 1.2
+    assert not paper.photo.active and paper.plant.flower_count == (0.0, 0.0)
+    assert paper.plant == Recipe().plant and paper.scene == Recipe().scene  # the paper's world, as it was
