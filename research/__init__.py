@@ -11,6 +11,8 @@ Run one with ``python -m research.NAME --help``:
   (the teacher of ``berryrl train --demo-planner path``).
 - ``select_snapshot``: the best of a run's agent snapshots on the validation plants (by return, the paper's
   two claims or steps to the first reward).
+- ``field_learning_curve``: the default detector fine-tuned on N real field photos, from its synthetic
+  pre-training or from scratch, at one budget of images seen (chosen on the validation photos).
 - ``first_reward_bound``: the fewest steps to a first reward an omniscient planner needs on the
   evaluation plants, beside eval results.
 

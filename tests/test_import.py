@@ -197,3 +197,15 @@ def test_unmatched_detections_are_those_no_labelled_box_takes():
            {"image_id": 2, "category_id": 1, "bbox": [0, 0, 5, 5], "score": 0.99}]      # another class
     got = unmatched_detections(doc, res, 2, conf=0.6, iou=0.5)
     assert [r["score"] for r in got] == [0.95, 0.8]
+
+
+def test_the_learning_curves_subsets_keep_val_and_test_and_repeat_n_training_photos(field, tmp_path):
+    from research.field_learning_curve import BUDGET, subset
+
+    d = subset(field, tmp_path, 3)
+    train = read_split(d, "train")
+    names = [i["file_name"] for i in train["images"]]
+    assert len(set(names)) == 3 and len(names) == 3 * -(-BUDGET // 3)
+    assert len({i["id"] for i in train["images"]}) == len(names)  # every listing its own image id
+    assert read_split(d, "val") == read_split(field, "val") and read_split(d, "test") == read_split(field, "test")
+    assert check_dataset(d) == [] and read_manifest(d)["partial_labels"]

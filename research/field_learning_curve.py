@@ -1,8 +1,8 @@
-"""The learning curve of 2026-12-18-field-photos.md: the default detector (config berry) fine-tuned on
+"""The learning curve on the field photos: the default detector (config berry) fine-tuned on
 N real training photos of the field set, from its synthetic pre-training (--init) or from scratch, at
 one budget of images seen; each chosen on the validation photos, scored on the test photos once.
 
-    python docs/experiments/2026-12-18-field-photos/learning_curve.py DATA INIT OUT [--sizes 10,30,100,302]
+    python -m research.field_learning_curve DATA INIT OUT [--sizes 10,30,100,302]
 
 DATA is `berrydata import` of the field set (datasets/field), INIT the synthetic detector's best.pt,
 OUT a folder for the subsets and the runs. Each subset's train split is N photos drawn by seed 0 from
