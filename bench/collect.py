@@ -130,25 +130,24 @@ def main():
     for r, (p, f) in figures.items():
         ms = f["ms"]
         rows += [
-            (f"{r}: views/s, 1 worker", f"{f['v1']:.2f}", ""),
-            (f"{r}: views/s, 2 workers", f"{f['v2']:.2f}", ""),
-            (f"{r}: scaling 2 / 1 workers", f"{f['v2'] / f['v1']:.2f}x", ""),
-            (f"{r}: render ms / frame (bare draw, 1 process)", f"{ms['render']:.1f}", ""),
-            (f"{r}: pipeline ms / view (1 process)", f"{ms['pipeline']:.1f}", ""),
-            (f"{r}: pipeline / render", f"{ms['pipeline'] / ms['render']:.2f}", ""),
+            (f"{r}: views/s, 1 worker", f"{f['v1']:.2f}"),
+            (f"{r}: views/s, 2 workers", f"{f['v2']:.2f}"),
+            (f"{r}: scaling 2 / 1 workers", f"{f['v2'] / f['v1']:.2f}x"),
+            (f"{r}: render ms / frame (bare draw, 1 process)", f"{ms['render']:.1f}"),
+            (f"{r}: pipeline ms / view (1 process)", f"{ms['pipeline']:.1f}"),
+            (f"{r}: pipeline / render", f"{ms['pipeline'] / ms['render']:.2f}"),
             (f"{r}: of which ms / view: plant build + upload, noise, annotate, JPEG, write, other",
-             ", ".join(f"{ms[k]:.1f}" for k in ("set_plant", "noise", "annotate", "encode", "write", "other")), ""),
-            (f"{r}: paper recipe, {p.dataset.num_images} images, 2 workers", f"{f['paper_s'] / 60:.1f} min ({f['how']})",
-             "<= 4 min" if r == "gl" else ""),
+             ", ".join(f"{ms[k]:.1f}" for k in ("set_plant", "noise", "annotate", "encode", "write", "other"))),
+            (f"{r}: paper recipe, {p.dataset.num_images} images, 2 workers", f"{f['paper_s'] / 60:.1f} min ({f['how']})"),
         ]
     if "gl" in figures and "tiny" in figures:
         g, t = figures["gl"][1]["ms"]["render"], figures["tiny"][1]["ms"]["render"]
-        rows.append(("gl / tiny render time per frame, same scenes", f"{g / t:.3f}", "<= 0.35"))
+        rows.append(("gl / tiny render time per frame, same scenes", f"{g / t:.3f}"))
     w = max(len(r[0]) for r in rows)
-    print(f"| {'figure'.ljust(w)} | value | target |")
-    print(f"|{'-' * (w + 2)}|-------|--------|")
-    for name, val, target in rows:
-        print(f"| {name.ljust(w)} | {val} | {target} |")
+    print(f"| {'figure'.ljust(w)} | value |")
+    print(f"|{'-' * (w + 2)}|-------|")
+    for name, val in rows:
+        print(f"| {name.ljust(w)} | {val} |")
 
 
 if __name__ == "__main__":
