@@ -360,7 +360,7 @@ def import_dataset(src: str | os.PathLike, out: str | os.PathLike, fmt: str = "y
             imgs.append({"id": next_id, "file_name": path.name, "width": w, "height": h,
                          "source_file": Path(os.path.relpath(path, base)).as_posix()})
             for cls, (x0, y0, x1, y1) in boxes:
-                box = [round(x0, 3), round(y0, 3), round(min(x1, w) - x0, 3), round(min(y1, h) - y0, 3)]
+                box = [round(x0, 3), round(y0, 3), round(x1 - x0, 3), round(y1 - y0, 3)]
                 anns.append({"id": len(anns) + 1, "image_id": next_id, "category_id": cat_id[mapped[str(cls)]],
                              "bbox": box, "area": round(box[2] * box[3], 3), "iscrowd": 0})
             next_id += 1

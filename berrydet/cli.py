@@ -158,6 +158,12 @@ def evaluate(ckpt, data, split, out, category, device, img, unmatched):
         metrics["headline"] = {"recall": metrics["operating_point"]["recall"],
                                "precision_lower_bound": metrics["operating_point"]["precision"],
                                "note": "partially labelled: precision and AP are lower bounds"}
+    miss = []
+    if unmatched:
+        from .evaluate import unmatched_detections
+
+        miss = unmatched_detections(doc, results, ds.category_ids[ds.class_names.index(category)], conf=0.6, iou=0.5)
+        metrics["unmatched_at_reward_point"] = len(miss)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_json(out / "metrics.json", metrics, indent=2)
@@ -168,15 +174,10 @@ def evaluate(ckpt, data, split, out, category, device, img, unmatched):
                 f.write(f"{t},{c},{pr['precision'][i][j]:.6f},{pr['recall'][i][j]:.6f}\n")
     plot_pr(pr, out / "pr_curve.png", title=f"{category}, {split} split ({len(ds)} images)")
     if unmatched:
-        from .evaluate import unmatched_detections
         from .plots import detection_sheet
 
-        cid = ds.category_ids[ds.class_names.index(category)]
-        miss = unmatched_detections(doc, results, cid, conf=0.6, iou=0.5)
-        metrics["unmatched_at_reward_point"] = len(miss)
         atomic_write_json(out / "unmatched.json", miss[:unmatched], indent=1)
         detection_sheet(miss[:unmatched], doc, root, out / "unmatched.png")
-        atomic_write_json(out / "metrics.json", metrics, indent=2)
     op = metrics["operating_point"]
     if metrics.get("partial_labels"):
         click.echo(f"partially labelled: {category} recall of the labelled objects {op['recall']:.3f} at confidence "
@@ -198,9 +199,11 @@ def _partially_labelled(data) -> bool:
     """Whether DATA is a berrydata dataset marked partially labelled (``berrydata import --partial-labels``)."""
     from berrydata.coco import read_manifest
 
+    from berrydata.errors import DatasetError
+
     try:
         m = read_manifest(data) if Path(data).is_dir() else None
-    except Exception:  # noqa: BLE001 - a foreign COCO folder: fully labelled, as COCO assumes
+    except DatasetError:  # a foreign COCO folder's own manifest: fully labelled, as COCO assumes
         return False
     return bool(m and m.get("partial_labels"))
 

@@ -110,6 +110,5 @@ class TrainConfig:
 
 
 # what a resumed run must share with the run it continues (the rest: where it runs, its epochs, its data)
-COMPARED_ON_RESUME = tuple(f for f in ("model", "width", "img", "batch", "lr", "optimizer", "weight_decay",
-                                       "warmup_epochs", "anchors", "augment", "multiscale", "mosaic", "ema",
-                                       "positive_iou", "box_loss", "seed"))
+COMPARED_ON_RESUME = ("model", "width", "img", "batch", "lr", "optimizer", "weight_decay", "warmup_epochs", "anchors",
+                      "augment", "multiscale", "mosaic", "ema", "positive_iou", "box_loss", "seed")

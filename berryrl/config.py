@@ -13,7 +13,6 @@ configuration.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, fields, replace
 
 from berrydata.options import check_settings, setting
@@ -177,8 +176,6 @@ class TrainConfig:
             raise RLError("--demo-planner, --demo-share and --bc-weight need --demos N")
         if self.demo_miss_cost is not None and self.demo_planner != "path":
             raise RLError("--demo-miss-cost needs --demo-planner path")
-        if self.demo_miss_cost is not None and not math.isfinite(self.demo_miss_cost):
-            raise RLError(f"--demo-miss-cost must be a positive number, got {self.demo_miss_cost}")
 
     def ddpg(self) -> DDPGConfig:
         """The DDPG configuration: the preset's, with the overrides given (with --demos, the
