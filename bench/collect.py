@@ -3,6 +3,7 @@
     python bench/collect.py                   # ~4 minutes on 2 cores
     python bench/collect.py --paper-full      # also collects the whole paper recipe (7000 images) per renderer
     python bench/collect.py --renderers gl    # one backend only
+    python bench/collect.py --renderers gl --recipes paper,field   # the field recipe beside the paper's
 
 For each renderer (``gl``: OpenGL on headless EGL, llvmpipe on a CPU; ``tiny``: pybullet's
 TinyRenderer), on the paper recipe's settings (416 px, shadows), prints figures measured in this run:
@@ -12,7 +13,9 @@ TinyRenderer), on the paper recipe's settings (416 px, shadows), prints figures 
 * the pipeline's time per view over the bare render time, and where the rest goes (plant build and
   upload, pixel noise, annotation, JPEG encoding and writing), measured in one process;
 * the paper recipe's wall time at 2 workers: extrapolated from the measured throughput, or measured
-  whole with --paper-full.
+  whole with --paper-full;
+* with ``--recipes paper,NAME``: the same figures for the embedded recipe NAME (its own 416 px views),
+  and its time per view over the paper recipe's, per renderer.
 """
 
 from __future__ import annotations
@@ -104,11 +107,13 @@ def main():
     ap.add_argument("--image-size", type=int, default=None, help="override the paper recipe's 416 px")
     ap.add_argument("--no-shadows", action="store_true", help="render without shadows")
     ap.add_argument("--renderers", default="gl,tiny", help="comma-separated backends to measure")
+    ap.add_argument("--recipes", default="paper", help="comma-separated embedded recipes (the first is the baseline)")
     args = ap.parse_args()
     renderers = [r.strip() for r in args.renderers.split(",") if r.strip()]
+    recipes = [r.strip() for r in args.recipes.split(",") if r.strip()]
     figures = {}
-    for r in renderers:
-        paper = load_recipe(ROOT / "datasets" / "paper.toml").override(**{
+    for name, r in [(n, r) for n in recipes for r in renderers]:
+        paper = load_recipe(name).override(**{
             "camera.image_size": args.image_size, "scene.shadows": False if args.no_shadows else None,
             "scene.renderer": r})
         small = paper.override(**{"dataset.num_plants": args.plants, "dataset.num_views": args.views})
@@ -122,10 +127,11 @@ def main():
             shutil.rmtree(out, ignore_errors=True)
         else:
             f["paper_s"], f["how"] = paper.dataset.num_images / f["v2"], f"extrapolated from {small.dataset.num_images} views"
-        figures[r] = (paper, f)
+        figures[r if len(recipes) == 1 else f"{name}/{r}"] = (paper, f)
     paper = next(iter(figures.values()))[0]
     print(f"berrydata collect benchmark: {paper.camera.image_size} px, shadows {paper.scene.shadows}, "
-          f"{args.plants} plants x {args.views} views per run, renderers {', '.join(renderers)}")
+          f"{args.plants} plants x {args.views} views per run, renderers {', '.join(renderers)}, "
+          f"recipes {', '.join(recipes)}")
     rows = []
     for r, (p, f) in figures.items():
         ms = f["ms"]
@@ -138,8 +144,15 @@ def main():
             (f"{r}: pipeline / render", f"{ms['pipeline'] / ms['render']:.2f}"),
             (f"{r}: of which ms / view: plant build + upload, noise, annotate, JPEG, write, other",
              ", ".join(f"{ms[k]:.1f}" for k in ("set_plant", "noise", "annotate", "encode", "write", "other"))),
-            (f"{r}: paper recipe, {p.dataset.num_images} images, 2 workers", f"{f['paper_s'] / 60:.1f} min ({f['how']})"),
+            (f"{r}: {p.dataset.name} recipe, {p.dataset.num_images} images, 2 workers",
+             f"{f['paper_s'] / 60:.1f} min ({f['how']})"),
         ]
+    for name in recipes[1:]:
+        for r in renderers:
+            a, b = figures[f"{recipes[0]}/{r}"][1], figures[f"{name}/{r}"][1]
+            rows += [(f"{name} / {recipes[0]} time per view, {r}, 2 workers", f"{a['v2'] / b['v2']:.2f}x"),
+                     (f"{name} / {recipes[0]} time per view, {r}, 1 process (pipeline)",
+                      f"{b['ms']['pipeline'] / a['ms']['pipeline']:.2f}x")]
     if "gl" in figures and "tiny" in figures:
         g, t = figures["gl"][1]["ms"]["render"], figures["tiny"][1]["ms"]["render"]
         rows.append(("gl / tiny render time per frame, same scenes", f"{g / t:.3f}"))

@@ -19,12 +19,13 @@ This module is the single home of berry's geometry. Conventions:
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import RecipeError
+from .errors import RecipeError, recipe_range
 
 __all__ = [
     "CameraConfig",
@@ -43,14 +44,15 @@ def hemisphere_position(theta: float, phi: float, radius: float, target=(0.0, 0.
     )
 
 
-def intrinsics(width: int, height: int, fov_deg: float) -> np.ndarray:
+def intrinsics(width: int, height: int, fov_deg: float, aspect: float = 1.0) -> np.ndarray:
     """Pinhole intrinsics K (3, 3) in pixels for a horizontal field of view ``fov_deg`` degrees.
 
-    Square pixels, optical centre at the image centre: fx = fy = (W/2) / tan(fov/2).
-    For 800 px and 80 deg this gives 476.7 px (the original implementation).
+    Optical centre at the image centre: fx = (W/2) / tan(fov/2), fy = aspect * fx (square pixels at
+    aspect 1). For 800 px and 80 deg this gives 476.7 px (the original implementation).
     """
     f = (width / 2.0) / math.tan(math.radians(fov_deg) / 2.0)
-    return np.array([[f, 0.0, width / 2.0], [0.0, f, height / 2.0], [0.0, 0.0, 1.0]])
+    return np.array([[f, 0.0, width / 2.0], [0.0, aspect * f, height / 2.0], [0.0, 0.0, 1.0]])
+
 
 
 @dataclass(frozen=True)
@@ -59,6 +61,13 @@ class CameraConfig:
 
     Defaults: radius 0.35 m and 80 deg field of view from the original implementation; 416 px
     is the detector's input size (the original rendered 800 px and resized).
+
+    Per view, beyond the viewpoint (ours; fixed by default, as the paper's camera): ``distance``, a
+    range of the hemisphere's radius (a phone held 0.3-1.5 m over a row); ``target_jitter``, half-widths
+    (x, y, z metres) of a uniform shift of the look-at point (so the plant is not always at the centre);
+    ``aspect``, a range of the pixel aspect fy / fx, log-uniform (a photograph resized to a square
+    without keeping its shape, as many public sets are: 3:4 -> 1:1 is 0.75). Drawn from
+    ``seeds.camera_rng`` by ``view``.
     """
 
     radius: float = 0.35  # metres, original implementation
@@ -67,6 +76,9 @@ class CameraConfig:
     target: tuple[float, float, float] = (0.0, 0.0, 0.0)  # metres, the plant centre
     near: float = 0.01  # metres, clipping plane
     far: float = 5.0  # metres, clipping plane
+    distance: tuple[float, float] | None = None  # metres, U(range) per view; None: radius
+    target_jitter: tuple[float, float, float] = (0.0, 0.0, 0.0)  # metres, half-widths of U(-w, w)
+    aspect: tuple[float, float] = (1.0, 1.0)  # fy / fx, log-uniform per view
 
     def __post_init__(self):
         if not (self.radius > 0):
@@ -80,6 +92,31 @@ class CameraConfig:
         object.__setattr__(self, "target", tuple(float(v) for v in self.target))
         if not (0 < self.near < self.far):
             raise RecipeError(f"camera.near and camera.far must satisfy 0 < near < far, got {self.near}, {self.far}")
+        if self.distance is not None:
+            object.__setattr__(self, "distance", recipe_range("camera", "distance", self.distance, 0.05, self.far / 2))
+        j = self.target_jitter
+        if not (isinstance(j, (tuple, list)) and len(j) == 3 and all(isinstance(x, (int, float)) and 0 <= x <= 5 for x in j)):
+            raise RecipeError(f"camera.target_jitter must be [x, y, z] half-widths in [0, 5] metres, got {j!r}")
+        object.__setattr__(self, "target_jitter", tuple(float(x) for x in j))
+        object.__setattr__(self, "aspect", recipe_range("camera", "aspect", self.aspect, 0.25, 4.0))
+
+    @property
+    def varies(self) -> bool:
+        """Whether views draw a distance, look-at shift or aspect (``view``) beyond their viewpoint."""
+        return self.distance is not None or any(self.target_jitter) or self.aspect != (1.0, 1.0)
+
+    def view(self, theta: float, phi: float, rng: np.random.Generator | None) -> "Camera":
+        """The camera of one view at viewpoint (theta, phi): its distance, look-at point and pixel aspect
+        drawn from ``rng`` (``seeds.camera_rng``) where the recipe gives ranges; ``at`` otherwise."""
+        if not self.varies:
+            return self.at(theta, phi)
+        radius = float(rng.uniform(*self.distance)) if self.distance is not None else self.radius
+        shift = rng.uniform(-1.0, 1.0, 3) * np.array(self.target_jitter)
+        lo, hi = self.aspect
+        aspect = float(math.exp(rng.uniform(math.log(lo), math.log(hi))))
+        fixed = dataclasses.replace(self, radius=radius, target=tuple((np.array(self.target) + shift).tolist()),
+                                    distance=None, target_jitter=(0.0, 0.0, 0.0), aspect=(1.0, 1.0))
+        return Camera(theta=float(theta), phi=float(phi), config=fixed, aspect=aspect)
 
     def at(self, theta: float, phi: float) -> "Camera":
         """The camera at viewpoint (theta, phi) radians."""
@@ -148,6 +185,7 @@ class Camera:
     theta: float
     phi: float
     config: CameraConfig = field(default_factory=CameraConfig)
+    aspect: float = 1.0  # fy / fx (``CameraConfig.view`` draws it)
 
     @property
     def size(self) -> tuple[int, int]:
@@ -181,7 +219,7 @@ class Camera:
     def K(self) -> np.ndarray:
         """Intrinsics (3, 3) pixels."""
         w, h = self.size
-        return intrinsics(w, h, self.config.fov_deg)
+        return intrinsics(w, h, self.config.fov_deg, self.aspect)
 
     def to_camera(self, points: np.ndarray) -> np.ndarray:
         """World points (N, 3) -> camera-frame points (N, 3) metres."""

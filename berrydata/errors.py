@@ -23,6 +23,18 @@ class RecipeError(BerryError, ValueError):
     """A recipe (TOML or flags) names an unknown key or holds a bad value."""
 
 
+def recipe_range(section: str, name: str, v, lo: float = float("-inf"), hi: float = float("inf")) -> tuple[float, float]:
+    """A recipe's ``[low, high]`` range of numbers as a float pair, checked ``lo <= low <= high <= hi``
+    (``RecipeError`` naming ``section.name`` otherwise)."""
+    if not (isinstance(v, (tuple, list)) and len(v) == 2
+            and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)):
+        raise RecipeError(f"{section}.{name} must be a pair [low, high] of numbers, got {v!r}")
+    a, b = float(v[0]), float(v[1])
+    if not (lo <= a <= b <= hi):
+        raise RecipeError(f"{section}.{name} must satisfy {lo} <= low <= high <= {hi}, got {list(v)}")
+    return a, b
+
+
 class DatasetError(BerryError):
     """A dataset folder is missing, foreign, incomplete or malformed."""
 

@@ -313,7 +313,8 @@ def _leaflet_rotation(yaw: float, pitch: float, roll: float) -> np.ndarray:
 
 def plant_static_mesh(plant: Plant, leaflet_size: float) -> trimesh.Trimesh:
     """Everything of the plant but the berries, merged into one mesh (world metres, plant atlas)."""
-    parts = [crown_mesh(plant.crown_height)]
+    crown = crown_mesh(plant.crown_height)
+    parts = [crown if (x, y) == (0.0, 0.0) else transformed(crown, np.eye(3), (x, y, 0.0)) for x, y in plant.crowns]
     lengths, curls, rots, origins = [], [], [], []
     for stem in plant.leaf_stems:
         for (yaw, pitch, roll, scale), curl in zip(stem.leaflets, stem.curl):
@@ -457,11 +458,12 @@ def plant_texture(rng: np.random.Generator, size: int = 512) -> np.ndarray:
     return np.clip(tex, 0, 255).astype(np.uint8)
 
 
-def dirt_texture(rng: np.random.Generator, size: int = 512) -> np.ndarray:
-    """Dry field dirt (size, size, 3) uint8: brown with clods and pebbles."""
+def dirt_texture(rng: np.random.Generator, size: int = 512, base=(120, 96, 70)) -> np.ndarray:
+    """Dry field dirt (size, size, 3) uint8: brown with clods and pebbles (``base``: its mean RGB;
+    (178, 150, 114) is the pale sandy soil between the beds of many field photographs)."""
     import cv2
 
-    base = np.array([120, 96, 70], np.float32)
+    base = np.array(base, np.float32)
     n = 0.5 * _noise(rng, (size, size), 64) + 0.3 * _noise(rng, (size, size), 16) + 0.2 * _noise(rng, (size, size), 4)
     tex = base * (1.0 + 0.22 * n)[..., None]
     for _ in range(300):
@@ -472,12 +474,17 @@ def dirt_texture(rng: np.random.Generator, size: int = 512) -> np.ndarray:
     return np.clip(tex, 0, 255).astype(np.uint8)
 
 
-def mulch_texture(rng: np.random.Generator, size: int = 256) -> np.ndarray:
-    """Black plastic mulch (size, size, 3) uint8 with faint wrinkles and dust."""
+#: Plastic mulch tones: grey level of the film, of its wrinkles' sheen, and the blue tint.
+MULCH_TONES = {"black": (28.0, 18.0, 1.05), "silver": (150.0, 45.0, 1.03), "white": (212.0, 30.0, 1.0)}
+
+
+def mulch_texture(rng: np.random.Generator, size: int = 256, tone: str = "black") -> np.ndarray:
+    """Plastic mulch (size, size, 3) uint8 of a ``MULCH_TONES`` tone, with faint wrinkles and dust."""
+    grey, sheen, blue = MULCH_TONES[tone]
     n = _noise(rng, (size, size), 32)
     wrinkles = np.sin(np.linspace(0, 40 * math.pi, size)[None, :] + 6 * n) * 0.5 + 0.5
-    g = 28 + 18 * wrinkles ** 4 + 8 * _noise(rng, (size, size), 4)
-    tex = np.stack([g, g, g * 1.05], -1)
+    g = grey + sheen * wrinkles ** 4 + 8 * _noise(rng, (size, size), 4)
+    tex = np.stack([g, g, g * blue], -1)
     dust = _noise(rng, (size, size), 48) > 0.55
     tex[dust] = tex[dust] * 0.6 + np.array([120, 100, 80]) * 0.4
     return np.clip(tex, 0, 255).astype(np.uint8)

@@ -16,7 +16,8 @@ import numpy as np
 
 from .errors import RecipeError
 
-__all__ = ["Stage", "STAGES", "CATEGORIES", "PlantConfig", "Berry", "LeafStem", "Flower", "Plant", "generate_plant"]
+__all__ = ["Stage", "STAGES", "CATEGORIES", "PlantConfig", "Berry", "LeafStem", "Flower", "Plant", "generate_plant",
+           "plant_row"]
 
 #: COCO categories: ids and names. The original's darknet classes were 0 = unripe, 1 = ripe.
 CATEGORIES = ({"id": 1, "name": "unripe", "supercategory": "strawberry"},
@@ -178,6 +179,29 @@ class Plant:
     crown_height: float
     dropped_berries: int = 0  # berries that could not be placed without overlap
     flowers: tuple[Flower, ...] = ()
+    crowns: tuple[tuple[float, float], ...] = ((0.0, 0.0),)  # (x, y) metres of each crown (a row: several)
+
+
+def plant_row(plants: list[Plant], offsets: list[tuple[float, float]]) -> Plant:
+    """Several plants as one, each moved by its (dx, dy) metres, in order: the first plant's id, its
+    berries keep their ids, the others' berries are numbered after them (berry ids stay list indices).
+
+    What a scene draws and annotates of one plant it draws and annotates of a row this way
+    (``berrydata.bed``): every berry of every plant is a berry of the view."""
+    berries, stems, flowers, crowns, dropped = [], [], [], [], 0
+    for plant, (dx, dy) in zip(plants, offsets, strict=True):
+        d = np.array([dx, dy, 0.0])
+        for b in plant.berries:
+            berries.append(Berry(len(berries), b.stage, tuple((np.array(b.center) + d).tolist()), b.radius,
+                                 b.orientation, b.stem + d, b.shape, b.texture_variant))
+        stems += [LeafStem(ls.path + d, ls.leaflets, ls.curl) for ls in plant.leaf_stems]
+        flowers += [Flower(tuple((np.array(f.center) + d).tolist()), f.normal, f.radius, f.stalk + d, f.is_open, f.spin)
+                    for f in plant.flowers]
+        crowns += [(cx + dx, cy + dy) for cx, cy in plant.crowns]
+        dropped += plant.dropped_berries
+    first = plants[0]
+    return Plant(first.plant_id, tuple(berries), tuple(stems), first.crown_height, dropped, tuple(flowers),
+                 tuple(crowns))
 
 
 def _count(rng: np.random.Generator, mean_std: tuple[float, float]) -> int:

@@ -10,6 +10,7 @@ configures and validates itself (``RecipeError`` names the bad field)::
     [scene]      scene.SceneConfig             renderer, lighting ranges, pixel noise
     [annotate]   annotate.AnnotateConfig       occlusion filter, threshold, rejected berries
     [photo]      photo.PhotoConfig             the camera's effects: exposure, white balance, blur, noise, JPEG
+    [bed]        bed.BedConfig                 the row around the plant, the mulch's and the ground's looks
 
 ``Recipe()`` -- every default -- is the embedded demo recipe (``datasets/demo.toml`` spells it out).
 """
@@ -24,6 +25,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .annotate import AnnotateConfig
+from .bed import BedConfig
 from .camera import CameraConfig, Workspace
 from .errors import RecipeError
 from .photo import PhotoConfig
@@ -89,6 +91,7 @@ _SECTIONS: dict[str, type] = {
     "scene": SceneConfig,
     "annotate": AnnotateConfig,
     "photo": PhotoConfig,
+    "bed": BedConfig,
 }
 
 
@@ -101,6 +104,7 @@ class Recipe:
     scene: SceneConfig = field(default_factory=SceneConfig)
     annotate: AnnotateConfig = field(default_factory=AnnotateConfig)
     photo: PhotoConfig = field(default_factory=PhotoConfig)
+    bed: BedConfig = field(default_factory=BedConfig)
 
     def to_dict(self) -> dict:
         """Plain JSON/TOML-ready dict (tuples as lists, splits as a table)."""

@@ -18,29 +18,45 @@ from pathlib import Path
 import cv2
 
 from .annotate import annotate_view
+from .bed import BedLook, sample_bed
+from .camera import Camera
 from .coco import annotation_record, image_name, image_record
 from .output import PlantResult, store_plant
-from .plant import generate_plant
+from .plant import Plant, generate_plant
 from .recipe import Recipe
 from .photo import apply_photo, sample_photo
-from .seeds import photo_rng, plant_rng, view_rng
+from .seeds import camera_rng, photo_rng, plant_rng, view_rng
 
-__all__ = ["render_views", "render_plant", "PlantRenderer"]
+__all__ = ["plant_world", "view_camera", "render_views", "render_plant", "PlantRenderer"]
+
+
+def plant_world(recipe: Recipe, plant_id: int) -> tuple[Plant, BedLook]:
+    """Plant ``plant_id`` of the recipe with its row around it (one ``Plant``) and its bed's look."""
+    ds = recipe.dataset
+    plant = generate_plant(recipe.plant, plant_rng(ds.seed, plant_id), plant_id)
+    return sample_bed(recipe.bed, recipe.plant, ds.seed, plant)
+
+
+def view_camera(recipe: Recipe, plant_id: int, view_id: int, rng) -> Camera:
+    """The camera of view ``view_id``: its viewpoint drawn from ``rng`` (``view_rng``, first), its distance,
+    look-at point and aspect from ``camera_rng`` where the recipe's camera varies them."""
+    theta, phi = recipe.workspace.sample(rng, 1)[0]
+    extra = camera_rng(recipe.dataset.seed, plant_id, view_id) if recipe.camera.varies else None
+    return recipe.camera.view(theta, phi, extra)
 
 
 def render_views(recipe: Recipe, scene, plant_id: int):
     """Algorithm 1 for one plant, without writing: yields (plant, view_id, camera, render, annotations).
 
-    ``scene`` is a ``scene.Scene``; the plant is put into it first. Every view's randomness comes
-    from ``view_rng(seed, plant_id, view_id)`` alone.
+    ``scene`` is a ``scene.Scene``; the plant (with its row, ``plant_world``) is put into it first. Every
+    view's randomness comes from ``view_rng(seed, plant_id, view_id)`` (and ``camera_rng``) alone.
     """
     ds = recipe.dataset
-    plant = generate_plant(recipe.plant, plant_rng(ds.seed, plant_id), plant_id)
-    scene.set_plant(plant)
+    plant, look = plant_world(recipe, plant_id)
+    scene.set_plant(plant, look)
     for view_id in range(ds.num_views):
         rng = view_rng(ds.seed, plant_id, view_id)
-        theta, phi = recipe.workspace.sample(rng, 1)[0]
-        cam = recipe.camera.at(theta, phi)
+        cam = view_camera(recipe, plant_id, view_id, rng)
         render = scene.render(cam, rng)
         anns = annotate_view(plant, cam, render.rgb, render.berry_mask, scene.berry_meshes, recipe.annotate)
         yield plant, view_id, cam, render, anns
@@ -65,6 +81,8 @@ def render_plant(recipe: Recipe, scene, plant_id: int, split: str) -> tuple[Plan
         res.images.append(image_record(plant_id, view_id, ds.num_views, name, cam, render.lighting))
         if photo:
             res.images[-1]["photo"] = photo
+        if not recipe.bed.is_paper:
+            res.images[-1]["bed"] = {**scene.look.to_json(), "plants": len(plant.crowns)}
         kept = [a for a in anns if a.keep or recipe.annotate.rejected == "ignore"]
         res.annotations.append([annotation_record(a, plant.berries[a.berry_id], recipe.annotate.bbox) for a in kept])
     return res, files

@@ -64,8 +64,10 @@ in vec2 in_uv;
 out vec3 v_normal;
 out vec2 v_uv;
 out vec3 v_light;
+out vec3 v_pos;
 void main() {
     gl_Position = mvp * vec4(in_pos, 1.0);
+    v_pos = in_pos;
     v_normal = in_normal;
     v_uv = in_uv;
     v_light = (light_mvp * vec4(in_pos, 1.0)).xyz * 0.5 + 0.5;  // orthographic: w = 1
@@ -83,9 +85,12 @@ uniform int shadows;
 uniform float bias_const;
 uniform float bias_slope;
 uniform int body;
+uniform float gloss;  // the sun's white highlight (0: none, TinyRenderer's formula exactly)
+uniform vec3 eye;
 in vec3 v_normal;
 in vec2 v_uv;
 in vec3 v_light;
+in vec3 v_pos;
 layout(location = 0) out vec4 f_color;
 layout(location = 1) out int f_id;
 void main() {
@@ -101,6 +106,10 @@ void main() {
     }
     vec3 t = floor(texture(tex, v_uv).rgb * 255.0 + 0.5);
     vec3 c = coeffs.x * t + s * (coeffs.y * diffuse + coeffs.z * specular) * t * light_color;
+    if (gloss > 0.0) {
+        float glare = pow(max(dot(reflect(-light_dir, n), normalize(eye - v_pos)), 0.0), 24.0);
+        c += gloss * (s - 0.8) * 5.0 * glare * 255.0 * light_color;  // none in shadow
+    }
     f_color = vec4(min(floor(c), vec3(255.0)) / 255.0, 1.0);
     f_id = body;
 }
@@ -339,7 +348,7 @@ class GLBackend:
         except Exception as e:  # moderngl.Error: a driver that cannot compile or upload what we need
             msg = " ".join(str(e).split()) or type(e).__name__
             raise RendererError(f"the OpenGL context cannot run berrydata's shaders: {msg}; use --renderer tiny") from None
-        self._bodies: list[tuple] = []  # (vao, depth vao or None, texture, buffers)
+        self._bodies: list[tuple] = []  # (vao, depth vao or None, texture, buffers, gloss)
         self._targets: dict[tuple[int, int], tuple] = {}  # (w, h) -> framebuffer and its attachments
         self._shadow = None  # (framebuffer, depth texture)
         self._shadow_key = None
@@ -351,7 +360,7 @@ class GLBackend:
 
     # -- bodies -------------------------------------------------------------------------------------
     def _release_bodies(self):
-        for vao, dvao, _, bufs in self._bodies:
+        for vao, dvao, _, bufs, _ in self._bodies:
             vao.release()
             if dvao is not None:
                 dvao.release()
@@ -376,9 +385,9 @@ class GLBackend:
             dvao = None
             if b.caster:
                 dvao = ctx.vertex_array(dprog, [(vbo, "3f 20x", "in_pos")], index_buffer=ibo, index_element_size=4)
-                if b.texture != "mulch":  # the bed is long: the map's depth range is fitted to the plant
+                if not b.ground:  # the bed is long: the map's depth range is fitted to the plant
                     z_high = max(z_high, float(m.vertices[:, 2].max()))
-            self._bodies.append((vao, dvao, b.texture, (vbo, ibo)))
+            self._bodies.append((vao, dvao, b.texture, (vbo, ibo), float(b.gloss)))
         self._z_high = z_high if math.isfinite(z_high) else 0.5
         return list(range(len(bodies)))
 
@@ -424,7 +433,7 @@ class GLBackend:
             self.ctx.disable(moderngl.CULL_FACE)
             self.ctx.enable(moderngl.DEPTH_TEST)
             self._shared["depth_program"]["light_mvp"].write(mb)
-            for _, dvao, _, _ in self._bodies:
+            for _, dvao, _, _, _ in self._bodies:
                 if dvao is not None:
                     dvao.render(moderngl.TRIANGLES)
             self._shadow_key = key
@@ -457,9 +466,11 @@ class GLBackend:
         prog["light_color"].value = tuple(float(x) for x in lighting.color)
         prog["coeffs"].value = (lighting.ambient, lighting.diffuse, lighting.specular)
         prog["shadows"].value = int(shadows)
-        for i, (vao, _, texture, _) in enumerate(self._bodies):
+        prog["eye"].value = tuple(float(x) for x in camera.position)
+        for i, (vao, _, texture, _, gloss) in enumerate(self._bodies):
             textures[texture].use(location=0)
             prog["body"].value = i + 1
+            prog["gloss"].value = gloss
             vao.render(moderngl.TRIANGLES)
         rgba = np.frombuffer(fbo.read(components=4, attachment=0, alignment=1), np.uint8).reshape(h, w, 4)
         ids = np.frombuffer(fbo.read(components=1, attachment=1, dtype="i4", alignment=1), np.int32).reshape(h, w)

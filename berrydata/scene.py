@@ -27,8 +27,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import mesh as meshes
+from .bed import BedLook, bed_top_mesh
 from .camera import Camera
-from .errors import RecipeError, RendererError
+from .errors import RecipeError, RendererError, recipe_range
 from .flowers import flower_texture, flowers_mesh
 from .plant import STAGES, Plant
 
@@ -40,13 +41,6 @@ N_BERRY_TEXTURE_VARIANTS = 3  # must match plant.Berry.texture_variant's range
 _TEXTURE_SEED = 20240917  # textures are fixed: the same in every process and run
 
 
-def _pair(cfgname, name, v, lo=-math.inf, hi=math.inf):
-    if not (isinstance(v, (tuple, list)) and len(v) == 2 and all(isinstance(x, (int, float)) for x in v)):
-        raise RecipeError(f"{cfgname}.{name} must be a pair [low, high] of numbers, got {v!r}")
-    a, b = float(v[0]), float(v[1])
-    if not (lo <= a <= b <= hi):
-        raise RecipeError(f"{cfgname}.{name} must satisfy {lo} <= low <= high <= {hi}, got {list(v)}")
-    return (a, b)
 
 
 @dataclass(frozen=True)
@@ -83,11 +77,11 @@ class SceneConfig:
             raise RecipeError(f"scene.shadows must be true or false, got {self.shadows!r}")
         if not (isinstance(self.noise_sigma, (int, float)) and 0 <= self.noise_sigma <= 0.5):
             raise RecipeError(f"scene.noise_sigma must be in [0, 0.5], got {self.noise_sigma!r}")
-        object.__setattr__(self, "light_elevation_deg", _pair("scene", "light_elevation_deg", self.light_elevation_deg, 1, 90))
-        object.__setattr__(self, "light_azimuth_deg", _pair("scene", "light_azimuth_deg", self.light_azimuth_deg, -360, 360))
-        object.__setattr__(self, "ambient", _pair("scene", "ambient", self.ambient, 0, 2))
-        object.__setattr__(self, "diffuse", _pair("scene", "diffuse", self.diffuse, 0, 2))
-        object.__setattr__(self, "specular", _pair("scene", "specular", self.specular, 0, 2))
+        object.__setattr__(self, "light_elevation_deg", recipe_range("scene", "light_elevation_deg", self.light_elevation_deg, 1, 90))
+        object.__setattr__(self, "light_azimuth_deg", recipe_range("scene", "light_azimuth_deg", self.light_azimuth_deg, -360, 360))
+        object.__setattr__(self, "ambient", recipe_range("scene", "ambient", self.ambient, 0, 2))
+        object.__setattr__(self, "diffuse", recipe_range("scene", "diffuse", self.diffuse, 0, 2))
+        object.__setattr__(self, "specular", recipe_range("scene", "specular", self.specular, 0, 2))
         if not (0 <= self.light_color_jitter <= 0.5):
             raise RecipeError(f"scene.light_color_jitter must be in [0, 0.5], got {self.light_color_jitter}")
         if not (0.2 <= self.bed_width <= 5):
@@ -179,6 +173,8 @@ class Body:
     texture: str
     berry_id: int | None = None
     caster: bool = True  # casts a shadow (the gl backend's shadow map is fitted to the casters)
+    gloss: float = 0.0  # a white highlight of the sun (the mulch's glare; gl only)
+    ground: bool = False  # the bed and the ground: the shadow map's depth range is fitted to the rest
 
 
 @functools.lru_cache(maxsize=1)
@@ -192,20 +188,25 @@ def scene_textures() -> dict[str, np.ndarray]:
     for si in range(len(STAGES)):
         for k in range(N_BERRY_TEXTURE_VARIANTS):
             tex[f"berry_{si}_{k}"] = meshes.berry_texture(si, rng)
-    tex["flower"] = flower_texture(rng)  # drawn last: the textures before it are as they were without it
+    tex["flower"] = flower_texture(rng)  # drawn after the paper's: the textures before it are as they were
+    for tone in ("silver", "white"):  # the bed's looks (``berrydata.bed``), drawn after the flower
+        tex[f"mulch_{tone}"] = meshes.mulch_texture(rng, tone=tone)
+    tex["sand"] = meshes.dirt_texture(rng, base=(178, 150, 114))
     for a in tex.values():
         a.setflags(write=False)
     return tex
 
 
-def scene_bodies(plant: Plant, leaflet_size: float, config: SceneConfig) -> list[Body]:
+def scene_bodies(plant: Plant, leaflet_size: float, config: SceneConfig, look: BedLook | None = None) -> list[Body]:
     """The world around ``plant`` as bodies, in drawing order.
 
     The plant first (its highest triangles first: every camera looks down at the plant, so this is
     roughly near-to-far and TinyRenderer's early depth test skips shading more hidden leaf pixels),
-    then each berry, then the planting hole, the bed and the ground (after the plant: near-to-far
-    order saves ~20 % of a TinyRenderer frame).
+    then each berry, then the planting holes, the bed and the ground (after the plant: near-to-far
+    order saves ~20 % of a TinyRenderer frame). ``look`` is the bed's (``bed.sample_bed``; None: the
+    paper's flat black bed over brown dirt).
     """
+    look = look or BedLook()
     static = meshes.plant_static_mesh(plant, leaflet_size)
     order = np.argsort(-static.vertices[static.faces].mean(1)[:, 2], kind="stable")
     bodies = [Body(meshes.reordered(static, order), "plant")]
@@ -214,9 +215,17 @@ def scene_bodies(plant: Plant, leaflet_size: float, config: SceneConfig) -> list
         bodies.append(Body(blossoms, "flower"))
     for berry in plant.berries:
         bodies.append(Body(meshes.berry_world_mesh(berry), f"berry_{berry.stage}_{berry.texture_variant}", berry.berry_id))
-    bodies.append(Body(meshes.disc_mesh(0.06, 0.0008, uv_scale=0.1), "dirt", caster=False))  # planting hole, over the plastic
-    bodies.append(Body(meshes.box_mesh(8.0, config.bed_width, 0.0, -config.bed_height, 0.1), "mulch"))
-    bodies.append(Body(meshes.quad_mesh(8.0, 8.0, -config.bed_height, uv_repeat=10.0), "dirt", caster=False))
+    hole = meshes.disc_mesh(look.hole, 0.0008, uv_scale=0.1)  # planting hole, over the plastic
+    for x, y in plant.crowns:
+        m = hole if (x, y) == (0.0, 0.0) else meshes.transformed(hole, np.eye(3), (x, y, 0.0))
+        bodies.append(Body(m, "dirt", caster=False, ground=True))
+    bed = meshes.box_mesh(8.0, config.bed_width, 0.0, -config.bed_height, 0.1)
+    if look.wrinkles > 0:  # the folded top, and the box's sloping sides
+        sides = meshes._mesh(bed.vertices, bed.faces[2:], bed.visual.uv)
+        bed = meshes.merge([bed_top_mesh(8.0, config.bed_width, plant.crowns, look), sides])
+    bodies.append(Body(bed, look.mulch, gloss=look.gloss, ground=True))
+    bodies.append(Body(meshes.quad_mesh(8.0, 8.0, -config.bed_height, uv_repeat=10.0), look.ground, caster=False,
+                       ground=True))
     return bodies
 
 
@@ -283,6 +292,7 @@ class Scene:
         self.backend = _backend(self.config)
         self.renderer: str = self.backend.name
         self.plant: Plant | None = None
+        self.look = BedLook()
         self.berry_of_body: dict[int, int] = {}
         self.berry_meshes: dict[int, object] = {}
 
@@ -297,11 +307,12 @@ class Scene:
         self.berry_of_body, self.berry_meshes = {}, {}
         return ids
 
-    def set_plant(self, plant: Plant) -> None:
-        """Replace the world's plant: every body is removed and the world is rebuilt around it."""
-        bodies = scene_bodies(plant, self.leaflet_size, self.config)
+    def set_plant(self, plant: Plant, look: BedLook | None = None) -> None:
+        """Replace the world's plant (a row of them: ``bed.sample_bed``): every body is removed and the
+        world is rebuilt around it, on a bed of ``look`` (None: the paper's)."""
+        bodies = scene_bodies(plant, self.leaflet_size, self.config, look)
         ids = self.backend.set_bodies(bodies)
-        self.plant = plant
+        self.plant, self.look = plant, look or BedLook()
         self.berry_of_body = {i: b.berry_id for i, b in zip(ids, bodies) if b.berry_id is not None}
         self.berry_meshes = {b.berry_id: b.mesh for b in bodies if b.berry_id is not None}
 

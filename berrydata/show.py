@@ -70,9 +70,9 @@ def compare_renderers(recipe, out: str | Path, views: int = 4, tile: int = 320) 
     from dataclasses import replace
 
     from .annotate import annotate_view
-    from .plant import generate_plant
+    from .render import plant_world, view_camera
     from .scene import Scene
-    from .seeds import plant_rng, view_rng
+    from .seeds import view_rng
 
     def coco(anns):
         return [{"bbox": [a.bbox_sphere[0], a.bbox_sphere[1], a.bbox_sphere[2] - a.bbox_sphere[0],
@@ -88,14 +88,13 @@ def compare_renderers(recipe, out: str | Path, views: int = 4, tile: int = 320) 
         for k in range(views):
             pid, vid = divmod(k, ds.num_views)
             if vid == 0:
-                plant = generate_plant(recipe.plant, plant_rng(ds.seed, pid), pid)
+                plant, look = plant_world(recipe, pid)
                 for sc in scenes.values():
-                    sc.set_plant(plant)
+                    sc.set_plant(plant, look)
             got = {}
             for name, sc in scenes.items():
                 rng = view_rng(ds.seed, pid, vid)  # the same pose, lighting and noise for both
-                theta, phi = recipe.workspace.sample(rng, 1)[0]
-                cam = recipe.camera.at(theta, phi)
+                cam = view_camera(recipe, pid, vid, rng)
                 r = sc.render(cam, rng)
                 got[name] = (r, annotate_view(plant, cam, r.rgb, r.berry_mask, sc.berry_meshes, recipe.annotate))
             (rt, at), (rg, ag) = got["tiny"], got["gl"]

@@ -2,12 +2,13 @@
 N real training photos of the field set, from its synthetic pre-training (--init) or from scratch, at
 one budget of images seen; each chosen on the validation photos, scored on the test photos once.
 
-    python -m research.field_learning_curve DATA INIT OUT [--sizes 10,30,100,302]
+    python -m research.field_learning_curve DATA INIT OUT [--sizes 0,10,30,100,302] [--budget 600 --epochs 5]
 
 DATA is `berrydata import` of the field set (datasets/field), INIT the synthetic detector's best.pt,
 OUT a folder for the subsets and the runs. Each subset's train split is N photos drawn by seed 0 from
 DATA's train split, listed ceil(BUDGET / N) times (so one epoch shows about BUDGET images, augmented
-afresh each time); val and test are DATA's. Prints one row per run and writes OUT/curve.json.
+afresh each time); val and test are DATA's. N = 0 is INIT itself, evaluated as it is (synthetic only).
+Prints one row per run and writes OUT/curve.json.
 """
 import argparse
 import json
@@ -19,10 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
-BUDGET, EPOCHS = 500, 3  # images per epoch, epochs: 1500 images seen by every run
+BUDGET, EPOCHS = 600, 5  # images per epoch, epochs: 3000 images seen by every run
 
 
-def subset(data: Path, out: Path, n: int) -> Path:
+def subset(data: Path, out: Path, n: int, budget: int = BUDGET) -> Path:
     d = out / f"field-{n}"
     if (d / "dataset.json").exists():
         return d
@@ -35,7 +36,7 @@ def subset(data: Path, out: Path, n: int) -> Path:
     doc = json.loads((data / "annotations" / "instances_train.json").read_text())
     pick = sorted(np.random.default_rng(0).permutation(len(doc["images"]))[:n].tolist())
     chosen = [doc["images"][k] for k in pick]
-    reps = math.ceil(BUDGET / n)
+    reps = math.ceil(budget / n)
     images, anns = [], []
     by_image = {}
     for a in doc["annotations"]:
@@ -64,20 +65,23 @@ def main():
     ap.add_argument("data", type=Path)
     ap.add_argument("init", type=Path)
     ap.add_argument("out", type=Path)
-    ap.add_argument("--sizes", default="10,30,100,302")
+    ap.add_argument("--sizes", default="0,10,30,100,302")
+    ap.add_argument("--budget", type=int, default=BUDGET, help="images per epoch")
+    ap.add_argument("--epochs", type=int, default=EPOCHS)
     a = ap.parse_args()
     rows = []
     for n in [int(s) for s in a.sizes.split(",")]:
-        d = subset(a.data, a.out, n)
-        for start in ("synthetic", "scratch"):
+        d = subset(a.data, a.out, n, a.budget) if n else a.data
+        for start in ("synthetic", "scratch") if n else ("synthetic",):
             r = a.out / f"{start}-{n}"
-            if not (r / "best.pt").exists():
+            ckpt = r / "best.pt" if n else a.init
+            if not ckpt.exists():
                 init = ["--init", a.init] if start == "synthetic" else []
-                run("berrydet", "train", d, "--out", r, "--epochs", EPOCHS, "--quiet", "--no-tensorboard", *init)
+                run("berrydet", "train", d, "--out", r, "--epochs", a.epochs, "--quiet", "--no-tensorboard", *init)
             for split in ("val", "test"):
                 if not (r / f"eval-{split}" / "metrics.json").exists():
-                    run("berrydet", "eval", r / "best.pt", d, "--split", split, "--out", r / f"eval-{split}")
-            row = {"photos": n, "start": start}
+                    run("berrydet", "eval", ckpt, d, "--split", split, "--out", r / f"eval-{split}")
+            row = {"photos": n, "start": start, "budget": a.budget, "epochs": a.epochs}
             for split in ("val", "test"):
                 m = json.loads((r / f"eval-{split}" / "metrics.json").read_text())
                 row[split] = {"recall": m["operating_point"]["recall"], "precision": m["operating_point"]["precision"],

@@ -117,7 +117,7 @@ def test_gl_releases_and_reproduces_across_plants():
 
         scene.set_plant(a)
         first = scene.render(cam, np.random.default_rng(0), light)
-        a_objects = [o for vao, dvao, _, bufs in scene.backend._bodies for o in (vao, dvao, *bufs) if o is not None]
+        a_objects = [o for vao, dvao, _, bufs, _ in scene.backend._bodies for o in (vao, dvao, *bufs) if o is not None]
         scene.set_plant(b)
         other = scene.render(cam, np.random.default_rng(0), light)
         assert all(isinstance(o.mglo, moderngl.InvalidObject) for o in a_objects)  # A's buffers are released

@@ -1,0 +1,141 @@
+"""The bed around the plant: its neighbours along the row, the look of its plastic mulch and of the
+ground between the beds (the recipe's ``[bed]``).
+
+The paper renders one plant alone at the centre of a long raised bed of black mulch. A field row has
+plants every 0.25-0.4 m along the bed, and a phone held over it sees several of them, all with berries
+(all labelled in a photograph). ``sample_bed`` draws, for plant i of a dataset, ``neighbours`` plants on
+each side along the row (x), each from ``seeds.neighbour_rng`` (never a plant of the dataset, so that no
+plant is shared between splits) at a spacing drawn per gap, shifted by up to ``jitter`` metres; the row
+becomes one ``plant.Plant`` (``plant.plant_row``: plant i first, its berries keep their ids), so every
+berry of every plant in view is drawn, measured and annotated like the plant's own.
+
+The bed's look (``BedLook``), drawn per plant from ``seeds.bed_rng``: the mulch's tone (black, silver or
+white film: ``mesh.MULCH_TONES``), its wrinkles (the bed's top as a height field of random folds, up
+to ``wrinkles`` metres deep, smooth near each crown's planting hole), its glare (``gloss``: a white
+highlight of the sun, strongest on the folds that face it; gl only: TinyRenderer draws no glare), and the
+ground's soil ("dirt", brown, or "sand", pale). Defaults: the paper's lone plant on a flat black bed
+over brown dirt, and nothing drawn from either generator.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import RecipeError, recipe_range
+from .mesh import _mesh
+from .plant import Plant, PlantConfig, generate_plant, plant_row
+from .seeds import bed_rng, neighbour_rng
+
+__all__ = ["BedConfig", "BedLook", "MULCHES", "GROUNDS", "sample_bed", "bed_top_mesh"]
+
+MULCHES = {"black": "mulch", "silver": "mulch_silver", "white": "mulch_white"}  # tone -> texture
+GROUNDS = ("dirt", "sand")
+
+
+def _names(name, v, known):
+    if isinstance(v, str):
+        v = (v,)
+    if not (isinstance(v, (tuple, list)) and v and all(isinstance(x, str) for x in v)):
+        raise RecipeError(f"bed.{name} must be a list of names, got {v!r}")
+    for x in v:
+        if x not in known:
+            raise RecipeError(f"bed.{name}: unknown {x!r} (known: {', '.join(known)})")
+    return tuple(v)
+
+
+@dataclass(frozen=True)
+class BedConfig:
+    """The row and the bed's looks; each look drawn per plant, uniformly among the names given."""
+
+    neighbours: int = 0  # plants on each side of the plant along the row (0: the paper's lone plant)
+    spacing: tuple[float, float] = (0.3, 0.3)  # metres between neighbouring crowns, U(range) per gap
+    jitter: float = 0.0  # metres: each neighbour shifted by U(-jitter, jitter) along and across the row
+    mulch: tuple[str, ...] = ("black",)  # film tones, one drawn per plant: black, silver, white
+    wrinkles: tuple[float, float] = (0.0, 0.0)  # metres: depth of the film's folds, U(range) per plant
+    gloss: tuple[float, float] = (0.0, 0.0)  # strength of the sun's glare on the film, U(range) per plant (gl)
+    ground: tuple[str, ...] = ("dirt",)  # the soil between the beds, one drawn per plant: dirt, sand
+
+    def __post_init__(self):
+        if isinstance(self.neighbours, bool) or not (isinstance(self.neighbours, int) and 0 <= self.neighbours <= 20):
+            raise RecipeError(f"bed.neighbours must be an integer in [0, 20], got {self.neighbours!r}")
+        object.__setattr__(self, "spacing", recipe_range("bed", "spacing", self.spacing, 0.05, 3.0))
+        if not (isinstance(self.jitter, (int, float)) and 0 <= self.jitter <= 1):
+            raise RecipeError(f"bed.jitter must be in [0, 1] metres, got {self.jitter!r}")
+        object.__setattr__(self, "mulch", _names("mulch", self.mulch, tuple(MULCHES)))
+        object.__setattr__(self, "wrinkles", recipe_range("bed", "wrinkles", self.wrinkles, 0.0, 0.05))
+        object.__setattr__(self, "gloss", recipe_range("bed", "gloss", self.gloss, 0.0, 2.0))
+        object.__setattr__(self, "ground", _names("ground", self.ground, GROUNDS))
+
+    @property
+    def is_paper(self) -> bool:
+        """Whether this is the paper's bed (nothing drawn from ``bed_rng`` or ``neighbour_rng``)."""
+        return self == BedConfig()
+
+
+@dataclass(frozen=True)
+class BedLook:
+    """One plant's bed: textures by name (``scene.scene_textures``), fold depth, glare, fold seed."""
+
+    mulch: str = "mulch"
+    ground: str = "dirt"
+    wrinkles: float = 0.0
+    gloss: float = 0.0
+    folds: int = 0  # the seed of the folds' pattern
+    hole: float = 0.06  # metres: the radius of each planting hole (the paper's 6 cm; a field bed's is cut to the crown)
+
+    def to_json(self) -> dict:
+        return {"mulch": self.mulch, "ground": self.ground, "wrinkles": round(self.wrinkles, 5),
+                "gloss": round(self.gloss, 4)}
+
+
+def sample_bed(cfg: BedConfig, plant_cfg: PlantConfig, seed: int, plant: Plant) -> tuple[Plant, BedLook]:
+    """The row around ``plant`` (plant i of the dataset of ``seed``) and its bed's look.
+
+    The paper's bed (``cfg.is_paper``) gives ``plant`` itself and ``BedLook()``, drawing nothing."""
+    if cfg.is_paper:
+        return plant, BedLook()
+    rng = bed_rng(seed, plant.plant_id)
+    look = BedLook(MULCHES[cfg.mulch[int(rng.integers(len(cfg.mulch)))]], cfg.ground[int(rng.integers(len(cfg.ground)))],
+                   float(rng.uniform(*cfg.wrinkles)), float(rng.uniform(*cfg.gloss)), int(rng.integers(2 ** 31)), 0.03)
+    plants, offsets = [plant], [(0.0, 0.0)]
+    for side in (1, -1):
+        x = 0.0
+        for _ in range(cfg.neighbours):
+            x += side * rng.uniform(*cfg.spacing)
+            j = rng.uniform(-cfg.jitter, cfg.jitter, 2)
+            k = len(plants)
+            plants.append(generate_plant(plant_cfg, neighbour_rng(seed, plant.plant_id, k), plant.plant_id))
+            offsets.append((x + float(j[0]), float(j[1])))
+    return (plant_row(plants, offsets) if len(plants) > 1 else plant), look
+
+
+def bed_top_mesh(length: float, width: float, crowns, look: BedLook, cell: float = 0.02):
+    """The bed's top (z <= 0) as a height field over [-length/2, length/2] x [-width/2, width/2], folded
+    ``look.wrinkles`` metres deep at most (flat within 5 cm of each crown, for the planting hole) and
+    textured as ``mesh.box_mesh``'s top (u 0-4 along, v 0.3-0.7 across)."""
+    nx, ny = int(math.ceil(length / cell)) + 1, max(2, int(math.ceil(width / cell)) + 1)
+    x = np.linspace(-length / 2, length / 2, nx)
+    y = np.linspace(-width / 2, width / 2, ny)
+    X, Y = np.meshgrid(x, y, indexing="ij")
+    rng = np.random.default_rng(look.folds)
+    h = np.zeros_like(X)
+    for k in range(8):  # folds mostly along the row (the film is pulled taut along it), some across
+        along = k < 5
+        ang = rng.normal(0.0, 0.35) + (0.0 if along else math.pi / 2)
+        wl = rng.uniform(0.04, 0.12) if along else rng.uniform(0.08, 0.3)
+        # the fold's ridge runs along ``ang``: the height varies across it
+        u = -X * math.sin(ang) + Y * math.cos(ang)
+        h += rng.uniform(0.4, 1.0) * np.sin(2 * math.pi * u / wl + rng.uniform(0, 2 * math.pi)) ** 8
+    h /= h.max() if h.max() > 0 else 1.0
+    for cx, cy in crowns:
+        h *= 1.0 - np.exp(-((X - cx) ** 2 + (Y - cy) ** 2) / 0.05 ** 2)
+    Z = -look.wrinkles * h
+    V = np.stack([X, Y, Z], -1).reshape(-1, 3)
+    i = np.arange(nx - 1)[:, None] * ny + np.arange(ny - 1)[None, :]
+    i = i.ravel()
+    F = np.concatenate([np.stack([i, i + ny, i + ny + 1], 1), np.stack([i, i + ny + 1, i + 1], 1)])
+    uv = np.stack([4.0 * (X + length / 2) / length, 0.3 + 0.4 * (Y + width / 2) / width], -1).reshape(-1, 2)
+    return _mesh(V, F, uv)

@@ -1,0 +1,168 @@
+"""The bed around the plant ([bed]) and the camera's per-view draws ([camera] distance, target_jitter,
+aspect): off by default (the paper's lone plant, drawn as before), seeded, rendered and annotated."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from berrydata.bed import BedConfig, BedLook, bed_top_mesh, sample_bed
+from berrydata.camera import CameraConfig
+from berrydata.errors import RecipeError
+from berrydata.plant import PlantConfig, generate_plant, plant_row
+from berrydata.recipe import Recipe, load_recipe
+from berrydata.render import plant_world, view_camera
+from berrydata.seeds import neighbour_rng, plant_rng, view_rng
+
+ROW = {"bed.neighbours": 2, "bed.spacing": [0.3, 0.35], "bed.jitter": 0.02, "bed.mulch": ["silver", "white"],
+       "bed.wrinkles": [0.01, 0.02], "bed.gloss": [0.5, 1.0], "bed.ground": ["sand"]}
+
+
+def test_the_paper_bed_is_the_lone_plant_and_draws_nothing():
+    cfg = PlantConfig()
+    plant = generate_plant(cfg, plant_rng(0, 4), 4)
+    same, look = sample_bed(BedConfig(), cfg, 0, plant)
+    assert same is plant and look == BedLook() and BedConfig().is_paper
+    assert plant.crowns == ((0.0, 0.0),)
+
+
+def test_a_row_keeps_the_plants_berries_first_and_numbers_its_neighbours_after_them():
+    r = Recipe().override(**ROW)
+    row, look = plant_world(r, 3)
+    plant = generate_plant(r.plant, plant_rng(r.dataset.seed, 3), 3)
+    n = len(plant.berries)
+    assert row.plant_id == 3 and len(row.crowns) == 5 and row.crowns[0] == (0.0, 0.0)
+    assert [b.center for b in row.berries[:n]] == [b.center for b in plant.berries]  # the plant as it was
+    assert [b.berry_id for b in row.berries] == list(range(len(row.berries))) and len(row.berries) > n
+    xs = sorted(x for x, _ in row.crowns)
+    gaps = np.diff(xs)
+    assert all(0.3 - 0.04 - 1e-9 <= g <= 0.35 + 0.04 + 1e-9 for g in gaps)  # spacing +- jitter on both
+    assert all(abs(y) <= 0.02 + 1e-12 for _, y in row.crowns)
+    # neighbour k is the model of neighbour_rng(seed, plant, k), every part moved with its crown
+    i = n
+    for k, (x, y) in enumerate(row.crowns[1:], start=1):
+        nb = generate_plant(r.plant, neighbour_rng(r.dataset.seed, 3, k), 3)
+        for b in nb.berries:
+            assert np.allclose(row.berries[i].center, np.add(b.center, (x, y, 0.0)))
+            assert np.allclose(row.berries[i].stem, b.stem + (x, y, 0.0)) and row.berries[i].stage == b.stage
+            i += 1
+    assert i == len(row.berries)
+    assert look.mulch in ("mulch_silver", "mulch_white") and look.ground == "sand"
+    assert 0.01 <= look.wrinkles <= 0.02 and 0.5 <= look.gloss <= 1.0
+    again, look2 = plant_world(r, 3)
+    assert [b.center for b in again.berries] == [b.center for b in row.berries] and look2 == look
+    # neighbours are not plants of the dataset (no plant shared between splits)
+    dataset = {tuple(generate_plant(r.plant, plant_rng(r.dataset.seed, p), p).berries[0].center) for p in range(30)}
+    assert not dataset & {tuple(generate_plant(r.plant, neighbour_rng(r.dataset.seed, 3, k), 3).berries[0].center)
+                          for k in range(1, 5)}
+
+
+def test_plant_row_of_one_plant_at_the_origin_is_that_plant():
+    p = generate_plant(PlantConfig(), plant_rng(1, 0), 0)
+    one = plant_row([p], [(0.0, 0.0)])
+    assert [b.center for b in one.berries] == [b.center for b in p.berries] and one.crowns == p.crowns
+
+
+def test_the_folded_bed_top_lies_under_the_plants_and_is_flat_at_the_crowns():
+    look = BedLook(wrinkles=0.015, folds=7)
+    m = bed_top_mesh(2.0, 0.5, [(0.0, 0.0), (0.3, 0.0)], look)
+    z = m.vertices[:, 2]
+    assert z.max() <= 0 and z.min() >= -0.015 - 1e-12 and z.min() < -0.01
+    near = np.hypot(m.vertices[:, 0] - 0.3, m.vertices[:, 1]) < 0.015
+    assert near.any() and np.abs(z[near]).max() < 0.002
+    assert (m.face_normals[:, 2] > 0).all()  # faces up: drawn from above, culled from below
+    assert m.visual.uv[:, 0].min() >= 0 and m.visual.uv[:, 0].max() <= 4 + 1e-9
+
+
+@pytest.mark.parametrize("bad", [{"bed.neighbours": -1}, {"bed.neighbours": 1.5}, {"bed.spacing": [0.4, 0.3]},
+                                 {"bed.mulch": ["plaid"]}, {"bed.ground": []}, {"bed.wrinkles": [0, 1]},
+                                 {"camera.distance": [1.0, 0.5]}, {"camera.aspect": [0.0, 1.0]},
+                                 {"camera.target_jitter": [0.1, 0.1]}])
+def test_bad_bed_and_camera_settings_name_the_field(bad):
+    with pytest.raises(RecipeError, match=next(iter(bad)).split(".")[1]):
+        Recipe().override(**bad)
+
+
+def test_a_fixed_camera_draws_nothing_and_a_varied_one_draws_in_its_ranges():
+    fixed = CameraConfig()
+    assert not fixed.varies and fixed.view(0.3, 0.4, None) == fixed.at(0.3, 0.4)
+    cfg = CameraConfig(distance=(0.5, 1.0), target_jitter=(0.2, 0.1, 0.0), aspect=(0.75, 1.33))
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        cam = cfg.view(0.0, 0.0, rng)
+        assert 0.5 <= cam.config.radius <= 1.0
+        assert abs(cam.config.target[0]) <= 0.2 and abs(cam.config.target[1]) <= 0.1 and cam.config.target[2] == 0
+        assert 0.75 <= cam.aspect <= 1.33
+        K = cam.K
+        assert math.isclose(K[1, 1], cam.aspect * K[0, 0])
+        # from above, the camera is its distance over the look-at point
+        assert np.allclose(cam.position, np.add(cam.config.target, (0, 0, cam.config.radius)))
+    # a point projects where the anisotropic pinhole says
+    cam = cfg.view(0.0, 0.0, np.random.default_rng(1))
+    uv, z = cam.project(np.add(cam.config.target, [[0.05, 0.05, 0.0]]))
+    pc = cam.to_camera(np.add(cam.config.target, [[0.05, 0.05, 0.0]]))[0]
+    assert np.allclose(uv[0], [cam.K[0, 0] * pc[0] / pc[2] + 208, cam.K[1, 1] * pc[1] / pc[2] + 208])
+
+
+def test_the_view_camera_of_a_recipe_is_seeded_by_plant_and_view():
+    r = Recipe().override(**{"camera.distance": [0.4, 0.9], "camera.aspect": [0.8, 1.25]})
+    a = view_camera(r, 2, 5, view_rng(r.dataset.seed, 2, 5))
+    b = view_camera(r, 2, 5, view_rng(r.dataset.seed, 2, 5))
+    c = view_camera(r, 2, 6, view_rng(r.dataset.seed, 2, 6))
+    assert a == b and a != c
+    # the viewpoint is the one the paper's camera takes: drawn first from view_rng, as before
+    p = view_camera(Recipe(), 2, 5, view_rng(0, 2, 5))
+    assert (a.theta, a.phi) == (p.theta, p.phi) and p.config == Recipe().camera
+
+
+@pytest.mark.parametrize("renderer", ["gl", "tiny"])
+def test_a_row_renders_and_annotates_the_neighbours_berries(renderer, tmp_path):
+    from berrydata.collect import collect
+
+    r = Recipe().override(**{**ROW, "scene.renderer": renderer, "camera.image_size": 160, "dataset.num_plants": 2,
+                             "dataset.num_views": 3, "camera.distance": [0.8, 0.9], "workspace.phi_max": 0.2,
+                             "bed.neighbours": 1})
+    collect(r, tmp_path / "ds")
+    images, anns = [], []
+    for s in ("train", "val", "test"):
+        f = tmp_path / "ds" / "annotations" / f"instances_{s}.json"
+        if f.exists():
+            d = json.loads(f.read_text())
+            images += d["images"]
+            anns += d["annotations"]
+    assert images and all(i["bed"]["plants"] == 3 and i["bed"]["ground"] == "sand" for i in images)
+    own = {pid: len(generate_plant(r.plant, plant_rng(r.dataset.seed, pid), pid).berries) for pid in range(2)}
+    plant_of = {i["id"]: i["plant_id"] for i in images}
+    assert any(a["berry_id"] >= own[plant_of[a["image_id"]]] for a in anns)  # a neighbour's berry, annotated
+
+
+def test_glare_brightens_the_mulch_in_the_sun_with_gl_only():
+    from berrydata.scene import Lighting, Scene
+
+    r = Recipe().override(**{"scene.renderer": "gl", "camera.image_size": 96, "scene.noise_sigma": 0.0})
+    plant = generate_plant(r.plant, plant_rng(0, 0), 0)
+    light = Lighting((0.0, 0.0, 1.0), (1.0, 1.0, 1.0), 0.5, 0.5, 0.0)  # the sun straight above: glare mid-frame
+    cam = r.camera.at(0.0, 0.0)
+    with Scene(r.scene) as sc:
+        sc.set_plant(plant, BedLook(gloss=0.0))
+        dull = sc.render(cam, np.random.default_rng(0), light)
+        sc.set_plant(plant, BedLook(gloss=1.0))
+        shiny = sc.render(cam, np.random.default_rng(0), light)
+        n_bodies = len(sc.backend._bodies)
+        sc.set_plant(plant)
+        paper = sc.render(cam, np.random.default_rng(0), light)
+    bed = dull.seg == n_bodies - 2  # the bed: the body before the ground (scene_bodies)
+    assert bed.sum() > 100
+    assert np.array_equal(dull.rgb, paper.rgb)  # no glare: the paper's formula exactly
+    d = shiny.rgb[bed].astype(int) - dull.rgb[bed].astype(int)
+    assert d.min() >= 0 and d.max() > 60 and (d.max(1) > 20).sum() > 50  # a bright highlight, never darker
+    assert np.array_equal(shiny.rgb[~bed], dull.rgb[~bed])
+
+
+def test_the_field_recipe_is_a_row_seen_from_above_and_the_paper_recipe_stays_the_paper():
+    field, paper = load_recipe("field"), load_recipe("paper")
+    assert field.bed.neighbours >= 2 and field.camera.varies and field.workspace.phi_max <= 0.5
+    assert paper.bed.is_paper and not paper.camera.varies
