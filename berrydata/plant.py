@@ -92,16 +92,23 @@ class PlantConfig:
     flower_radius: tuple[float, float] = (0.011, 0.016)  # U(range) metres, petal tips (a bud: half of it)
     flower_reach: tuple[float, float] = (0.05, 0.2)  # U(range) metres from the crown, horizontally
     flower_height: tuple[float, float] = (0.05, 0.15)  # U(range) metres above the bed
+    # -- a tabletop (ours; None: every berry rests on the bed, as the original's): berries that would rest
+    # farther than hang_beyond metres across the row (|y|; set it to half the scene's bed_width, the gutter)
+    # hang over its edge instead, their stems bent over it, hang_length metres below its top
+    hang_beyond: float | None = None
+    hang_length: tuple[float, float] = (0.04, 0.2)  # U(range) metres of the berry's centre below the edge
 
     def __post_init__(self):
         for name in ("ripe_count", "unripe_count", "green_count", "stem_length", "leaf_stems",
                      "leaf_length", "leaflet_scale", "berry_height", "leaf_pitch", "flower_count", "flower_radius",
-                     "flower_reach", "flower_height"):
+                     "flower_reach", "flower_height", "hang_length"):
             v = getattr(self, name)
             if not (isinstance(v, (tuple, list)) and len(v) == 2 and all(isinstance(x, (int, float)) for x in v)):
                 raise RecipeError(f"plant.{name} must be a pair of numbers, got {v!r}")
             object.__setattr__(self, name, (float(v[0]), float(v[1])))
-        for name in ("flower_radius", "flower_reach", "flower_height"):
+        if self.hang_beyond is not None and not (isinstance(self.hang_beyond, (int, float)) and 0 < self.hang_beyond <= 2):
+            raise RecipeError(f"plant.hang_beyond must be in (0, 2] metres (or absent), got {self.hang_beyond!r}")
+        for name in ("flower_radius", "flower_reach", "flower_height", "hang_length"):
             lo, hi = getattr(self, name)
             if not 0 < lo <= hi:
                 raise RecipeError(f"plant.{name} must satisfy 0 < low <= high metres, got {getattr(self, name)}")
@@ -247,6 +254,23 @@ def _berry_pose(rng, yaw: float, radius: float, dist: float, cfg: PlantConfig):
     # The lowest point of the bounding sphere rests berry_height above the bed.
     lift = rng.uniform(*cfg.berry_height)
     center = np.array([dist * math.cos(yaw), dist * math.sin(yaw), radius + lift])
+    return (center, *_berry_frame(rng, center, axis, radius))
+
+
+def _hanging_pose(rng, yaw: float, radius: float, dist: float, cfg: PlantConfig):
+    """Centre, orientation and calyx of a berry hanging over the gutter's edge on the side of ``yaw``,
+    and the point of the edge its stem bends over."""
+    side = math.copysign(1.0, math.sin(yaw))
+    x = dist * math.cos(yaw)
+    edge = np.array([0.8 * x, side * cfg.hang_beyond, 0.0])
+    center = np.array([x, side * (cfg.hang_beyond + radius + rng.uniform(0.0, 0.04)), -rng.uniform(*cfg.hang_length)])
+    tilt = rng.uniform(0.0, 0.45)  # hangs nearly plumb, the tip leaning away from the gutter
+    axis = -math.cos(tilt) * np.array([0.0, 0.0, 1.0]) + math.sin(tilt) * np.array([0.0, side, 0.0])
+    return (center, *_berry_frame(rng, center, axis, radius), edge)
+
+
+def _berry_frame(rng, center: np.ndarray, axis: np.ndarray, radius: float):
+    """The orientation (quaternion) and calyx point of a berry at ``center`` whose tip points along ``axis``."""
     # Local frame: -z_local = tip direction; x_local a random roll about the axis.
     z_l = -axis
     ref = np.array([0.0, 0.0, 1.0]) if abs(z_l[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
@@ -258,7 +282,7 @@ def _berry_pose(rng, yaw: float, radius: float, dist: float, cfg: PlantConfig):
     y_r = np.cross(z_l, x_r)
     R = np.stack([x_r, y_r, z_l], axis=1)
     calyx = center + 0.8 * radius * z_l
-    return center, _quat_from_matrix(R), calyx
+    return _quat_from_matrix(R), calyx
 
 
 def generate_plant(cfg: PlantConfig, rng: np.random.Generator, plant_id: int = 0) -> Plant:
@@ -283,6 +307,9 @@ def generate_plant(cfg: PlantConfig, rng: np.random.Generator, plant_id: int = 0
             length = max(0.05, cfg.stem_gain * rng.normal(*cfg.stem_length))
             dist = max(0.04, length)
             center, quat, calyx = _berry_pose(rng, yaw, radius, dist, cfg)
+            edge = None
+            if cfg.hang_beyond is not None and abs(dist * math.sin(yaw)) > cfg.hang_beyond:
+                center, quat, calyx, edge = _hanging_pose(rng, yaw, radius, dist, cfg)
             if all(np.linalg.norm(center - c) >= radius + r for c, r in zip(placed_c, placed_r)):
                 ok = True
                 break
@@ -293,6 +320,12 @@ def generate_plant(cfg: PlantConfig, rng: np.random.Generator, plant_id: int = 0
         peak = crown_top + 0.5 * (calyx - crown_top)
         peak[2] = max(crown_top[2], calyx[2]) + rng.uniform(0.02, 0.06)
         stem = _bezier(crown_top, peak, calyx, 7)
+        if edge is not None:  # over the gutter's edge, then down to the calyx
+            over = edge + np.array([0.0, 0.0, 0.006])
+            up = 0.5 * (crown_top + over)
+            up[2] = max(crown_top[2], over[2]) + peak[2] - max(crown_top[2], calyx[2])
+            down = over + np.array([0.0, 0.5 * (calyx[1] - over[1]), 0.0])
+            stem = np.vstack([_bezier(crown_top, up, over, 5), _bezier(over, down, calyx, 5)[1:]])
         shape = (rng.uniform(1.05, 1.35), rng.uniform(0.26, 0.38))
         berries.append(Berry(len(berries), stage, tuple(center.tolist()), float(radius), quat, stem, shape,
                              int(rng.integers(0, 3))))

@@ -166,3 +166,29 @@ def test_the_field_recipe_is_a_row_seen_from_above_and_the_paper_recipe_stays_th
     field, paper = load_recipe("field"), load_recipe("paper")
     assert field.bed.neighbours >= 2 and field.camera.varies and field.workspace.phi_max <= 0.5
     assert paper.bed.is_paper and not paper.camera.varies
+
+
+def test_on_a_tabletop_the_berries_beyond_the_gutter_hang_over_its_edge():
+    cfg = PlantConfig(hang_beyond=0.12, hang_length=(0.04, 0.2))
+    hung = 0
+    for pid in range(6):
+        p = generate_plant(cfg, plant_rng(0, pid), pid)
+        for b in p.berries:
+            x, y, z = b.center
+            if abs(y) > 0.12:  # over the edge: below the gutter's top, its stem over the edge
+                hung += 1
+                assert -0.2 - 1e-9 <= z <= -0.04 + 1e-9 and abs(y) >= 0.12 + b.radius - 1e-9
+                over = b.stem[np.argmin(np.abs(np.abs(b.stem[:, 1]) - 0.12))]
+                assert over[2] >= 0 and b.stem[-1][2] < 0
+            else:
+                assert z >= b.radius - 1e-9  # resting on the gutter's top
+    assert hung >= 10
+    assert PlantConfig().hang_beyond is None
+    with pytest.raises(RecipeError, match="hang_beyond"):
+        PlantConfig(hang_beyond=-0.1)
+
+
+def test_the_tabletop_recipe_looks_across_a_raised_gutter_from_the_aisle():
+    t = load_recipe("tabletop")
+    assert t.plant.hang_beyond == t.scene.bed_width / 2 and t.scene.bed_height >= 0.5
+    assert t.workspace.phi_min > 1.0 and t.bed.neighbours >= 2 and t.camera.target[2] < 0

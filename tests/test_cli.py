@@ -17,6 +17,12 @@ ROOT = Path(__file__).resolve().parent.parent
 def test_demo_recipe_file_spells_out_the_embedded_default():
     assert load_recipe(ROOT / "datasets" / "demo.toml") == Recipe()
     assert Recipe().dataset.num_images == 200
+    # every key of every table is there (a key whose default is "absent" as a comment)
+    text = (ROOT / "datasets" / "demo.toml").read_text()
+    for section, fields in Recipe().to_dict().items():
+        assert f"[{section}]" in text
+        for name in fields:
+            assert f"\n{name} = " in text or f"\n# {name} = " in text, f"{section}.{name}"
 
 
 def test_paper_recipe_reproduces_the_papers_setup():
