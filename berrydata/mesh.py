@@ -377,13 +377,20 @@ def _noise(rng, shape, scale: int) -> np.ndarray:
     return cv2.resize(g, (w, h), interpolation=cv2.INTER_CUBIC)
 
 
-def berry_texture(stage: int, rng: np.random.Generator, size: int = 128) -> np.ndarray:
-    """Berry atlas (size, size, 3) uint8 for a stage: flesh with achenes (v < 0.8), calyx above."""
+#: The "sunlit" look of ripe berries (ours, from field photographs): a brighter, more orange red, and
+#: achenes that barely stand out of the flesh. Other stages look as in the paper's.
+SUNLIT_RIPE_RGB = {"red_1": (226, 58, 38), "red_2": (204, 34, 28)}
+
+
+def berry_texture(stage: int, rng: np.random.Generator, size: int = 128, style: str = "paper") -> np.ndarray:
+    """Berry atlas (size, size, 3) uint8 for a stage: flesh with achenes (v < 0.8), calyx above.
+    ``style`` "sunlit": ``SUNLIT_RIPE_RGB`` for the ripe stages, achenes of the flesh's colour."""
     import cv2
 
     st = STAGES[stage]
     H = W = size
-    base = np.asarray(st.rgb, np.float32)
+    sunlit = style == "sunlit" and st.name in SUNLIT_RIPE_RGB
+    base = np.asarray(SUNLIT_RIPE_RGB[st.name] if sunlit else st.rgb, np.float32)
     tex = np.empty((H, W, 3), np.float32)
     v = (np.arange(H)[:, None] + 0.5) / H  # v-up: row i is v = i / H
     s = np.clip((BERRY_FLESH_V[1] - v) / (BERRY_FLESH_V[1] - BERRY_FLESH_V[0]), 0, 1)  # 0 top, 1 tip
@@ -399,6 +406,8 @@ def berry_texture(stage: int, rng: np.random.Generator, size: int = 128) -> np.n
     tex += 10.0 * _noise(rng, (H, W), 16)[..., None]
     # achenes: a staggered lattice of small seeds, each a dimple with a yellowish seed
     seed_col = np.array([205, 170, 60], np.float32) if st.label == "ripe" else np.array([190, 185, 120], np.float32)
+    if sunlit:
+        seed_col = 0.6 * base + 0.4 * seed_col
     n_cols, n_rows = 14, 12
     for r in range(n_rows):
         vv = BERRY_FLESH_V[0] + (BERRY_FLESH_V[1] - BERRY_FLESH_V[0]) * (r + 0.5) / n_rows

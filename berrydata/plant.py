@@ -9,6 +9,7 @@ Units: metres and radians. Orientations are unit quaternions (x, y, z, w) as pyb
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -97,18 +98,29 @@ class PlantConfig:
     # hang over its edge instead, their stems bent over it, hang_length metres below its top
     hang_beyond: float | None = None
     hang_length: tuple[float, float] = (0.04, 0.2)  # U(range) metres of the berry's centre below the edge
+    # -- the berries' skin (ours; off: the paper's look): the share of berries with the sunlit look (a
+    # brighter orange-red, ``mesh.SUNLIT_RIPE_RGB``) and the glare of the sun on them, U(range) per plant
+    # (gl only). Drawn after everything else: a plant without them draws what it drew before.
+    sunlit_berries: float = 0.0
+    berry_gloss: tuple[float, float] = (0.0, 0.0)
+    berry_elongation: tuple[float, float] = (1.05, 1.35)  # U(range): length / width of a berry (ours)
 
     def __post_init__(self):
         for name in ("ripe_count", "unripe_count", "green_count", "stem_length", "leaf_stems",
                      "leaf_length", "leaflet_scale", "berry_height", "leaf_pitch", "flower_count", "flower_radius",
-                     "flower_reach", "flower_height", "hang_length"):
+                     "flower_reach", "flower_height", "hang_length", "berry_gloss", "berry_elongation"):
             v = getattr(self, name)
             if not (isinstance(v, (tuple, list)) and len(v) == 2 and all(isinstance(x, (int, float)) for x in v)):
                 raise RecipeError(f"plant.{name} must be a pair of numbers, got {v!r}")
             object.__setattr__(self, name, (float(v[0]), float(v[1])))
+        if not (isinstance(self.sunlit_berries, (int, float)) and 0 <= self.sunlit_berries <= 1):
+            raise RecipeError(f"plant.sunlit_berries must be a share in [0, 1], got {self.sunlit_berries!r}")
+        lo, hi = self.berry_gloss
+        if not 0 <= lo <= hi <= 2:
+            raise RecipeError(f"plant.berry_gloss must satisfy 0 <= low <= high <= 2, got {self.berry_gloss}")
         if self.hang_beyond is not None and not (isinstance(self.hang_beyond, (int, float)) and 0 < self.hang_beyond <= 2):
             raise RecipeError(f"plant.hang_beyond must be in (0, 2] metres (or absent), got {self.hang_beyond!r}")
-        for name in ("flower_radius", "flower_reach", "flower_height", "hang_length"):
+        for name in ("flower_radius", "flower_reach", "flower_height", "hang_length", "berry_elongation"):
             lo, hi = getattr(self, name)
             if not 0 < lo <= hi:
                 raise RecipeError(f"plant.{name} must satisfy 0 < low <= high metres, got {getattr(self, name)}")
@@ -146,7 +158,8 @@ class Berry:
     orientation: tuple[float, float, float, float]  # quaternion (x, y, z, w): local -z is the tip
     stem: np.ndarray  # (M, 3) polyline from the crown to the calyx, metres
     shape: tuple[float, float]  # (elongation: length / width, shoulder: where along the axis it is widest)
-    texture_variant: int
+    texture_variant: int  # 0-2: the paper's look; 3-5: the sunlit look (``PlantConfig.sunlit_berries``)
+    gloss: float = 0.0  # the sun's white highlight on its skin (gl only; ``PlantConfig.berry_gloss``)
 
     @property
     def stage_info(self) -> Stage:
@@ -200,7 +213,7 @@ def plant_row(plants: list[Plant], offsets: list[tuple[float, float]]) -> Plant:
         d = np.array([dx, dy, 0.0])
         for b in plant.berries:
             berries.append(Berry(len(berries), b.stage, tuple((np.array(b.center) + d).tolist()), b.radius,
-                                 b.orientation, b.stem + d, b.shape, b.texture_variant))
+                                 b.orientation, b.stem + d, b.shape, b.texture_variant, b.gloss))
         stems += [LeafStem(ls.path + d, ls.leaflets, ls.curl) for ls in plant.leaf_stems]
         flowers += [Flower(tuple((np.array(f.center) + d).tolist()), f.normal, f.radius, f.stalk + d, f.is_open, f.spin)
                     for f in plant.flowers]
@@ -326,7 +339,7 @@ def generate_plant(cfg: PlantConfig, rng: np.random.Generator, plant_id: int = 0
             up[2] = max(crown_top[2], over[2]) + peak[2] - max(crown_top[2], calyx[2])
             down = over + np.array([0.0, 0.5 * (calyx[1] - over[1]), 0.0])
             stem = np.vstack([_bezier(crown_top, up, over, 5), _bezier(over, down, calyx, 5)[1:]])
-        shape = (rng.uniform(1.05, 1.35), rng.uniform(0.26, 0.38))
+        shape = (rng.uniform(*cfg.berry_elongation), rng.uniform(0.26, 0.38))
         berries.append(Berry(len(berries), stage, tuple(center.tolist()), float(radius), quat, stem, shape,
                              int(rng.integers(0, 3))))
         placed_c.append(center)
@@ -366,4 +379,9 @@ def generate_plant(cfg: PlantConfig, rng: np.random.Generator, plant_id: int = 0
         radius = rng.uniform(*cfg.flower_radius) * (1.0 if is_open else 0.5)
         flowers.append(Flower(tuple(center.tolist()), tuple(normal.tolist()), float(radius),
                               _bezier(crown_top, peak, center, 6), is_open, float(rng.uniform(0, 2 * math.pi))))
+    # -- the berries' skin, drawn last
+    if cfg.sunlit_berries > 0 or cfg.berry_gloss != (0.0, 0.0):
+        gloss = float(rng.uniform(*cfg.berry_gloss))
+        berries = [dataclasses.replace(b, gloss=gloss, texture_variant=b.texture_variant + 3 * bool(rng.random() < cfg.sunlit_berries))
+                   for b in berries]
     return Plant(plant_id, tuple(berries), tuple(leaf_stems), cfg.crown_height, dropped, tuple(flowers))

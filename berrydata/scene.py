@@ -37,7 +37,7 @@ __all__ = ["SceneConfig", "Render", "Lighting", "Scene", "Body", "RENDERERS", "s
            "pixel_noise", "renderer_info", "describe_renderer"]
 
 RENDERERS = ("auto", "gl", "tiny")
-N_BERRY_TEXTURE_VARIANTS = 3  # must match plant.Berry.texture_variant's range
+N_BERRY_TEXTURE_VARIANTS = 3  # must match plant.Berry.texture_variant's range (3 more: the sunlit look)
 _TEXTURE_SEED = 20240917  # textures are fixed: the same in every process and run
 
 
@@ -192,6 +192,9 @@ def scene_textures() -> dict[str, np.ndarray]:
     for tone in ("silver", "white"):  # the bed's looks (``berrydata.bed``), drawn after the flower
         tex[f"mulch_{tone}"] = meshes.mulch_texture(rng, tone=tone)
     tex["sand"] = meshes.dirt_texture(rng, base=(178, 150, 114))
+    for si in range(len(STAGES)):  # the sunlit look: variants N .. 2N - 1 (plant.PlantConfig.sunlit_berries)
+        for k in range(N_BERRY_TEXTURE_VARIANTS, 2 * N_BERRY_TEXTURE_VARIANTS):
+            tex[f"berry_{si}_{k}"] = meshes.berry_texture(si, rng, style="sunlit")
     for a in tex.values():
         a.setflags(write=False)
     return tex
@@ -214,7 +217,8 @@ def scene_bodies(plant: Plant, leaflet_size: float, config: SceneConfig, look: B
     if blossoms is not None:
         bodies.append(Body(blossoms, "flower"))
     for berry in plant.berries:
-        bodies.append(Body(meshes.berry_world_mesh(berry), f"berry_{berry.stage}_{berry.texture_variant}", berry.berry_id))
+        bodies.append(Body(meshes.berry_world_mesh(berry), f"berry_{berry.stage}_{berry.texture_variant}", berry.berry_id,
+                           gloss=berry.gloss))
     hole = meshes.disc_mesh(look.hole, 0.0008, uv_scale=0.1)  # planting hole, over the plastic
     for x, y in plant.crowns:
         m = hole if (x, y) == (0.0, 0.0) else meshes.transformed(hole, np.eye(3), (x, y, 0.0))

@@ -192,3 +192,22 @@ def test_the_tabletop_recipe_looks_across_a_raised_gutter_from_the_aisle():
     t = load_recipe("tabletop")
     assert t.plant.hang_beyond == t.scene.bed_width / 2 and t.scene.bed_height >= 0.5
     assert t.workspace.phi_min > 1.0 and t.bed.neighbours >= 2 and t.camera.target[2] < 0
+
+
+def test_the_sunlit_look_and_the_berries_gloss_are_drawn_last_and_keep_the_plant():
+    from berrydata.scene import scene_textures
+
+    base = PlantConfig()
+    skin = PlantConfig(sunlit_berries=1.0, berry_gloss=(0.3, 0.6))
+    for pid in range(4):
+        a, b = generate_plant(base, plant_rng(0, pid), pid), generate_plant(skin, plant_rng(0, pid), pid)
+        assert [x.center for x in a.berries] == [x.center for x in b.berries]  # the same plant
+        assert all(x.texture_variant + 3 == y.texture_variant for x, y in zip(a.berries, b.berries))
+        assert all(x.gloss == 0 for x in a.berries) and len({y.gloss for y in b.berries}) == 1
+        assert all(0.3 <= y.gloss <= 0.6 for y in b.berries)
+    tex = scene_textures()
+    red = [k for k in tex if k.startswith("berry_0_")]
+    assert sorted(red) == [f"berry_0_{k}" for k in range(6)]
+    assert tex["berry_0_3"][10:90].reshape(-1, 3).mean(0)[0] > tex["berry_0_0"][10:90].reshape(-1, 3).mean(0)[0] + 10
+    long = generate_plant(PlantConfig(berry_elongation=(1.5, 1.6)), plant_rng(0, 0), 0)
+    assert all(1.5 <= b.shape[0] <= 1.6 for b in long.berries)
