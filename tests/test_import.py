@@ -209,3 +209,12 @@ def test_the_learning_curves_subsets_keep_val_and_test_and_repeat_n_training_pho
     assert len({i["id"] for i in train["images"]}) == len(names)  # every listing its own image id
     assert read_split(d, "val") == read_split(field, "val") and read_split(d, "test") == read_split(field, "test")
     assert check_dataset(d) == [] and read_manifest(d)["partial_labels"]
+
+
+def test_the_learning_curves_plot_is_drawn_from_its_rows(tmp_path):
+    from research.field_learning_curve import plot
+
+    rows = [{"photos": n, "start": s, "test": {"AP50": 0.5 + n / 1000, "recall": 0.6}}
+            for n, s in ((0, "synthetic"), (10, "synthetic"), (10, "scratch"), (302, "scratch"))]
+    plot(rows, tmp_path / "curve.png")
+    assert (tmp_path / "curve.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
