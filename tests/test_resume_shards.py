@@ -30,7 +30,9 @@ def _toml(d: dict) -> str:
         if isinstance(v, (list, tuple)):
             return "[" + ", ".join(val(x) for x in v) + "]"
         return repr(v)
-    return "\n".join(f"[{sec}]\n" + "\n".join(f"{k} = {val(v)}" for k, v in vals.items()) for sec, vals in d.items()) + "\n"
+    # TOML has no null: a field whose default is "absent" (None) is left out
+    return "\n".join(f"[{sec}]\n" + "\n".join(f"{k} = {val(v)}" for k, v in vals.items() if v is not None)
+                     for sec, vals in d.items()) + "\n"
 
 
 def _files(out):
