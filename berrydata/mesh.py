@@ -353,8 +353,10 @@ def disc_mesh(radius: float, z: float, sides: int = 16, uv_scale: float = 1.0) -
     return _mesh(V, F, uv)
 
 
-def box_mesh(size_x: float, size_y: float, top: float, bottom: float, slope: float) -> trimesh.Trimesh:
-    """A raised bed: flat top at ``top``, sides sloping out by ``slope`` metres down to ``bottom``."""
+def box_mesh(size_x: float, size_y: float, top: float, bottom: float, slope: float,
+             with_top: bool = True) -> trimesh.Trimesh:
+    """A raised bed: flat top at ``top`` (left out with ``with_top=False``), sides sloping out by ``slope``
+    metres down to ``bottom``."""
     hx, hy = size_x / 2, size_y / 2
     V = [[-hx, -hy, top], [hx, -hy, top], [hx, hy, top], [-hx, hy, top],
          [-hx, -hy - slope, bottom], [hx, -hy - slope, bottom], [hx, hy + slope, bottom], [-hx, hy + slope, bottom]]
@@ -362,7 +364,7 @@ def box_mesh(size_x: float, size_y: float, top: float, bottom: float, slope: flo
          [4, 5, 1], [4, 1, 0],  # -y side
          [3, 2, 6], [3, 6, 7]]  # +y side
     uv = [[0, 0.3], [4, 0.3], [4, 0.7], [0, 0.7], [0, 0], [4, 0], [4, 1], [0, 1]]
-    return _mesh(V, F, uv)
+    return _mesh(V, F if with_top else F[2:], uv)
 
 
 # ---------------------------------------------------------------------------------------------

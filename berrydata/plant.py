@@ -61,6 +61,7 @@ STAGE_INDEX = {s.name: i for i, s in enumerate(STAGES)}
 RIPE_STAGES = tuple(i for i, s in enumerate(STAGES) if s.label == "ripe")
 PINK_STAGES = tuple(i for i, s in enumerate(STAGES) if s.name.startswith("pink"))
 GREEN_STAGES = (STAGE_INDEX["green"],)
+BERRY_LOOKS = 3  # texture variants of a stage's berries (as many again with the sunlit look)
 
 
 @dataclass(frozen=True)
@@ -158,7 +159,7 @@ class Berry:
     orientation: tuple[float, float, float, float]  # quaternion (x, y, z, w): local -z is the tip
     stem: np.ndarray  # (M, 3) polyline from the crown to the calyx, metres
     shape: tuple[float, float]  # (elongation: length / width, shoulder: where along the axis it is widest)
-    texture_variant: int  # 0-2: the paper's look; 3-5: the sunlit look (``PlantConfig.sunlit_berries``)
+    texture_variant: int  # below BERRY_LOOKS: the paper's look; above: the sunlit look (``PlantConfig.sunlit_berries``)
     gloss: float = 0.0  # the sun's white highlight on its skin (gl only; ``PlantConfig.berry_gloss``)
 
     @property
@@ -346,7 +347,7 @@ def generate_plant(cfg: PlantConfig, rng: np.random.Generator, plant_id: int = 0
             stem = np.vstack([_bezier(crown_top, up, over, 5), _bezier(over, down, calyx, 5)[1:]])
         shape = (rng.uniform(*cfg.berry_elongation), rng.uniform(0.26, 0.38))
         berries.append(Berry(len(berries), stage, tuple(center.tolist()), float(radius), quat, stem, shape,
-                             int(rng.integers(0, 3))))
+                             int(rng.integers(0, BERRY_LOOKS))))
         placed_c.append(center)
         placed_r.append(radius)
     # -- leaf stems
@@ -387,6 +388,6 @@ def generate_plant(cfg: PlantConfig, rng: np.random.Generator, plant_id: int = 0
     # -- the berries' skin, drawn last
     if cfg.sunlit_berries > 0 or cfg.berry_gloss != (0.0, 0.0):
         gloss = float(rng.uniform(*cfg.berry_gloss))
-        berries = [dataclasses.replace(b, gloss=gloss, texture_variant=b.texture_variant + 3 * bool(rng.random() < cfg.sunlit_berries))
+        berries = [dataclasses.replace(b, gloss=gloss, texture_variant=b.texture_variant + BERRY_LOOKS * bool(rng.random() < cfg.sunlit_berries))
                    for b in berries]
     return Plant(plant_id, tuple(berries), tuple(leaf_stems), cfg.crown_height, dropped, tuple(flowers))

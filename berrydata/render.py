@@ -67,6 +67,7 @@ def render_plant(recipe: Recipe, scene, plant_id: int, split: str) -> tuple[Plan
     ds = recipe.dataset
     res = PlantResult(plant_id, split)
     files: dict[str, bytes] = {}
+    row = not recipe.bed.is_paper
     for plant, view_id, cam, render, anns in render_views(recipe, scene, plant_id):
         res.berries, res.dropped_berries = len(plant.berries), plant.dropped_berries
         name = image_name(plant_id, view_id, ds.image_format)
@@ -81,7 +82,7 @@ def render_plant(recipe: Recipe, scene, plant_id: int, split: str) -> tuple[Plan
         res.images.append(image_record(plant_id, view_id, ds.num_views, name, cam, render.lighting))
         if photo:
             res.images[-1]["photo"] = photo
-        if not recipe.bed.is_paper:
+        if row:
             res.images[-1]["bed"] = {**scene.look.to_json(), "plants": len(plant.crowns)}
         kept = [a for a in anns if a.keep or recipe.annotate.rejected == "ignore"]
         res.annotations.append([annotation_record(a, plant.berries[a.berry_id], recipe.annotate.bbox) for a in kept])

@@ -31,13 +31,13 @@ from .bed import BedLook, bed_top_mesh
 from .camera import Camera
 from .errors import RecipeError, RendererError, recipe_range
 from .flowers import flower_texture, flowers_mesh
-from .plant import STAGES, Plant
+from .plant import BERRY_LOOKS, STAGES, Plant
 
 __all__ = ["SceneConfig", "Render", "Lighting", "Scene", "Body", "RENDERERS", "scene_bodies", "scene_textures",
            "pixel_noise", "renderer_info", "describe_renderer"]
 
 RENDERERS = ("auto", "gl", "tiny")
-N_BERRY_TEXTURE_VARIANTS = 3  # must match plant.Berry.texture_variant's range (3 more: the sunlit look)
+N_BERRY_TEXTURE_VARIANTS = BERRY_LOOKS  # plant.Berry.texture_variant's range (as many more: the sunlit look)
 _TEXTURE_SEED = 20240917  # textures are fixed: the same in every process and run
 
 
@@ -223,10 +223,11 @@ def scene_bodies(plant: Plant, leaflet_size: float, config: SceneConfig, look: B
     for x, y in plant.crowns:
         m = hole if (x, y) == (0.0, 0.0) else meshes.transformed(hole, np.eye(3), (x, y, 0.0))
         bodies.append(Body(m, "dirt", caster=False, ground=True))
-    bed = meshes.box_mesh(8.0, config.bed_width, 0.0, -config.bed_height, 0.1)
     if look.wrinkles > 0:  # the folded top, and the box's sloping sides
-        sides = meshes._mesh(bed.vertices, bed.faces[2:], bed.visual.uv)
-        bed = meshes.merge([bed_top_mesh(8.0, config.bed_width, plant.crowns, look), sides])
+        bed = meshes.merge([bed_top_mesh(8.0, config.bed_width, plant.crowns, look),
+                            meshes.box_mesh(8.0, config.bed_width, 0.0, -config.bed_height, 0.1, with_top=False)])
+    else:
+        bed = meshes.box_mesh(8.0, config.bed_width, 0.0, -config.bed_height, 0.1)
     bodies.append(Body(bed, look.mulch, gloss=look.gloss, ground=True))
     bodies.append(Body(meshes.quad_mesh(8.0, 8.0, -config.bed_height, uv_repeat=10.0), look.ground, caster=False,
                        ground=True))
