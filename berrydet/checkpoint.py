@@ -2,7 +2,7 @@
 
 A checkpoint is a dict of plain values and tensors::
 
-    format "berrydet-1", model, width, img_size, anchors (A, 2) grid cells, class_names,
+    format "berrydet-1", model, width, xy_scale (absent: 1), img_size, anchors (A, 2) grid cells, class_names,
     category_ids, state_dict, and for resuming: epoch, optimizer, best_map, history, seed, args
 """
 
@@ -25,7 +25,7 @@ REQUIRED = ("model", "width", "img_size", "anchors", "class_names", "category_id
 
 def save_checkpoint(path: str | Path, model: YOLO, img_size: int, class_names, category_ids, **extra) -> None:
     """Write atomically (``berrydata.atomic.atomic_open``: a unique temporary file, fsync, rename)."""
-    ckpt = {"format": FORMAT, "model": model.name, "width": model.width, "img_size": int(img_size),
+    ckpt = {"format": FORMAT, "model": model.name, "width": model.width, "xy_scale": model.xy_scale, "img_size": int(img_size),
             "anchors": model.anchors.detach().cpu().tolist(), "class_names": list(class_names),
             "category_ids": [int(c) for c in category_ids],
             "state_dict": {k: v.detach().cpu() for k, v in model.state_dict().items()}, **extra}
@@ -49,7 +49,7 @@ def load_checkpoint(path: str | Path) -> dict:
 
 def model_from_checkpoint(ckpt: dict) -> YOLO:
     try:
-        model = YOLO(ckpt["model"], len(ckpt["class_names"]), ckpt["anchors"], ckpt["width"])
+        model = YOLO(ckpt["model"], len(ckpt["class_names"]), ckpt["anchors"], ckpt["width"], ckpt.get("xy_scale", 1.0))
         model.load_state_dict(ckpt["state_dict"])
     except (ValueError, RuntimeError, KeyError, TypeError) as e:
         raise DetError(f"checkpoint does not fit its model: {e}") from None

@@ -17,13 +17,16 @@ from berrydata.options import check_settings, default_of, setting
 
 from .errors import DetError
 
-__all__ = ["TrainConfig", "CONFIGS", "DEFAULT_CONFIG", "MODEL_NAMES", "OPTIMIZERS", "ANCHOR_SOURCES", "BOX_LOSSES",
-           "NUM_ANCHORS", "default_of", "COMPARED_ON_RESUME"]
+__all__ = ["TrainConfig", "CONFIGS", "DEFAULT_CONFIG", "MODEL_NAMES", "OPTIMIZERS", "ANCHOR_SOURCES", "BOX_LOSSES", "OBJ_LOSSES", "CELLS",
+           "NUM_ANCHORS", "PRECISIONS", "default_of", "COMPARED_ON_RESUME"]
 
-MODEL_NAMES = ("yolov2-tiny", "yolov2", "yolov2-tiny-s16")  # ``berrydet.model.MODELS`` maps these to their backbones
+MODEL_NAMES = ("yolov2-tiny", "yolov2", "yolov2-tiny-s16", "yolov2-tiny-s8")  # ``berrydet.model.MODELS`` maps these to their backbones
 OPTIMIZERS = ("adamw", "sgd")
 ANCHOR_SOURCES = ("kmeans", "voc")
+PRECISIONS = ("auto", "fp32", "bf16", "fp16")  # berrydet.device.autocast_dtype resolves "auto"
 BOX_LOSSES = ("mse", "ciou")  # "mse": YOLOv2's; "ciou": 1 - complete IoU of the decoded box (departure)
+OBJ_LOSSES = ("mse", "bce")  # "mse": YOLOv2's on sigmoid(to); "bce": binary cross-entropy to the same targets (departure)
+CELLS = (1, 3)  # cells that learn a box: its centre's (YOLOv2's), or also the two nearest neighbours (YOLOv5's)
 NUM_ANCHORS = 5  # YOLOv2's: k of the k-means, and the length of the VOC anchors
 DEFAULT_CONFIG = "berry"
 
@@ -36,7 +39,7 @@ CONFIGS: dict[str, dict] = {
     "berry": {},
     # the paper's detector settings (tiny YOLOv2 at 416 px, YOLOv2's loss and assignment), every departure off
     "yolov2": {"model": "yolov2-tiny", "width": 1.0, "epochs": 30, "mosaic": 0.0, "ema": 0.0, "positive_iou": 0.0,
-               "box_loss": "mse"},
+               "box_loss": "mse", "obj_loss": "mse", "cells": 1},
 }
 
 
@@ -47,7 +50,7 @@ class TrainConfig:
     config: str = setting(DEFAULT_CONFIG, "Named configuration the other fields start from: berry (the best "
                           "measured) or yolov2 (the paper's, every departure off); flags override single fields.",
                           choices=tuple(CONFIGS))
-    model: str = setting("yolov2-tiny-s16", "Model: tiny YOLOv2 (the original's), its stride-16 variant, or YOLOv2.",
+    model: str = setting("yolov2-tiny-s16", "Model: tiny YOLOv2 (the original's), its stride-16 or stride-8 variant, or YOLOv2.",
                          choices=MODEL_NAMES)
     width: float = setting(0.5, "Channel width multiplier.", min=0, max=4, min_open=True)
     img: int = setting(416, "Input size, a multiple of 32 (the original: 416).", min=64, max=1024)
@@ -72,6 +75,12 @@ class TrainConfig:
                                   "(0: the best only, YOLOv2's).", min=0, max=1)
     box_loss: str = setting("ciou", "mse: YOLOv2's on tx ty tw th; ciou: 1 - complete IoU of the decoded box.",
                             choices=BOX_LOSSES)
+    obj_loss: str = setting("mse", "Objectness loss to its targets (the IoU of a responsible prediction, 0 elsewhere): "
+                            "mse, YOLOv2's on sigmoid(to), or bce, binary cross-entropy on its logit.",
+                            choices=OBJ_LOSSES)
+    cells: int = setting(1, "Cells that learn a box: 1, the cell of its centre (YOLOv2's); 3, also the horizontal and "
+                         "vertical neighbours nearest the centre, with centre offsets 2 sigmoid - 0.5 that reach "
+                         "them (YOLOv4's grid fix, YOLOv5's assignment).", choices=CELLS)
     init: str | None = setting(None, "Start from this checkpoint's weights (fine-tuning, e.g. on photographs after "
                                "rendered plants): the same model and width, its anchors kept, its head mapped to "
                                "DATA's classes by name.", shown="none: fresh weights")
@@ -80,6 +89,9 @@ class TrainConfig:
     workers: int = setting(2, "DataLoader workers.", min=0)
     seed: int = setting(0, "Seed of the weights, the anchors' k-means, the batches and the augmentation.")
     device: str | None = setting(None, "torch device.", shown="cuda when present, else cpu")
+    precision: str = setting("auto", "Arithmetic of the forward pass (autocast; weights, loss and optimiser stay fp32): "
+                             "auto is fp16 on CUDA, bf16 on a CPU with native bf16 (AMX or AVX512-BF16: 1.9x "
+                             "the fp32 step), else fp32.", choices=PRECISIONS)
     val_split: str = setting("val", cli=False)
     train_split: str = setting("train", cli=False)
     resume: bool = setting(False, "Continue the run in --out from its last.pt.", cli=False)
@@ -103,12 +115,14 @@ class TrainConfig:
     def differences(self, args: dict) -> dict:
         """The fields ``COMPARED_ON_RESUME`` whose value in a run's stored ``args`` (its ``args.json``)
         differs from this config's: {field: (there, here)}. A run written before the named configurations
-        has no ``config``: it was trained with the defaults of then, ``CONFIGS["yolov2"]``."""
+        has no ``config``: it was trained with the defaults of then, ``CONFIGS["yolov2"]``; a field its args
+        lack was added after it, a departure it did not have (``CONFIGS["yolov2"]``'s value)."""
         here = asdict(self)
-        old = {**asdict(TrainConfig.named("yolov2", data=self.data, out=self.out)), **args} if "config" not in args             else {**here, **args}
+        old = {**asdict(TrainConfig.named("yolov2", data=self.data, out=self.out)), **args} if "config" not in args \
+            else {**here, **CONFIGS["yolov2"], **args}
         return {k: (old.get(k), here[k]) for k in COMPARED_ON_RESUME if old.get(k) != here[k]}
 
 
 # what a resumed run must share with the run it continues (the rest: where it runs, its epochs, its data)
 COMPARED_ON_RESUME = ("model", "width", "img", "batch", "lr", "optimizer", "weight_decay", "warmup_epochs", "anchors",
-                      "augment", "multiscale", "mosaic", "ema", "positive_iou", "box_loss", "seed")
+                      "augment", "multiscale", "mosaic", "ema", "positive_iou", "box_loss", "obj_loss", "cells", "seed")

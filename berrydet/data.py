@@ -49,6 +49,8 @@ def letterbox(img: np.ndarray, size: int, fill: int = 114) -> tuple[np.ndarray, 
     h, w = img.shape[:2]
     s = size / max(h, w)
     nh, nw = max(1, round(h * s)), max(1, round(w * s))
+    if (nh, nw) == (h, w) == (size, size):  # already the size (a resize to the same size is the identity)
+        return np.ascontiguousarray(img), 1.0, (0, 0)
     out = np.full((size, size, 3), fill, np.uint8)
     py, px = (size - nh) // 2, (size - nw) // 2
     out[py:py + nh, px:px + nw] = cv2.resize(img, (nw, nh), interpolation=cv2.INTER_LINEAR if s < 1 else cv2.INTER_CUBIC)
@@ -196,13 +198,16 @@ def _augment(img: np.ndarray, t: np.ndarray, aug: Augment, rng: np.random.Genera
         ys = t[:, [1, 3]] * M[1, 1] + M[1, 2]
         nb = np.stack([xs.min(1), ys.min(1), xs.max(1), ys.max(1)], 1)
         t = _clip_targets(nb, t, (0, 0, S, S), aug.min_visible)
-    # colour: HSV jitter
-    hsv = cv2.cvtColor(img, cv2.COLOR_RGB2HSV).astype(np.float32)
-    hsv[..., 0] = (hsv[..., 0] + rng.uniform(-aug.hue, aug.hue) * 180.0) % 180.0
-    for ch, r in ((1, aug.saturation), (2, aug.exposure)):
-        f = np.exp(rng.uniform(-np.log(r), np.log(r)))
-        hsv[..., ch] = np.clip(hsv[..., ch] * f, 0, 255)
-    img = cv2.cvtColor(hsv.astype(np.uint8), cv2.COLOR_HSV2RGB)
+    # colour: HSV jitter, as lookup tables on the 8-bit channels: the float formula's values at every
+    # possible input, truncated as the float image's conversion to uint8 would be (the same image, 6x faster)
+    hue = rng.uniform(-aug.hue, aug.hue) * 180.0
+    gains = [np.exp(rng.uniform(-np.log(r), np.log(r))) for r in (aug.saturation, aug.exposure)]
+    levels = np.arange(256, dtype=np.float32)
+    luts = [((levels + np.float32(hue)) % np.float32(180.0)).astype(np.uint8)]
+    luts += [np.clip(levels * np.float32(f), 0, 255).astype(np.uint8) for f in gains]
+    h, s, v = cv2.split(cv2.cvtColor(img, cv2.COLOR_RGB2HSV))
+    hsv = cv2.merge([cv2.LUT(c, lut) for c, lut in zip((h, s, v), luts)])
+    img = cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB)
     return img, t.astype(np.float32)
 
 

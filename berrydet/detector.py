@@ -64,7 +64,7 @@ class Detector:
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Letterboxed inputs (B, 3, S, S) in [0, 1] -> boxes (B, N, 4) xyxy input pixels and confidences
         (B, N, C), objectness x class probability."""
-        return scores(self.model(x), self.model.anchors, self.model.stride)
+        return scores(self.model(x), self.model.anchors, self.model.stride, self.model.xy_scale)
 
     def _batch(self, images):
         if isinstance(images, np.ndarray) and images.ndim == 3:

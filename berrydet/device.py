@@ -9,7 +9,7 @@ import torch
 
 from .errors import DetError
 
-__all__ = ["pick_device", "device_count"]
+__all__ = ["pick_device", "device_count", "native_bf16", "autocast_dtype"]
 
 
 def pick_device(name: str | None = None) -> torch.device:
@@ -28,3 +28,20 @@ def device_count(device: str | None) -> tuple[str, int]:
     if d.type == "cuda":
         return "GPUs", torch.cuda.device_count()
     return "CPU cores", len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
+def native_bf16() -> bool:
+    """Whether this CPU computes bf16 natively (AMX tiles or AVX512-BF16), so that bf16 autocast is faster
+    than fp32 (without it, bf16 is emulated and slower)."""
+    cpu = getattr(torch, "cpu", None)
+    return any(bool(getattr(cpu, f, lambda: False)()) for f in ("_is_amx_tile_supported", "_is_avx512_bf16_supported"))
+
+
+def autocast_dtype(device: torch.device, precision: str = "auto") -> torch.dtype | None:
+    """The dtype of a ``--precision`` on ``device`` (None: fp32, no autocast); "auto": fp16 on CUDA, bf16 on
+    a CPU with native bf16, else fp32. fp16 needs CUDA (a one-line ``DetError`` otherwise)."""
+    if precision == "auto":
+        precision = "fp16" if device.type == "cuda" else "bf16" if device.type == "cpu" and native_bf16() else "fp32"
+    if precision == "fp16" and device.type != "cuda":
+        raise DetError(f"--precision fp16 needs a CUDA device (this run is on {device}); use bf16 or fp32")
+    return {"fp32": None, "bf16": torch.bfloat16, "fp16": torch.float16}[precision]

@@ -51,7 +51,7 @@ class _Graph(nn.Module):
 
     def forward(self, images):
         raw = self.model(images)
-        return (raw, *scores(raw, self.model.anchors, self.model.stride))
+        return (raw, *scores(raw, self.model.anchors, self.model.stride, self.model.xy_scale))
 
 
 def export_onnx(ckpt: str | Path, out: str | Path, img_size: int | None = None, dynamic_batch: bool = False,

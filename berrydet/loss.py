@@ -14,10 +14,15 @@ best shape IoU are responsible. Terms (darknet's scales):
 * prior matching (scale 0.01) while ``seen`` images < ``warmup_images`` (darknet: 12800): every
   prediction is pulled to its anchor at the cell centre.
 
-Two departures, off by default (``LossConfig``): ``positive_iou`` > 0 makes every other anchor of the
+Departures, off by default (``LossConfig``): ``positive_iou`` > 0 makes every other anchor of the
 cell whose shape IoU with the box reaches it responsible too (several positives per object, as the
 YOLOv4/v5 assigners; YOLOv2 has one); ``box_loss="ciou"`` replaces the coordinate MSE by 1 - CIoU of
-the decoded box with its ground truth (Zheng et al. 2020), at the same scale.
+the decoded box with its ground truth (Zheng et al. 2020), at the same scale; ``obj_loss="bce"``
+replaces the objectness MSE on sigmoid(to) by binary cross-entropy on its logit, to the same targets
+and at the same scales (the IoU as a soft label, as YOLOv5's and the IoU-aware detectors' objectness);
+``cells=3`` makes the same anchors of the horizontal and the vertical neighbour nearest the centre
+responsible too (YOLOv5's assignment: three cells a box), with the model's centre offsets reaching
+half a cell beyond their own (``model.cell_offset`` at ``xy_scale`` 2).
 
 All sizes are clamped before exp/log; a non-finite loss raises ``FloatingPointError``.
 """
@@ -33,7 +38,7 @@ from torchvision.ops import complete_box_iou_loss
 
 from .boxes import box_iou, shape_iou
 from .config import CONFIGS
-from .model import TW_CLAMP, decode
+from .model import TW_CLAMP, cell_offset, decode
 
 __all__ = ["LossConfig", "Targets", "Assigned", "region_loss", "build_targets"]
 
@@ -50,6 +55,8 @@ class LossConfig:
     # YOLOv2's (the "yolov2" config's); berrydet train passes its TrainConfig's
     positive_iou: float = CONFIGS["yolov2"]["positive_iou"]  # 0: the best anchor only; else also every anchor of shape IoU >= this
     box_loss: str = CONFIGS["yolov2"]["box_loss"]  # "mse" or "ciou"
+    obj_loss: str = CONFIGS["yolov2"]["obj_loss"]  # "mse" or "bce"
+    cells: int = CONFIGS["yolov2"]["cells"]  # 1: the centre's cell; 3: and its two nearest neighbours
 
 
 @dataclass
@@ -72,7 +79,7 @@ class Assigned(NamedTuple):
     anchor: torch.Tensor  # (M,) anchor of the best shape IoU
     row: torch.Tensor  # (M,) grid row of the box centre
     col: torch.Tensor  # (M,) grid column of the box centre
-    tx: torch.Tensor  # (M,) centre offset in the cell, in (0, 1)
+    tx: torch.Tensor  # (M,) centre offset in the cell, in (0, 1) (in (-0.5, 1.5) in a neighbour cell)
     ty: torch.Tensor
     tw: torch.Tensor  # (M,) log(size / anchor), clamped
     th: torch.Tensor
@@ -87,10 +94,12 @@ class Assigned(NamedTuple):
 
 
 def build_targets(targets: Targets, anchors: torch.Tensor, grid: tuple[int, int], stride: int = 32,
-                  positive_iou: float = 0.0) -> Assigned:
+                  positive_iou: float = 0.0, cells: int = 1) -> Assigned:
     """The responsible (image, anchor, row, col) of each non-crowd box and its regression targets: the
     anchor of the best shape IoU, and with ``positive_iou`` > 0 also every anchor whose shape IoU reaches
-    it (one row per pair; best pairs first).
+    it (one row per pair; best pairs first); with ``cells`` 3, each of those pairs also in the cell left
+    or right of the centre's, whichever the centre is nearer, and in the cell above or below (none past
+    the grid's edge), after the centre's rows.
     """
     keep = ~targets.crowd
     boxes, classes, bi = targets.boxes[keep], targets.classes[keep], targets.batch_index[keep]
@@ -111,24 +120,40 @@ def build_targets(targets: Targets, anchors: torch.Tensor, grid: tuple[int, int]
         a = torch.cat([a, ea])
         boxes, classes, bi = boxes[take], classes[take], bi[take]
         cx, cy, bw, bh, gx, gy = (v[take] for v in (cx, cy, bw, bh, gx, gy))
+    lo, hi = 1e-4, 1 - 1e-4
+    if cells == 3 and len(boxes):
+        # the neighbour nearest the centre along x (left below half a cell, right from it), then along y
+        nx = torch.where(cx - gx < 0.5, gx - 1, gx + 1)
+        ny = torch.where(cy - gy < 0.5, gy - 1, gy + 1)
+        inx, iny = (nx >= 0) & (nx < w), (ny >= 0) & (ny < h)
+        sel = torch.cat([torch.arange(len(a), device=a.device), torch.nonzero(inx)[:, 0], torch.nonzero(iny)[:, 0]])
+        col = torch.cat([gx, nx[inx], gx[iny]])
+        row = torch.cat([gy, gy[inx], ny[iny]])
+        a, boxes, classes, bi = a[sel], boxes[sel], classes[sel], bi[sel]
+        cx, cy, bw, bh, gx, gy = cx[sel], cy[sel], bw[sel], bh[sel], col, row
+        lo, hi = -0.5 + 1e-4, 1.5 - 1e-4  # what cell_offset reaches at xy_scale 2
     return Assigned(
         batch_index=bi, anchor=a, row=gy, col=gx,
-        tx=(cx - gx).clamp(1e-4, 1 - 1e-4), ty=(cy - gy).clamp(1e-4, 1 - 1e-4),
+        tx=(cx - gx).clamp(lo, hi), ty=(cy - gy).clamp(lo, hi),
         tw=torch.log(bw / anchors[a, 0]).clamp(-TW_CLAMP, TW_CLAMP),
         th=torch.log(bh / anchors[a, 1]).clamp(-TW_CLAMP, TW_CLAMP),
         classes=classes, wh_norm=torch.stack([bw / w, bh / h], 1), boxes=boxes)
 
 
 def region_loss(raw: torch.Tensor, targets: Targets, anchors: torch.Tensor, seen: int = 10**9,
-                cfg: LossConfig = LossConfig(), stride: int = 32) -> tuple[torch.Tensor, dict[str, float]]:
+                cfg: LossConfig = LossConfig(), stride: int = 32,
+                xy_scale: float = 1.0) -> tuple[torch.Tensor, dict[str, float]]:
     """The loss of a batch (summed, divided by the batch size) and its terms as floats.
 
-    raw: (B, A, h, w, 5 + C) from ``YOLO.forward``; targets in input pixels.
+    raw: (B, A, h, w, 5 + C) from ``YOLO.forward``; targets in input pixels; ``xy_scale`` the model's
+    (``cfg.cells`` 3 needs 2: a neighbour cell's centre offsets reach (-0.5, 1.5)).
     """
+    if cfg.cells == 3 and xy_scale < 2:
+        raise ValueError(f"cells=3 needs a model of xy_scale >= 2 (its centre offsets reach the neighbour), got {xy_scale}")
     B, A, h, w, _ = raw.shape
     device = raw.device
     anchors = anchors.to(device)
-    boxes, obj, _ = decode(raw, anchors, stride)  # (B, N, 4), (B, N)
+    boxes, obj, _ = decode(raw, anchors, stride, xy_scale)  # (B, N, 4), (B, N)
     obj = obj.view(B, A, h, w)
     # -- no-object mask: everything, less predictions overlapping any box (crowd included) by > ignore_iou
     noobj = torch.ones(B, A, h, w, dtype=torch.bool, device=device)
@@ -138,7 +163,7 @@ def region_loss(raw: torch.Tensor, targets: Targets, anchors: torch.Tensor, seen
             if len(gt):
                 best = box_iou(boxes[b], gt).max(1).values.view(A, h, w)
                 noobj[b] &= best <= cfg.ignore_iou
-    t = build_targets(targets, anchors, (h, w), stride, cfg.positive_iou)
+    t = build_targets(targets, anchors, (h, w), stride, cfg.positive_iou, cfg.cells)
     noobj[t.index] = False
     terms = {}
     pred = raw[t.index]  # (M, 5 + C)
@@ -147,12 +172,18 @@ def region_loss(raw: torch.Tensor, targets: Targets, anchors: torch.Tensor, seen
     if cfg.box_loss == "ciou":
         coord = (scale * complete_box_iou_loss(pb, t.boxes, reduction="none")).sum() if len(pb) else raw.sum() * 0
     else:
-        coord = (scale * ((torch.sigmoid(pred[:, 0]) - t.tx) ** 2 + (torch.sigmoid(pred[:, 1]) - t.ty) ** 2
+        coord = (scale * ((cell_offset(pred[:, 0], xy_scale) - t.tx) ** 2 + (cell_offset(pred[:, 1], xy_scale) - t.ty) ** 2
                           + (pred[:, 2] - t.tw) ** 2 + (pred[:, 3] - t.th) ** 2)).sum()
     with torch.no_grad():
         iou = box_iou(pb.detach(), t.boxes).diagonal() if len(pb) else pb.new_zeros(0)
-    objl = cfg.object_scale * ((obj[t.index] - iou) ** 2).sum()
-    noobjl = cfg.noobject_scale * (obj[noobj] ** 2).sum()
+    if cfg.obj_loss == "bce":
+        logit = raw[..., 4]
+        objl = cfg.object_scale * F.binary_cross_entropy_with_logits(logit[t.index], iou.clamp(0, 1), reduction="sum")
+        noobjl = cfg.noobject_scale * F.binary_cross_entropy_with_logits(
+            logit[noobj], torch.zeros_like(logit[noobj]), reduction="sum")
+    else:
+        objl = cfg.object_scale * ((obj[t.index] - iou) ** 2).sum()
+        noobjl = cfg.noobject_scale * (obj[noobj] ** 2).sum()
     clsl = cfg.class_scale * F.cross_entropy(pred[:, 5:], t.classes, reduction="sum") if len(pred) else raw.sum() * 0
     loss = coord + objl + noobjl + clsl
     if seen < cfg.warmup_images:

@@ -1,12 +1,14 @@
 """YOLOv2-family detectors: ``yolov2-tiny``, ``yolov2`` (Darknet-19 with the passthrough layer) and
-``yolov2-tiny-s16`` (tiny with its output at stride 16).
+``yolov2-tiny-s16`` (tiny with its output at stride 16), ``yolov2-tiny-s8`` (and one more step up, to
+stride 8).
 
 Output convention: the head gives ``(B, A * (5 + C), H/s, W/s)`` at the model's stride s (32, or 16
 for ``-s16``); ``split_head`` views it as ``(B, A, H/s, W/s, 5 + C)`` with channels ``tx, ty, tw, th,
 to, class logits...``. ``decode`` turns that into boxes ``(B, N, 4)`` xyxy in input pixels, objectness
 ``(B, N)`` and class probabilities ``(B, N, C)``, with N = A * H/s * W/s ordered (anchor, row, column):
 
-* centre: (sigmoid(tx) + column) * stride, (sigmoid(ty) + row) * stride;
+* centre: (sigmoid(tx) + column) * stride, (sigmoid(ty) + row) * stride (with ``xy_scale`` s > 1, the
+  model's: s * sigmoid(tx) - (s - 1) / 2 in place of sigmoid(tx), ``cell_offset``);
 * size: anchor_w * exp(tw) * stride, anchor_h * exp(th) * stride (anchors in grid cells);
 * confidence of class c = sigmoid(to) * softmax(logits)_c.
 
@@ -26,7 +28,7 @@ from torchvision.ops import batched_nms
 
 from .config import MODEL_NAMES
 
-__all__ = ["MODELS", "VOC_ANCHORS", "YOLO", "build_model", "split_head", "decode", "scores", "postprocess",
+__all__ = ["MODELS", "VOC_ANCHORS", "YOLO", "build_model", "split_head", "cell_offset", "decode", "scores", "postprocess",
            "postprocess_scores", "Detections"]
 
 #: The VOC anchors (grid cells at stride 32) the original used unfitted; berrydet fits its own by k-means.
@@ -131,16 +133,43 @@ class Darknet19Backbone(nn.Module):
         return self.fuse(torch.cat([p, f32], 1))
 
 
-MODELS = dict(zip(MODEL_NAMES, (TinyBackbone, Darknet19Backbone, TinyS16Backbone), strict=True))  # names: berrydet.config
+class TinyS8Backbone(TinyS16Backbone):
+    """yolov2-tiny-s16 with one more step up to stride 8 (departure): its fused stride-16 features, reduced
+    by a 1x1 conv and upsampled x2, joined to the fourth conv's stride-8 features and fused by a 3x3 conv
+    (the top-down path of a feature pyramid, to its finest level only): 8 px cells for berries under 8 px."""
+
+    stride = 8
+
+    def __init__(self, width: float):
+        super().__init__(width)
+        c8, reduced = _ch(128, width), _ch(64, width)  # the fourth conv's channels: c[3] of TinyBackbone
+        self.reduce8 = ConvBN(self.out_channels, reduced, 1)
+        self.fuse8 = ConvBN(reduced + c8, _ch(128, width))
+        self.out_channels = _ch(128, width)
+
+    def forward(self, x):
+        f8 = self.body[:7](x)  # conv 1-4 and the three pools before it: stride 8
+        f16 = self.body[7:9](f8)
+        f32 = self.body[9:](f16)
+        p16 = self.fuse(torch.cat([F.interpolate(self.reduce(f32), scale_factor=2, mode="nearest"), f16], 1))
+        return self.fuse8(torch.cat([F.interpolate(self.reduce8(p16), scale_factor=2, mode="nearest"), f8], 1))
+
+
+MODELS = dict(zip(MODEL_NAMES, (TinyBackbone, Darknet19Backbone, TinyS16Backbone, TinyS8Backbone), strict=True))  # names: berrydet.config
 INPUT_MULTIPLE = 32  # every backbone pools to stride 32: inputs are multiples of 32 whatever the output stride
 
 
 class YOLO(nn.Module):
     """A YOLOv2-family detector: backbone + 1x1 head of A * (5 + C) channels at the backbone's stride
-    (``stride``: 32, or 16 for ``yolov2-tiny-s16``); anchors in grid cells of that stride."""
+    (``stride``: 32, 16 for ``yolov2-tiny-s16``, 8 for ``-s8``); anchors in grid cells of that stride;
+    ``xy_scale`` how far from its cell a prediction's centre reaches (``decode``)."""
 
-    def __init__(self, name: str = "yolov2-tiny", num_classes: int = 2, anchors=VOC_ANCHORS, width: float = 1.0):
+    def __init__(self, name: str = "yolov2-tiny", num_classes: int = 2, anchors=VOC_ANCHORS, width: float = 1.0,
+                 xy_scale: float = 1.0):
         super().__init__()
+        if xy_scale < 1:
+            raise ValueError(f"xy_scale must be >= 1, got {xy_scale}")
+        self.xy_scale = float(xy_scale)  # centre offsets xy_scale * sigmoid - (xy_scale - 1) / 2 (``decode``)
         if name not in MODELS:
             raise ValueError(f"unknown model {name!r} (known: {', '.join(MODELS)})")
         if not (0.0 < width <= 4.0):
@@ -170,8 +199,8 @@ class YOLO(nn.Module):
         return split_head(self.head(self.backbone(x)), self.num_anchors)
 
 
-def build_model(name: str, num_classes: int, anchors, width: float = 1.0) -> YOLO:
-    return YOLO(name, num_classes, anchors, width)
+def build_model(name: str, num_classes: int, anchors, width: float = 1.0, xy_scale: float = 1.0) -> YOLO:
+    return YOLO(name, num_classes, anchors, width, xy_scale)
 
 
 def split_head(out: torch.Tensor, num_anchors: int) -> torch.Tensor:
@@ -180,12 +209,21 @@ def split_head(out: torch.Tensor, num_anchors: int) -> torch.Tensor:
     return out.view(b, num_anchors, ch // num_anchors, h, w).permute(0, 1, 3, 4, 2).contiguous()
 
 
-def decode(raw: torch.Tensor, anchors: torch.Tensor, stride: int = 32):
+def cell_offset(t: torch.Tensor, xy_scale: float = 1.0) -> torch.Tensor:
+    """A centre's offset in its cell from the raw tx (or ty): sigmoid(t) in (0, 1) at ``xy_scale`` 1
+    (YOLOv2's, which reaches a cell's edges only at infinite t), xy_scale * sigmoid(t) - (xy_scale - 1) / 2
+    otherwise: at 2, (-0.5, 1.5), as YOLOv4's grid-sensitivity fix and YOLOv5, so that a cell can also
+    predict a centre in the half of its neighbour next to it."""
+    s = torch.sigmoid(t)
+    return s if xy_scale == 1 else xy_scale * s - (xy_scale - 1) / 2
+
+
+def decode(raw: torch.Tensor, anchors: torch.Tensor, stride: int = 32, xy_scale: float = 1.0):
     """Raw head (B, A, h, w, 5 + C) -> boxes (B, N, 4) xyxy pixels, objectness (B, N), class probs (B, N, C)."""
     b, a, h, w, _ = raw.shape
     gy, gx = torch.meshgrid(torch.arange(h, device=raw.device), torch.arange(w, device=raw.device), indexing="ij")
-    cx = (torch.sigmoid(raw[..., 0]) + gx) * stride
-    cy = (torch.sigmoid(raw[..., 1]) + gy) * stride
+    cx = (cell_offset(raw[..., 0], xy_scale) + gx) * stride
+    cy = (cell_offset(raw[..., 1], xy_scale) + gy) * stride
     aw = anchors[:, 0].view(1, a, 1, 1).to(raw)
     ah = anchors[:, 1].view(1, a, 1, 1).to(raw)
     bw = aw * torch.exp(raw[..., 2].clamp(-TW_CLAMP, TW_CLAMP)) * stride
@@ -196,9 +234,10 @@ def decode(raw: torch.Tensor, anchors: torch.Tensor, stride: int = 32):
     return boxes, obj, cls
 
 
-def scores(raw: torch.Tensor, anchors: torch.Tensor, stride: int = 32) -> tuple[torch.Tensor, torch.Tensor]:
+def scores(raw: torch.Tensor, anchors: torch.Tensor, stride: int = 32,
+           xy_scale: float = 1.0) -> tuple[torch.Tensor, torch.Tensor]:
     """Raw head -> boxes (B, N, 4) xyxy pixels and confidences (B, N, C) = objectness x class probability."""
-    boxes, obj, cls = decode(raw, anchors, stride)
+    boxes, obj, cls = decode(raw, anchors, stride, xy_scale)
     return boxes, obj.unsqueeze(-1) * cls
 
 

@@ -28,7 +28,7 @@ from .anchors import kmeans_anchors, mean_best_iou
 from .checkpoint import init_weights, load_checkpoint, save_checkpoint
 from .config import NUM_ANCHORS, TrainConfig
 from .data import Augment, CocoDetection, collate, resolve_split
-from .device import pick_device
+from .device import autocast_dtype, pick_device
 from .distributed import Dist, global_batchnorm
 from .errors import DetError
 from .evaluate import coco_metrics, predict_dataset
@@ -148,12 +148,16 @@ def _train(cfg: TrainConfig, d: Dist, progress: bool, log) -> dict:
     # -- anchors: k-means with the 1 - IoU distance on the training boxes (grid cells of the model's stride)
     stride = MODELS[cfg.model].stride
     voc = np.asarray(VOC_ANCHORS) * 32 / stride  # VOC's anchors are cells of 32 px
+    xy_scale = 1.0 if cfg.cells == 1 else 2.0  # a neighbour's centre is up to half a cell beyond it (loss.build_targets)
     init = None
     if cfg.init and ckpt is None:  # fine-tuning: the starting weights (a resumed run has its own)
         init = load_checkpoint(cfg.init)
         if (init["model"], float(init["width"])) != (cfg.model, float(cfg.width)):
             raise DetError(f"--init {cfg.init} is {init['model']} x{init['width']:g}, this run {cfg.model} "
                            f"x{cfg.width:g}: give its --model and --width (or its --config)")
+        if float(init.get("xy_scale", 1.0)) != xy_scale:
+            raise DetError(f"--init {cfg.init} was trained with --cells {1 if init.get('xy_scale', 1.0) == 1 else 3}, "
+                           f"this run with --cells {cfg.cells}: give its --cells")
     if ckpt is not None:
         anchors = np.asarray(ckpt["anchors"])
     elif init is not None and not cfg.refit_anchors:
@@ -168,11 +172,12 @@ def _train(cfg: TrainConfig, d: Dist, progress: bool, log) -> dict:
         log(f"anchors (k-means, grid cells of {stride} px): {np.round(anchors, 2).tolist()}; mean best IoU "
             f"{mean_best_iou(wh, anchors * stride):.3f} (VOC anchors: {mean_best_iou(wh, voc * stride):.3f})"
             if enough else f"fewer than {NUM_ANCHORS} boxes: VOC anchors")
-    model = YOLO(cfg.model, len(train_ds.class_names), anchors.tolist(), cfg.width)
+    model = YOLO(cfg.model, len(train_ds.class_names), anchors.tolist(), cfg.width, xy_scale)
     if init is not None:
         kept = init_weights(model, init, train_ds.class_names)
         log(f"weights of {cfg.init}; classes by name: " + (", ".join(kept) if kept else "none in common (a new head)"))
-    model = global_batchnorm(model, d).to(device)
+    # channels-last: the layout oneDNN's and cuDNN's convolutions run fastest in (the same arithmetic)
+    model = global_batchnorm(model, d).to(device, memory_format=torch.channels_last)
     if cfg.optimizer == "adamw":
         opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     else:
@@ -193,14 +198,14 @@ def _train(cfg: TrainConfig, d: Dist, progress: bool, log) -> dict:
             return history[-1] if history else {}
     if cfg.ema and ema is None:
         ema = WeightEMA(model, cfg.ema)
-    loss_cfg = LossConfig(positive_iou=cfg.positive_iou, box_loss=cfg.box_loss)
+    loss_cfg = LossConfig(positive_iou=cfg.positive_iou, box_loss=cfg.box_loss, obj_loss=cfg.obj_loss, cells=cfg.cells)
     # data parallel: each rank a replica; its share of every global batch (DistributedSampler's
     # interleaving of one permutation: one process draws that permutation and takes it whole)
     net = model
     if d.active:
         net = torch.nn.parallel.DistributedDataParallel(model, device_ids=[device] if device.type == "cuda" else None)
-    amp = device.type == "cuda"
-    scaler = torch.amp.GradScaler("cuda", enabled=amp)
+    half = autocast_dtype(device, cfg.precision)  # None: fp32
+    scaler = torch.amp.GradScaler("cuda", enabled=half == torch.float16)
     steps_per_epoch = math.ceil(len(train_ds) / cfg.batch)
     total = cfg.epochs * steps_per_epoch
     warm = max(1.0, cfg.warmup_epochs * steps_per_epoch)
@@ -213,7 +218,8 @@ def _train(cfg: TrainConfig, d: Dist, progress: bool, log) -> dict:
     tb = None
     if d.main:
         out.mkdir(parents=True, exist_ok=True)
-        atomic_write_json(out / "args.json", {**asdict(cfg), "world_size": d.world}, indent=2)
+        atomic_write_json(out / "args.json", {**asdict(cfg), "world_size": d.world,
+                                              "autocast": str(half).removeprefix("torch.") if half else "fp32"}, indent=2)
         tb = _tensorboard(cfg, out, purge_step=start_epoch * steps_per_epoch)
     for epoch in range(start_epoch, cfg.epochs):
         train_ds.set_epoch(epoch)
@@ -231,11 +237,12 @@ def _train(cfg: TrainConfig, d: Dist, progress: bool, log) -> dict:
             x, tg = x.to(device, non_blocking=True), tg.to(device)
             if cfg.multiscale:
                 x, tg = _resize_batch(x, tg, int(rng.integers(max(2, cfg.img // 32 - 3), cfg.img // 32 + 4)) * 32)
-            with torch.autocast(device.type, enabled=amp):
+            x = x.contiguous(memory_format=torch.channels_last)
+            with torch.autocast(device.type, dtype=half, enabled=half is not None):
                 raw = net(x)
             try:
                 loss, terms = region_loss(raw.float(), tg, model.anchors, seen=step * cfg.batch, cfg=loss_cfg,
-                                          stride=model.stride)
+                                          stride=model.stride, xy_scale=model.xy_scale)
             except FloatingPointError as e:
                 raise DetError(f"epoch {epoch + 1}, batch {k + 1}: {e}") from None
             opt.zero_grad(set_to_none=True)
