@@ -9,7 +9,8 @@ machine's CPU (or CUDA when present), prints one table of medians measured in th
   cells (``Detector.max_confidence``) and, separately, with NMS (``Detector.detect``); target <= 33 ms;
 * batch throughput of ``max_confidence`` on 16 frames (frames/s);
 * training images/s: forward, region loss, backward and an optimiser step on batches of 16 random
-  frames with 6 boxes each (data loading excluded);
+  frames with 6 boxes each (data loading excluded; ``bench/train.py`` times the whole loop), channels-last,
+  in fp32 and, where ``--precision auto`` would use it (a CPU with native bf16, or CUDA), autocast;
 * with onnxruntime installed (``pip install 'berry[onnx]'``), the same model exported (``berrydet
   export``, batch 1 and ``--dynamic-batch``) and loaded with ``Detector.load("x.onnx")``: oracle
   ms/frame, batch-16 frames/s, and the ratio of torch's time to onnxruntime's (> 1: onnxruntime faster).
@@ -34,7 +35,7 @@ import torch  # noqa: E402
 from berrydet.detector import Detector  # noqa: E402
 from berrydet.loss import Targets, region_loss  # noqa: E402
 from berrydet.model import YOLO  # noqa: E402
-from berrydet.device import pick_device  # noqa: E402
+from berrydet.device import autocast_dtype, pick_device  # noqa: E402
 
 CONFIGS = [("yolov2-tiny", 0.25), ("yolov2-tiny", 0.5), ("yolov2-tiny", 1.0), ("yolov2-tiny-s16", 0.5), ("yolov2", 0.5),
            ("yolov2", 1.0)]
@@ -77,6 +78,7 @@ def main():
     configs = CONFIGS if not args.models else [(m.split(":")[0], float(m.split(":")[1])) for m in args.models.split(",")]
     device = pick_device(args.device)
     with_onnx = not args.no_onnx and importlib.util.find_spec("onnxruntime") is not None
+    half = autocast_dtype(device, "auto")  # what berrydet train's --precision auto runs at (None: fp32 only)
     rng = np.random.default_rng(0)
     frame = rng.integers(0, 255, (args.img, args.img, 3), dtype=np.uint8)
     frames = [rng.integers(0, 255, (args.img, args.img, 3), dtype=np.uint8) for _ in range(16)]
@@ -90,15 +92,17 @@ def main():
         detect = _median_ms(lambda: det.detect([frame]), args.repeats)
         batch = _median_ms(lambda: det.max_confidence(frames), max(3, args.repeats // 4), warmup=1)
         # training step
-        train_model = YOLO(name, 2, width=width).to(device).train()
+        train_model = YOLO(name, 2, width=width).to(device, memory_format=torch.channels_last).train()
         opt = torch.optim.AdamW(train_model.parameters(), 1e-3)
         x = torch.rand(16, 3, args.img, args.img, device=device)
         xy = torch.rand(96, 2) * (args.img - 40)
         t = Targets(torch.cat([xy, xy + 20 + torch.rand(96, 2) * 20], 1), torch.randint(0, 2, (96,)),
                     torch.arange(16).repeat_interleave(6), torch.zeros(96, dtype=torch.bool)).to(device)
 
-        def step():
-            loss, _ = region_loss(train_model(x), t, train_model.anchors, stride=train_model.stride)
+        def step(half=None):
+            with torch.autocast(device.type, dtype=half, enabled=half is not None):
+                raw = train_model(x.contiguous(memory_format=torch.channels_last))
+            loss, _ = region_loss(raw.float(), t, train_model.anchors, stride=train_model.stride)
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -106,6 +110,8 @@ def main():
         train_ms = _median_ms(step, max(3, args.repeats // 5), warmup=1)
         row = [f"{name} x{width}", f"{params:.2f}", f"{oracle:.1f}", f"{detect:.1f}", f"{16000 / batch:.1f}",
                f"{16000 / train_ms:.1f}"]
+        if half is not None:
+            row.append(f"{16000 / _median_ms(lambda: step(half), max(3, args.repeats // 5), warmup=1):.1f}")
         if with_onnx:
             o_ms, o_fps = _onnx_figures(YOLO(name, 2, width=width), args.img, frame, frames, args.repeats)
             row += [f"{o_ms:.1f}", f"{oracle / o_ms:.2f}", f"{o_fps:.1f}", f"{o_fps * batch / 16000:.2f}"]
@@ -113,6 +119,8 @@ def main():
     print(f"berrydet benchmark: {args.img} px, device {device}, torch {torch.__version__}, "
           f"{torch.get_num_threads()} threads; medians of {args.repeats} calls")
     head = ["model", "params (M)", "oracle ms/frame", "detect+NMS ms/frame", "batch-16 frames/s", "train img/s"]
+    if half is not None:
+        head.append(f"train img/s, {str(half).removeprefix('torch.')} autocast")
     if with_onnx:
         import onnxruntime
 

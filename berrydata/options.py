@@ -144,11 +144,14 @@ def options_from(cls, include: tuple[str, ...] | None = None, exclude: tuple[str
         if typ is bool:
             opts.append(click.option(f"{name}/--no-{name[2:]}", f.name, default=None, help=helptext))
             continue
+        convert = None
         if m.get("choices") is not None:
             ctype = click.Choice([str(c) for c in m["choices"]])
+            if typ in (int, float):  # a numeric choice comes back as the field's type, not its spelling
+                convert = lambda ctx, param, v, typ=typ: None if v is None else typ(v)  # noqa: E731
         else:
             ctype = {int: int, float: float}.get(typ, str)
-        opts.append(click.option(name, f.name, default=None, type=ctype, help=helptext))
+        opts.append(click.option(name, f.name, default=None, type=ctype, help=helptext, callback=convert))
 
     def deco(fn):
         for o in reversed(opts):

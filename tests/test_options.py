@@ -18,6 +18,7 @@ class Toy:
     steps: int = setting(10, "Steps.", min=1)
     rate: float = setting(0.5, "Rate.", min=0, max=1, max_open=True)
     mode: str = setting("a", "Mode.", choices=("a", "b"))
+    cells: int = setting(1, "Cells.", choices=(1, 3))
     fast: bool = setting(False, "Fast.")
     where: str | None = setting(None, "Where.", shown="here")
 
@@ -34,8 +35,10 @@ def toy(**given):
 def test_options_default_to_not_given_and_the_dataclass_resolves():
     r = CliRunner().invoke(toy, [])
     assert r.exit_code == 0 and r.output.strip() == repr(Toy())
-    r = CliRunner().invoke(toy, ["--steps", "3", "--fast", "--mode", "b", "--where", "there"])
-    assert r.output.strip() == repr(Toy(steps=3, fast=True, mode="b", where="there"))
+    r = CliRunner().invoke(toy, ["--steps", "3", "--fast", "--mode", "b", "--where", "there", "--cells", "3"])
+    assert r.output.strip() == repr(Toy(steps=3, fast=True, mode="b", where="there", cells=3))  # 3, not "3"
+    r = CliRunner().invoke(toy, ["--cells", "2"])
+    assert r.exit_code == 2 and "'2' is not one of '1', '3'" in r.output
     help_ = CliRunner().invoke(toy, ["--help"]).output
     assert "[default: 0.5; range: [0, 1)]" in help_ and "[default: here]" in help_ and "--fast / --no-fast" in help_
     assert "--name" not in help_
@@ -51,7 +54,7 @@ def test_settings_are_checked_once_naming_the_flag(fields, words):
 
 
 def test_to_argv_gives_back_the_same_config():
-    for cfg in (Toy(), Toy(steps=3, rate=0.25, fast=True), Toy(mode="b", where="w")):
+    for cfg in (Toy(), Toy(steps=3, rate=0.25, fast=True), Toy(mode="b", where="w", cells=3)):
         r = CliRunner().invoke(toy, to_argv(cfg))
         assert r.output.strip() == repr(cfg)
     assert to_argv(Toy(fast=False), base=Toy(fast=True)) == ["--no-fast"]
