@@ -3,13 +3,14 @@ JPEG decode and augmentation in DataLoader workers, forward, region loss, backwa
 steps — as ``berrydet train`` runs it, side by side in one run.
 
     python bench/train.py DATA [--images 480] [--repeats 3] [--precisions fp32,auto] [--before CHECKOUT]
-                          [--config berry] [--workers 2]
+                          [--config berry] [--before-config NAME] [--workers 2]
 
 DATA is a berrydet dataset (e.g. ``datasets/paper``); its first ``--images`` training images (and 16
 validation images, which the figure leaves out) make a one-epoch run per variant in a temporary folder.
 Variants: this checkout at each ``--precision`` (fp32: no autocast; auto: bf16 on a CPU with native
 bf16, fp16 on CUDA) and, with ``--before``, another checkout of berry (e.g. ``git worktree add
-/tmp/before <commit>``) at its own defaults. Each variant runs as its own process, in turn (A B C A B C
+/tmp/before <commit>``) at its own defaults of ``--before-config`` (default: ``--config``; a config's
+name there may differ: the stride-16 model is ``berry-s16`` here and was ``berry`` before 2026-12-18). Each variant runs as its own process, in turn (A B C A B C
 ...), so a drift of the machine's speed spreads over all; the figure is the run's ``img_s``
 (``results.csv``: training images over the epoch's training time). Prints each variant's median and its
 ratio to the first variant's.
@@ -69,18 +70,20 @@ def main():
     ap.add_argument("--precisions", default="fp32,auto", help="this checkout's variants, comma-separated")
     ap.add_argument("--before", type=Path, default=None, help="another checkout of berry, run at its defaults")
     ap.add_argument("--config", default="berry")
+    ap.add_argument("--before-config", default=None, help="the --before checkout's name of the config")
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args()
-    variants = [(f"this checkout, --precision {p}", ROOT, p) for p in args.precisions.split(",") if p]
+    variants = [(f"this checkout, --precision {p}", ROOT, p, args.config) for p in args.precisions.split(",") if p]
     if args.before:
-        variants.insert(0, (f"{args.before} (its defaults)", args.before.resolve(), None))
+        variants.insert(0, (f"{args.before} (its defaults)", args.before.resolve(), None,
+                            args.before_config or args.config))
     figures: dict[str, list[float]] = {name: [] for name, *_ in variants}
     with tempfile.TemporaryDirectory() as tmp:
         data = Path(tmp) / "data"
         subset(args.data.resolve(), data, args.images)
         for r in range(args.repeats):
-            for k, (name, checkout, precision) in enumerate(variants):
-                figures[name].append(run_once(checkout, data, Path(tmp) / f"run{r}_{k}", args.config, args.workers,
+            for k, (name, checkout, precision, config) in enumerate(variants):
+                figures[name].append(run_once(checkout, data, Path(tmp) / f"run{r}_{k}", config, args.workers,
                                               precision))
                 print(f"  repeat {r + 1}, {name}: {figures[name][-1]:.2f} img/s", flush=True)
     import torch

@@ -102,6 +102,11 @@ def main():
                     "are the runs found in OUT)")
     a = ap.parse_args()
     starts = a.starts.split(",")
+    # both starts train INIT's model (the default config's other fields): pre-trained and scratch alike
+    from berrydet.checkpoint import load_checkpoint
+
+    ck = load_checkpoint(a.init)
+    model = ["--model", ck["model"], "--width", f"{ck['width']:g}", "--cells", "1" if ck.get("xy_scale", 1.0) == 1 else "3"]
     rows = []
     for n in [int(s) for s in a.sizes.split(",")]:
         d = subset(a.data, a.out, n, a.budget) if n else a.data
@@ -112,7 +117,8 @@ def main():
                 continue
             if not ckpt.exists():
                 init = ["--init", a.init] if start == "synthetic" else []
-                run("berrydet", "train", d, "--out", r, "--epochs", a.epochs, "--quiet", "--no-tensorboard", *init)
+                run("berrydet", "train", d, "--out", r, "--epochs", a.epochs, "--quiet", "--no-tensorboard", *model,
+                    *init)
             for split in ("val", "test"):
                 if not (r / f"eval-{split}" / "metrics.json").exists():
                     run("berrydet", "eval", ckpt, d, "--split", split, "--out", r / f"eval-{split}")

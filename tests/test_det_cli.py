@@ -64,7 +64,9 @@ def test_no_flags_train_the_default_config_and_yolov2_turns_every_departure_off(
     berry = _train_config([])
     assert berry == TrainConfig(data=".", out="RUN") and berry.config == DEFAULT_CONFIG == "berry"
     assert (berry.model, berry.width, berry.epochs, berry.ema, berry.box_loss, berry.positive_iou) == \
-        ("yolov2-tiny-s16", 0.5, 6, 0.999, "ciou", 0.35)
+        ("yolov2-tiny-s8", 0.5, 12, 0.999, "ciou", 0.35)
+    before = _train_config(["--config", "berry-s16"])
+    assert dataclasses.replace(before, model="yolov2-tiny-s8", epochs=12, config="berry") == berry
     paper = _train_config(["--config", "yolov2"])
     assert paper.config == "yolov2" and all(getattr(paper, k) == v for k, v in CONFIGS["yolov2"].items())
     assert (paper.ema, paper.positive_iou, paper.box_loss, paper.mosaic) == (0.0, 0.0, "mse", 0.0)
@@ -86,7 +88,7 @@ def test_args_json_records_the_config_and_every_field_and_resume_compares_them(t
                                     "--batch", "4", "--epochs", "2", "--workers", "0", "--quiet"])
     assert res.exit_code == 2, res.output  # the default config is not the run's: refused, naming the change
     line = res.output.strip()
-    assert "\n" not in line and "config yolov2" in line and "model: 'yolov2-tiny' there, 'yolov2-tiny-s16' here" in line
+    assert "\n" not in line and "config yolov2" in line and "model: 'yolov2-tiny' there, 'yolov2-tiny-s8' here" in line
     res = CliRunner().invoke(main, ["train", str(data), "--out", str(run), "--resume", "--config", "yolov2", "--img",
                                     "64", "--width", "0.25", "--batch", "4", "--epochs", "2", "--workers", "0", "--quiet",
                                     "--no-tensorboard"])

@@ -29,8 +29,10 @@ def test_two_gloo_processes_train_as_one_process_does(tiny_dataset, tmp_path):
     out, _ = tiny_dataset
     # SGD: AdamW's first steps divide each gradient by its own magnitude, so float rounding in the
     # smallest components (the ranks sum in another order) grows into updates of the learning rate's
-    # size; with SGD the two runs stay within rounding (AdamW's curves: docs/detector.md)
-    base = dict(data=str(out), img=96, width=0.25, batch=2, epochs=1, workers=0, tensorboard=False, optimizer="sgd")
+    # size; with SGD the two runs stay within rounding (AdamW's curves: docs/detector.md). fp32: bf16
+    # autocast (--precision auto on a CPU with native bf16) rounds each sum to 3 digits, in each order
+    base = dict(data=str(out), img=96, width=0.25, batch=2, epochs=1, workers=0, tensorboard=False, optimizer="sgd",
+                precision="fp32")
     one, two = tmp_path / "one", tmp_path / "two"
     train(TrainConfig(out=str(one), **base), progress=False, log=lambda *a: None)
     before = {s_: signal.getsignal(s_) for s_ in (signal.SIGTERM, signal.SIGINT, signal.SIGHUP, signal.SIGQUIT)}
