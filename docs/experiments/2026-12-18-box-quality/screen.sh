@@ -1,6 +1,7 @@
 #!/bin/bash
 # The 2-epoch screening runs, one departure at a time against the default config (berry), from a
-# checkout of commit e9b48be (berrydet's code as it trained them), in turn, alone on 2 cores.
+# checkout of commit e9b48be (berrydet's code as it trained them), in turn on 2 cores (lighter work beside them at times); then `berry` was
+# the stride-16 model: from a later checkout, add --config berry-s16 to each 2-epoch run.
 D=datasets/paper
 R=runs/abl34
 run() {
