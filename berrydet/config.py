@@ -17,8 +17,9 @@ from berrydata.options import check_settings, default_of, setting
 
 from .errors import DetError
 
-__all__ = ["TrainConfig", "CONFIGS", "DEFAULT_CONFIG", "MODEL_NAMES", "OPTIMIZERS", "ANCHOR_SOURCES", "BOX_LOSSES", "OBJ_LOSSES", "CELLS",
-           "NUM_ANCHORS", "PRECISIONS", "default_of", "COMPARED_ON_RESUME"]
+__all__ = ["TrainConfig", "CONFIGS", "DEFAULT_CONFIG", "MODEL_NAMES", "OPTIMIZERS", "ANCHOR_SOURCES", "BOX_LOSSES",
+           "OBJ_LOSSES", "CELLS", "CELLS_XY_SCALE", "cells_of", "NUM_ANCHORS", "PRECISIONS", "default_of",
+           "COMPARED_ON_RESUME"]
 
 MODEL_NAMES = ("yolov2-tiny", "yolov2", "yolov2-tiny-s16", "yolov2-tiny-s8")  # ``berrydet.model.MODELS`` maps these to their backbones
 OPTIMIZERS = ("adamw", "sgd")
@@ -26,7 +27,15 @@ ANCHOR_SOURCES = ("kmeans", "voc")
 PRECISIONS = ("auto", "fp32", "bf16", "fp16")  # berrydet.device.autocast_dtype resolves "auto"
 BOX_LOSSES = ("mse", "ciou")  # "mse": YOLOv2's; "ciou": 1 - complete IoU of the decoded box (departure)
 OBJ_LOSSES = ("mse", "bce")  # "mse": YOLOv2's on sigmoid(to); "bce": binary cross-entropy to the same targets (departure)
-CELLS = (1, 3)  # cells that learn a box: its centre's (YOLOv2's), or also the two nearest neighbours (YOLOv5's)
+# cells that learn a box: its centre's (YOLOv2's), or also the two nearest neighbours (YOLOv5's), and the
+# model's ``xy_scale`` each needs (how far beyond its cell a prediction's centre reaches: ``model.cell_offset``)
+CELLS_XY_SCALE = {1: 1.0, 3: 2.0}
+CELLS = tuple(CELLS_XY_SCALE)
+
+
+def cells_of(xy_scale: float) -> int:
+    """The ``--cells`` a model of this ``xy_scale`` (a checkpoint's; absent: 1) was trained with."""
+    return next(c for c, x in CELLS_XY_SCALE.items() if x == float(xy_scale))
 NUM_ANCHORS = 5  # YOLOv2's: k of the k-means, and the length of the VOC anchors
 DEFAULT_CONFIG = "berry"
 

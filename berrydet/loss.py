@@ -37,7 +37,7 @@ import torch.nn.functional as F
 from torchvision.ops import complete_box_iou_loss
 
 from .boxes import box_iou, shape_iou
-from .config import CONFIGS
+from .config import CELLS_XY_SCALE, CONFIGS
 from .model import TW_CLAMP, cell_offset, decode
 
 __all__ = ["LossConfig", "Targets", "Assigned", "region_loss", "build_targets"]
@@ -148,8 +148,9 @@ def region_loss(raw: torch.Tensor, targets: Targets, anchors: torch.Tensor, seen
     raw: (B, A, h, w, 5 + C) from ``YOLO.forward``; targets in input pixels; ``xy_scale`` the model's
     (``cfg.cells`` 3 needs 2: a neighbour cell's centre offsets reach (-0.5, 1.5)).
     """
-    if cfg.cells == 3 and xy_scale < 2:
-        raise ValueError(f"cells=3 needs a model of xy_scale >= 2 (its centre offsets reach the neighbour), got {xy_scale}")
+    if xy_scale < CELLS_XY_SCALE[cfg.cells]:
+        raise ValueError(f"cells={cfg.cells} needs a model of xy_scale >= {CELLS_XY_SCALE[cfg.cells]:g} (its centre "
+                         f"offsets reach the neighbour), got {xy_scale}")
     B, A, h, w, _ = raw.shape
     device = raw.device
     anchors = anchors.to(device)

@@ -26,7 +26,7 @@ from berrydata.atomic import atomic_open, atomic_write_json
 
 from .anchors import kmeans_anchors, mean_best_iou
 from .checkpoint import init_weights, load_checkpoint, save_checkpoint
-from .config import NUM_ANCHORS, TrainConfig
+from .config import CELLS_XY_SCALE, NUM_ANCHORS, TrainConfig, cells_of
 from .data import Augment, CocoDetection, collate, resolve_split
 from .device import autocast_dtype, pick_device
 from .distributed import Dist, global_batchnorm
@@ -148,15 +148,15 @@ def _train(cfg: TrainConfig, d: Dist, progress: bool, log) -> dict:
     # -- anchors: k-means with the 1 - IoU distance on the training boxes (grid cells of the model's stride)
     stride = MODELS[cfg.model].stride
     voc = np.asarray(VOC_ANCHORS) * 32 / stride  # VOC's anchors are cells of 32 px
-    xy_scale = 1.0 if cfg.cells == 1 else 2.0  # a neighbour's centre is up to half a cell beyond it (loss.build_targets)
+    xy_scale = CELLS_XY_SCALE[cfg.cells]  # a neighbour's centre is up to half a cell beyond it (loss.build_targets)
     init = None
     if cfg.init and ckpt is None:  # fine-tuning: the starting weights (a resumed run has its own)
         init = load_checkpoint(cfg.init)
         if (init["model"], float(init["width"])) != (cfg.model, float(cfg.width)):
             raise DetError(f"--init {cfg.init} is {init['model']} x{init['width']:g}, this run {cfg.model} "
                            f"x{cfg.width:g}: give its --model and --width (or its --config)")
-        if float(init.get("xy_scale", 1.0)) != xy_scale:
-            raise DetError(f"--init {cfg.init} was trained with --cells {1 if init.get('xy_scale', 1.0) == 1 else 3}, "
+        if cells_of(init.get("xy_scale", 1.0)) != cfg.cells:
+            raise DetError(f"--init {cfg.init} was trained with --cells {cells_of(init.get('xy_scale', 1.0))}, "
                            f"this run with --cells {cfg.cells}: give its --cells")
     if ckpt is not None:
         anchors = np.asarray(ckpt["anchors"])
