@@ -87,9 +87,13 @@ def train(detector, oracle, out, resume, quiet, **given):
 @click.option("--oracle", type=click.Choice(["truth"]), help="Ground-truth oracle from exact visibility.")
 @click.option("--episodes", default=100, show_default=True, type=click.IntRange(min=1),
               help="Unseen plants, the same for every policy.")
-@click.option("--plants", default="evaluation", show_default=True, type=click.Choice(["evaluation", "validation"]),
-              help="evaluation: the unseen plants of the paper's evaluation; validation: the plants berryrl train "
-                   "validates on (choose between agents there, then evaluate the one chosen).")
+@click.option("--plants", default="evaluation", show_default=True, type=click.Choice(["evaluation", "validation", "test"]),
+              help="validation: the plants every choice is made on (berryrl train validates on the first "
+                   "--validate-episodes of them); test: the final-test plants, scored once per reported figure after "
+                   "every choice; evaluation: the paper's evaluation plants, every earlier figure's (a development set). "
+                   "berryrl.protocol.")
+@click.option("--first-plant", default=0, show_default=True, type=click.IntRange(min=0),
+              help="Start at this plant of the set (e.g. past the validation plants a best.pt was chosen on).")
 @click.option("--out", required=True, type=click.Path(file_okay=False), help="Output folder.")
 @click.option("--policies", default=None, help="Comma-separated subset [default: all].")
 @click.option("--render-size", default=None, type=int, help="Rendered side, px [default: the oracle's, else the agent's].")
@@ -107,7 +111,7 @@ def train(detector, oracle, out, resume, quiet, **given):
               help="Run the detector oracle at this input side, px [default: the detector's training size].")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @one_line_errors
-def eval_(agent_path, detector, oracle, episodes, plants, out, policies, render_size, max_steps, seed, workers,
+def eval_(agent_path, detector, oracle, episodes, plants, first_plant, out, policies, render_size, max_steps, seed, workers,
           trajectories, device, oracle_size, renderer, quiet):
     """Evaluate the baselines (and an agent and the hybrid) on the same unseen plants.
 
@@ -135,7 +139,8 @@ def eval_(agent_path, detector, oracle, episodes, plants, out, policies, render_
     try:
         rows, meta = run_evaluation(out, src, agent_path, episodes, plants, want, render_size, max_steps, seed,
                                     workers or len(os.sched_getaffinity(0)), trajectories, device, renderer,
-                                    progress=None if quiet else progress, oracle_size=oracle_size)
+                                    progress=None if quiet else progress, oracle_size=oracle_size,
+                                    first_plant=first_plant)
     finally:
         for b in bars:
             b.close()
@@ -177,6 +182,47 @@ def compare(folders, policy, against, out):
     click.echo(report.paired_table(rows))
     if out:
         atomic_write_text(out, json.dumps({"folders": list(folders), "policy": policy, "comparisons": rows}, indent=2))
+
+
+@main.command()
+@click.option("--row", "rows", multiple=True, metavar="NAME=FOLDERS",
+              help="A configuration's row: NAME=FOLDER[,FOLDER...] (each a path or a quoted glob), berryrl eval "
+                   "folders of the same agent configuration, one per training seed; every seed given is pooled. "
+                   "Repeatable.")
+@click.option("--baselines", default=None, type=click.Path(file_okay=False),
+              help="A berryrl eval folder whose baselines become rows (one run each).")
+@click.option("--policy", default="agent", show_default=True, help="The policy of the --row folders (agent or hybrid).")
+@click.option("--versus", default=None, help="Comma-separated rows each agent row is compared with [default: the baselines].")
+@click.option("--reps", default=2000, show_default=True, type=click.IntRange(min=100), help="Bootstrap resamples.")
+@click.option("--seed", default=0, show_default=True, type=int, help="The bootstrap's seed.")
+@click.option("--out", required=True, type=click.Path(file_okay=False), help="Output folder.")
+@one_line_errors
+def stats(rows, baselines, policy, versus, reps, seed, out):
+    """Pool the training seeds of each configuration and compare configurations with intervals from
+    rliable: per row the mean and the interquartile mean of the return and of the steps to the first
+    reward (an episode without one counts max_steps + 1), with 95 % stratified-bootstrap intervals over
+    seeds x plants; per agent row against each baseline the probability of improvement and the mean
+    paired difference, each with its interval.
+
+    OUT gets stats.csv, improvement.csv, stats.json, profile_return.png and profile_steps.png (rliable's
+    performance profiles). Every folder must have run the same episodes (plants, seed, oracle); a row's
+    folders must be one configuration (every training field but the seed).
+    """
+    from . import rlstats
+
+    got = []
+    for spec in rows:
+        name, sep, folders = spec.partition("=")
+        if not sep or not name or not folders:
+            raise RLError(f"--row wants NAME=FOLDER[,FOLDER...], got {spec!r}")
+        got.append(rlstats.load_row(name, rlstats.expand([f for f in folders.split(",") if f]), policy))
+    if baselines:
+        got = rlstats.load_baselines(baselines) + got
+    if not got:
+        raise RLError("give --row NAME=FOLDERS (and --baselines FOLDER)")
+    want = [v.strip() for v in versus.split(",") if v.strip()] if versus else None
+    result = rlstats.run_stats(got, out, reps, seed, want)
+    click.echo(rlstats.table(result))
 
 
 @main.command()

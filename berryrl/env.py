@@ -29,11 +29,11 @@ Info               theta, phi (rad), confidence, detected (bool), rewarded (bool
 =================  ============================================================================
 
 Plants: episode plants come from ``berrydata.seeds.plant_rng(plant_seed, plant_id)``. Training
-plants (``split="train"``) draw ``plant_id`` in ``[0, EVAL_PLANT_BASE)`` from the environment's
+plants (``split="train"``) draw ``plant_id`` in ``[0, TRAIN_PLANT_END)`` from the environment's
 generator; evaluation plants (``split="eval"``) are ``EVAL_PLANT_BASE + k``, k = 0, 1, ... in order
-(or ``reset(options={"plant_id": ...})``), so evaluation plants are never trained on and every policy
-can be run on the very same plants. Training picks its best checkpoint on validation plants
-``VALID_PLANT_BASE + k``, disjoint from both.
+(or ``reset(options={"plant_id": ...})``: how validation and final-test plants are run), so no
+evaluated plant is ever trained on and every policy can be run on the very same plants. The plant
+sets and what each is for: ``berryrl.protocol``.
 
 Oracles (``oracle=``, ``berryrl.oracles``): ``"truth"`` (``TruthOracle``: confidence = the largest visible fraction of a
 ripe berry, exact, from the segmentation; fast, for ablations and tests), a berrydet checkpoint path
@@ -64,16 +64,15 @@ from berrydata.scene import RENDERERS, Lighting, Scene, SceneConfig
 
 from .episode import Episode
 from .errors import RLError
+from .protocol import EVAL_PLANT_BASE, TEST_PLANT_BASE, TRAIN_PLANT_END, VALID_PLANT_BASE
 from .oracles import (MIN_PICK_PIXELS, RIPE, DetectorOracle, Oracle, TruthOracle, Verdict, box_features,
                       empty_verdict, make_oracle)
 
 __all__ = ["EnvConfig", "PAPER_EPISODE_STEPS", "evaluation_options", "option_dict", "ViewpointEnv", "Verdict", "Oracle",
            "TruthOracle", "DetectorOracle", "make_oracle", "step_many",
-           "EVAL_PLANT_BASE", "VALID_PLANT_BASE", "RIPE", "box_features", "rollout", "encode_joints", "wrap_angle"]
+           "EVAL_PLANT_BASE", "TEST_PLANT_BASE", "VALID_PLANT_BASE", "RIPE", "box_features", "rollout", "encode_joints", "wrap_angle"]
 
 PAPER_EPISODE_STEPS = 100  # the paper's episode; evaluation runs it whatever length an agent was trained on
-EVAL_PLANT_BASE = 1 << 30  # plant ids at or above this are evaluation plants ("previously unseen")
-VALID_PLANT_BASE = EVAL_PLANT_BASE + (1 << 29)  # validation plants (model selection during training)
 
 
 def wrap_angle(a: float) -> float:
@@ -329,7 +328,7 @@ class ViewpointEnv(gym.Env):
             self.plant_id = EVAL_PLANT_BASE + self._eval_next
             self._eval_next += 1
         else:
-            self.plant_id = int(self.np_random.integers(0, EVAL_PLANT_BASE))
+            self.plant_id = int(self.np_random.integers(0, TRAIN_PLANT_END))
         self.plant = generate_plant(cfg.plant, plant_rng(cfg.plant_seed, self.plant_id), self.plant_id)
         self.scene.set_plant(self.plant)
         self._lighting = Lighting.sample(cfg.scene, self.np_random)

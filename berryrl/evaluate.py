@@ -1,10 +1,10 @@
 """The paper's evaluation: every policy on the same unseen plants.
 
-Episode k of every policy runs on evaluation plant ``EVAL_PLANT_BASE + k`` (with ``plant_base=
-VALID_PLANT_BASE``, ``berryrl eval --plants validation``: validation plant ``VALID_PLANT_BASE + k``, as
-``ddpg.validate``) with the environment reset by seed ``seed + k`` (so the same lighting and pixel
-noise stream) and the policy's own generator from ``SeedSequence([seed, 5, k])``: policies differ
-only in what they do. Each episode is a ``berryrl.episode.Episode`` (return, length, first_reward,
+Episode k of every policy runs on plant ``base + k`` of a plant set of ``berryrl.protocol`` (``berryrl
+eval --plants evaluation|validation|test``; the validation plants as ``ddpg.validate`` runs them), k
+from ``first`` (``--first-plant``), with the environment reset by seed ``seed + k`` (so the same
+lighting and pixel noise stream) and the policy's own generator from ``SeedSequence([seed, 5, k])``:
+policies differ only in what they do. Each episode is a ``berryrl.episode.Episode`` (return, length, first_reward,
 terminated, trajectory).
 
 ``run_evaluation`` is ``berryrl eval``: the policies (``make_policies``: the five baselines, and the
@@ -22,14 +22,15 @@ import numpy as np
 
 from berrydata import pool
 
-from .env import EVAL_PLANT_BASE, VALID_PLANT_BASE, rollout
+from .env import rollout
 from .episode import Episode
 from .errors import RLError
+from .protocol import EVAL_PLANT_BASE, PLANT_SETS, plant_range
 from .report import BASELINE_IMAGE_SIZE
 
 __all__ = ["run_episode", "evaluate", "make_policies", "run_evaluation", "BASELINE_IMAGE_SIZE", "PLANTS"]
 
-PLANTS = {"evaluation": EVAL_PLANT_BASE, "validation": VALID_PLANT_BASE}
+PLANTS = {name: s.base for name, s in PLANT_SETS.items()}  # each plant set's plant 0
 
 
 def run_episode(env, policy, k: int, seed: int, plant_base: int = EVAL_PLANT_BASE,
@@ -64,12 +65,13 @@ def _run_task(w: _Worker, task) -> Episode:
 
 
 def evaluate(make_env: Callable, make_policies: Callable, names: list[str], episodes: int, seed: int = 0,
-             workers: int = 1, progress: Callable | None = None, plant_base: int = EVAL_PLANT_BASE) -> list[Episode]:
-    """Every policy in ``names`` on episodes 0 .. episodes-1 (plants ``plant_base + k``: the evaluation
-    plants, or with ``VALID_PLANT_BASE`` the validation plants). ``make_env()`` builds an environment and
-    ``make_policies(env)`` the policies (both picklable for workers > 1). Results in (names, episode) order,
-    the same for any number of workers."""
-    tasks = [(n, k, seed, plant_base) for n in names for k in range(episodes)]
+             workers: int = 1, progress: Callable | None = None, plant_base: int = EVAL_PLANT_BASE,
+             first: int = 0) -> list[Episode]:
+    """Every policy in ``names`` on episodes first .. first+episodes-1 (plants ``plant_base + k``: a plant
+    set of ``berryrl.protocol``). ``make_env()`` builds an environment and ``make_policies(env)`` the
+    policies (both picklable for workers > 1). Results in (names, episode) order, the same for any
+    number of workers."""
+    tasks = [(n, k, seed, plant_base) for n in names for k in range(first, first + episodes)]
     out = []
     for r in pool.imap(_Worker, (make_env, make_policies, workers > 1), _run_task, tasks, workers, start="spawn"):
         out.append(r)
@@ -93,12 +95,33 @@ def make_policies(env, agent_path=None, device="cpu"):
     return pols
 
 
+def _agent_run(agent_path) -> dict:
+    """What the evaluated agent is: its run's ``config.json`` (``agent_run``: the preset and every resolved
+    field, its training seed among them) and which of the run's checkpoints it is (``agent_checkpoint``:
+    "best", "last" or the snapshot's file name), for pooling the seeds of a configuration
+    (``berryrl.rlstats``); empty without an agent."""
+    if not agent_path:
+        return {}
+    import json
+
+    p = Path(agent_path)
+    run = p.parent.parent if p.parent.name == "checkpoints" else p.parent
+    kind = {"best.pt": "best", "agent.pt": "last"}.get(p.name, p.name) if run == p.parent else p.name
+    try:
+        config = json.loads((run / "config.json").read_text())
+    except (OSError, ValueError):
+        config = None
+    return {"agent_run": config, "agent_checkpoint": kind}
+
+
 def run_evaluation(out, oracle: str, agent_path=None, episodes: int = 100, plants: str = "evaluation",
                    policies: list[str] | None = None, render_size: int | None = None, max_steps: int | None = None,
                    seed: int = 0, workers: int = 1, trajectories: int = 4, device="cpu", renderer: str | None = None,
-                   progress: Callable | None = None, oracle_size: int | None = None) -> tuple[list[dict], dict]:
+                   progress: Callable | None = None, oracle_size: int | None = None,
+                   first_plant: int = 0) -> tuple[list[dict], dict]:
     """``berryrl eval``: the baselines (and the agent and the hybrid of ``agent_path``) on ``episodes``
-    plants (``plants``: "evaluation" or "validation"), written to ``out`` (``report.write_results``, the
+    plants from plant ``first_plant`` of set ``plants`` ("evaluation", "validation" or "test":
+    ``berryrl.protocol``), written to ``out`` (``report.write_results``, the
     bar charts, ``trajectories`` trajectory pictures per policy). The environment is the agent's
     (without its oracle; with a detector, the detector's input size) in the paper's ``max_steps``-step
     episodes (default ``env.PAPER_EPISODE_STEPS``); ``oracle_size`` runs a detector oracle at that input
@@ -112,8 +135,7 @@ def run_evaluation(out, oracle: str, agent_path=None, episodes: int = 100, plant
 
     if episodes < 1:
         raise RLError(f"episodes must be >= 1, got {episodes}")
-    if plants not in PLANTS:
-        raise RLError(f"plants must be one of {', '.join(PLANTS)}, got {plants!r}")
+    ids = plant_range(plants, episodes, first_plant)
     opts = {"image_size": BASELINE_IMAGE_SIZE}
     if agent_path:
         _, c = load_agent(agent_path)
@@ -139,11 +161,12 @@ def run_evaluation(out, oracle: str, agent_path=None, episodes: int = 100, plant
         names = [n for n in names if n in policies]
     make_env = functools.partial(ViewpointEnv, oracle, device=device, **opts)
     make_pols = functools.partial(make_policies, agent_path=agent_path, device=device)
-    results = evaluate(make_env, make_pols, names, episodes, seed, workers, progress, PLANTS[plants])
+    results = evaluate(make_env, make_pols, names, episodes, seed, workers, progress, PLANTS[plants], first_plant)
     rows = stats.summarize(results, names)
     digest = {} if oracle == "truth" else {"oracle_sha256": report.oracle_digest(oracle)}
-    meta = {"agent": agent_path, "oracle": oracle, **digest, "episodes": episodes, "plants": plants, "seed": seed, "env": opts,
-            "headline": stats.headline(rows, results)}
+    meta = {"agent": agent_path, **_agent_run(agent_path), "oracle": oracle, **digest, "episodes": episodes,
+            "plants": plants, "first_plant": first_plant, "plant_ids": [ids.start, ids.stop - 1], "seed": seed,
+            "env": opts, "headline": stats.headline(rows, results)}
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     report.plot_bars(rows, out)

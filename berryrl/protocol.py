@@ -1,0 +1,121 @@
+"""The evaluation protocol: which plants a figure may be measured on, and which choices are made where.
+
+Every plant is ``berrydata.plant.generate_plant`` of ``plant_rng(plant_seed, plant_id)``; the id ranges
+below are disjoint, so a plant belongs to exactly one set:
+
+============  ===========================  =============================================================
+set           plant ids                    what it is for
+============  ===========================  =============================================================
+train         random in [0, 2^30)          training episodes and demonstrations
+evaluation    2^30 + k                     the paper's evaluation plants: every figure on record before
+                                           this protocol was measured (and several choices made) on
+                                           them, so they are a development set now, not a test set
+test          2^30 + 2^28 + k              the final-test plants: no run before the protocol used them;
+                                           each reported figure scores them once, after every choice
+validation    2^30 + 2^29 + k              every choice: ``berryrl train`` keeps ``best.pt`` by the mean
+                                           return on the first ``--validate-episodes`` of them, and
+                                           checkpoints, presets, oracles and ablations are compared on
+                                           them (``berryrl eval --plants validation``, at least
+                                           ``MIN_VALIDATION_PLANTS``)
+============  ===========================  =============================================================
+
+k = 0, 1, ... in order, from ``first`` (``berryrl eval --first-plant``). A set holds at most
+``capacity`` plants; a range that would run past it (into the next set's ids) is refused.
+
+The checkpoint rule (``CHECKPOINT_RULE``): which of a run's checkpoints a figure evaluates, fixed
+before any final-test evaluation. ``best`` is ``best.pt``, the best on the first
+``--validate-episodes`` validation plants; ``last`` is ``agent.pt``, the end of the run. The rule is
+measured on validation plants that the best checkpoint was not chosen on (``--first-plant`` past
+them); docs/berryrl.md#the-evaluation-protocol says what it measured.
+
+Choosing on the final-test plants is refused: ``check_choice`` raises for the test set (a comparison
+of checkpoints or configurations, ``berryrl eval`` with several agents, ``research.select_snapshot``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from .errors import RLError
+
+__all__ = ["PlantSet", "PLANT_SETS", "TRAIN_PLANT_END", "EVAL_PLANT_BASE", "TEST_PLANT_BASE", "VALID_PLANT_BASE",
+           "MIN_VALIDATION_PLANTS", "MIN_TEST_PLANTS", "CHECKPOINT_RULE", "CHECKPOINT_FILES", "plant_range",
+           "plant_set_of", "check_choice", "checkpoint_of"]
+
+TRAIN_PLANT_END = 1 << 30  # training plants are drawn in [0, TRAIN_PLANT_END)
+EVAL_PLANT_BASE = TRAIN_PLANT_END  # the paper's evaluation plants ("previously unseen"): a development set
+TEST_PLANT_BASE = EVAL_PLANT_BASE + (1 << 28)  # the final-test plants
+VALID_PLANT_BASE = EVAL_PLANT_BASE + (1 << 29)  # validation plants (every choice)
+
+MIN_VALIDATION_PLANTS = 30  # a choice between runs is made on at least this many validation plants
+MIN_TEST_PLANTS = 100  # a final-test figure is measured on at least this many test plants
+
+CHECKPOINT_FILES = {"best": "best.pt", "last": "agent.pt"}
+CHECKPOINT_RULE = "last"  # measured on held-out validation plants: docs/berryrl.md#the-evaluation-protocol
+
+
+@dataclass(frozen=True)
+class PlantSet:
+    name: str
+    base: int  # the id of plant k = 0
+    capacity: int  # plants in the set
+    purpose: str
+
+    def ids(self, count: int, first: int = 0) -> range:
+        """Plant ids ``base + first`` .. ``base + first + count - 1``; RLError when they leave the set."""
+        if first < 0:
+            raise RLError(f"the first plant must be >= 0, got {first}")
+        if count < 1:
+            raise RLError(f"a plant range needs at least 1 plant, got {count}")
+        if first + count > self.capacity:
+            nxt = next((s.name for s in sorted(PLANT_SETS.values(), key=lambda s: s.base)
+                        if s.base >= self.base + self.capacity), None)
+            raise RLError(f"{self.name} plants {first}..{first + count - 1} run past the set's {self.capacity} plants"
+                          + (f" into the {nxt} plants" if nxt else ""))
+        return range(self.base + first, self.base + first + count)
+
+
+PLANT_SETS: dict[str, PlantSet] = {
+    "evaluation": PlantSet("evaluation", EVAL_PLANT_BASE, TEST_PLANT_BASE - EVAL_PLANT_BASE,
+                           "the paper's evaluation plants (every figure before the protocol): a development set"),
+    "validation": PlantSet("validation", VALID_PLANT_BASE, (1 << 31) - VALID_PLANT_BASE,
+                           "every choice: checkpoints, presets, oracles, ablations"),
+    "test": PlantSet("test", TEST_PLANT_BASE, VALID_PLANT_BASE - TEST_PLANT_BASE,
+                     "the final-test plants: scored once per reported figure, after every choice"),
+}
+
+
+def plant_range(plants: str, count: int, first: int = 0) -> range:
+    """The ids of ``count`` plants of set ``plants`` from plant ``first`` (``PlantSet.ids``)."""
+    if plants not in PLANT_SETS:
+        raise RLError(f"plants must be one of {', '.join(PLANT_SETS)}, got {plants!r}")
+    return PLANT_SETS[plants].ids(count, first)
+
+
+def plant_set_of(plant_id: int) -> str:
+    """The set a plant id belongs to: "train", "evaluation", "test" or "validation"."""
+    if 0 <= plant_id < TRAIN_PLANT_END:
+        return "train"
+    for s in PLANT_SETS.values():
+        if s.base <= plant_id < s.base + s.capacity:
+            return s.name
+    raise RLError(f"plant id {plant_id} is in no plant set")
+
+
+def check_choice(plants: str, what: str) -> None:
+    """Refuse a choice (``what``: e.g. "choosing between checkpoints") on the final-test plants."""
+    if plants == "test":
+        raise RLError(f"{what} is a choice, and choices are made on the validation plants: the test plants are "
+                      "scored once, after every choice (--plants validation)")
+
+
+def checkpoint_of(run_dir, rule: str = CHECKPOINT_RULE):
+    """The checkpoint of run folder ``run_dir`` that ``rule`` ("best" or "last") names, as a Path."""
+    from pathlib import Path
+
+    if rule not in CHECKPOINT_FILES:
+        raise RLError(f"checkpoint rule must be one of {', '.join(CHECKPOINT_FILES)}, got {rule!r}")
+    path = Path(run_dir) / CHECKPOINT_FILES[rule]
+    if not path.is_file():
+        raise RLError(f"{run_dir} has no {CHECKPOINT_FILES[rule]} (the checkpoint rule {rule!r} names it)")
+    return path
