@@ -78,20 +78,29 @@ def probability_of_improvement(x: np.ndarray, y: np.ndarray) -> float:
     return float(((x > y) + 0.5 * (x == y)).mean(axis=(0, 1)).mean())
 
 
-def bootstrap(arrays: list[np.ndarray], func, reps: int = REPS, seed: int = 0, size: float = 0.95):
+def bootstrap(arrays: list[np.ndarray], func, reps: int = REPS, seed: int = 0, size: float = 0.95,
+              paired_runs: bool = False):
     """(point estimate, (low, high)) of ``func(*arrays)`` with a percentile interval of ``size`` from
     ``reps`` stratified resamples (the module's docstring): the plants drawn once for all arrays, each
-    array's runs drawn per drawn plant. Every array is (runs, plants) with the same plants."""
+    array's runs drawn per drawn plant. Every array is (runs, plants) with the same plants.
+    ``paired_runs``: run i of every array is the same run (one agent evaluated two ways), so the runs
+    are drawn once for all arrays too."""
     arrays = [np.asarray(a, float) for a in arrays]
     plants = arrays[0].shape[1]
     if any(a.ndim != 2 or a.shape[1] != plants for a in arrays):
         raise RLError("every score matrix must be (runs, plants) over the same plants")
+    if paired_runs and len({a.shape[0] for a in arrays}) != 1:
+        raise RLError("paired runs need the same runs in every score matrix")
     rng = np.random.default_rng(seed)
     point = float(func(*arrays))
     stats = np.empty(reps)
     for b in range(reps):
         p = rng.integers(0, plants, plants)
-        res = [a[rng.integers(0, a.shape[0], (a.shape[0], plants)), p[None, :]] for a in arrays]
+        if paired_runs:
+            r = rng.integers(0, arrays[0].shape[0], (arrays[0].shape[0], plants))
+            res = [a[r, p[None, :]] for a in arrays]
+        else:
+            res = [a[rng.integers(0, a.shape[0], (a.shape[0], plants)), p[None, :]] for a in arrays]
         stats[b] = func(*res)
     lo, hi = np.percentile(stats, [100 * (1 - size) / 2, 100 * (1 + size) / 2])
     return point, (float(lo), float(hi))

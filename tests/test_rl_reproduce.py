@@ -97,6 +97,45 @@ def test_report_rows_come_from_the_files(smoke):
         assert f"## {section}" in text
 
 
+def test_the_report_pools_every_seed_found_with_intervals_and_refuses_mixed_configurations(smoke, tmp_path):
+    from berryrl.protocol import TEST_PLANT_BASE
+    from berryrl.reproduce import write_report
+
+    data = json.loads((smoke / "report.json").read_text())
+    rows = {r["row"]: r for r in data["pooled"]["stats"]["rows"]}
+    sc = SCALES["smoke"]
+    for spec in sc.agents:  # every seed of every agent, as the agent and as the hybrid
+        for pol in ("agent", "hybrid"):
+            assert rows[f"{spec.name} {pol}"]["runs"] == len(spec.seeds)
+            assert sorted(rows[f"{spec.name} {pol}"]["seeds"]) == list(spec.seeds)
+    # every evaluation ran on the final-test plants, with the protocol's checkpoint
+    ev = json.loads((smoke / "eval/ours-s1-detector/results.json").read_text())["meta"]
+    assert ev["plants"] == "test" and ev["plant_ids"][0] == TEST_PLANT_BASE and ev["agent"].endswith(sc.checkpoint_file())
+    # the pooled mean is the mean over the seeds' evaluations
+    means = [json.loads((smoke / f"eval/ours-s{s}-detector/results.json").read_text())["policies"][0]["mean_return"]
+             for s in sc.agents[1].seeds]
+    assert rows["ours agent"]["return"]["mean"] == pytest.approx(sum(means) / len(means))
+    lo, hi = rows["ours agent"]["return"]["mean_ci95"]
+    assert lo <= rows["ours agent"]["return"]["mean"] <= hi
+    assert {c["row"] for c in data["pooled"]["stats"]["comparisons"]} == set(rows) - {
+        "random", "random_in_bounds", "downward", "frozen_detector", "proportional_detector"}
+    assert data["pooled"]["cost"]["runs"] == len(cost_seeds(sc))
+    text = (smoke / "REPORT.md").read_text()
+    assert "## Every seed pooled: intervals from rliable" in text and (smoke / "stats" / "profile_return.png").exists()
+    # one more seed trained with other settings, in the folder: refused, not pooled, not chosen between
+    out = tmp_path / "copy"
+    shutil.copytree(smoke, out)
+    shutil.copytree(out / "eval/ours-s2-detector", out / "eval/ours-s7-detector")
+    res = out / "eval/ours-s7-detector/results.json"
+    meta = json.loads(res.read_text())
+    meta["meta"]["agent_run"]["train"]["steps"] += 1
+    res.write_text(json.dumps(meta))
+    from berryrl.errors import RLError
+
+    with pytest.raises(RLError, match="pools different configurations.*train.steps"):
+        write_report(out, sc)
+
+
 def test_rerun_skips_finished_stages_and_redoes_a_killed_one(smoke, tmp_path):
     out = tmp_path / "copy"
     shutil.copytree(smoke, out)

@@ -29,7 +29,8 @@ def plan(scale: Scale) -> dict[str, list[list[str]]]:
         "evaluations": [],
     }
     workers = ("--workers", scale.workers) if scale.workers else ()
-    common = ("--episodes", scale.episodes, "--render-size", size, *scale.eval_args, *workers, "--quiet")
+    common = ("--plants", scale.plants, "--episodes", scale.episodes, "--render-size", size, *scale.eval_args, *workers,
+              "--quiet")
     stages["evaluations"].append(
         _cmd("berryrl", "eval", "--detector", det, *osz, *common, "--out", eval_dir("baselines", "detector")))
     # evaluations in the order the report needs them most: each recipe's first seed with the detector, the
@@ -37,21 +38,23 @@ def plan(scale: Scale) -> dict[str, list[list[str]]]:
     # other seeds
     first, truth, more = [], [], []
     shared = cost_seeds(scale)
-    for spec in scale.agents:
+    # seed by seed across the agents, so that a run stopped early has every agent's first seeds
+    pairs = [(spec, spec.seeds[i]) for i in range(max(len(sp.seeds) for sp in scale.agents))
+             for spec in scale.agents if i < len(spec.seeds)]
+    for spec, seed in pairs:
         oracle = ("--detector", det, *osz) if spec.oracle == "detector" else ("--oracle", "truth", "--render-size", size)
-        for seed in spec.seeds:
-            run = agent_dir(spec, seed)
-            stages["agents"].append(_cmd("berryrl", "train", *oracle, *spec.args(), "--seed", seed, "--out", run, "--quiet"))
-            # the hybrid of the first seed only: the other seeds' evaluations are the agent's
-            agent = ("--agent", f"{run}/best.pt", "--policies", "agent,hybrid" if seed == spec.seeds[0] else "agent")
-            (first if seed == spec.seeds[0] else more).append(
-                _cmd("berryrl", "eval", *agent, "--detector", det, *osz, *common, "--out", eval_dir(Path(run).name, "detector")))
-            if seed in shared and spec.role in ("headline", "truth"):  # the cost table's cells of this seed
-                cmd = _cmd("berryrl", "eval", *agent, "--oracle", "truth", *common, "--out", eval_dir(Path(run).name, "truth"))
-                if seed == shared[0]:
-                    truth.insert(0 if spec.role == "truth" else len(truth), cmd)
-                else:
-                    more.append(cmd)
+        run = agent_dir(spec, seed)
+        stages["agents"].append(_cmd("berryrl", "train", *oracle, *spec.args(), "--seed", seed, "--out", run, "--quiet"))
+        # every seed as the agent and as its hybrid (the rows pool the seeds)
+        agent = ("--agent", f"{run}/{scale.checkpoint_file()}", "--policies", "agent,hybrid")
+        (first if seed == spec.seeds[0] else more).append(
+            _cmd("berryrl", "eval", *agent, "--detector", det, *osz, *common, "--out", eval_dir(Path(run).name, "detector")))
+        if seed in shared and spec.role in ("headline", "truth"):  # the cost table's cells of this seed
+            cmd = _cmd("berryrl", "eval", *agent, "--oracle", "truth", *common, "--out", eval_dir(Path(run).name, "truth"))
+            if seed == shared[0]:
+                truth.insert(0 if spec.role == "truth" else len(truth), cmd)
+            else:
+                more.append(cmd)
     stages["evaluations"] += first + truth + more
     return stages
 

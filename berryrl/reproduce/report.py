@@ -69,6 +69,66 @@ def _paired(heads: dict) -> str:
             f"({_fmt(p['mean_difference'], 2)} ± {_fmt(p['difference_ci95'], 2)})")
 
 
+def _seed_folders(out: Path, spec, oracle: str) -> list[str]:
+    """Every evaluation of ``spec`` with ``oracle`` in the folder (each seed's, the scale's and any other),
+    by seed: the seeds a row pools."""
+    import re
+
+    found = []
+    for f in (out / "eval").glob(f"{spec.name}-s*-{oracle}"):
+        m = re.fullmatch(rf"{re.escape(spec.name)}-s(\d+)-{oracle}", f.name)
+        if m and (f / "results.json").exists():
+            found.append((int(m.group(1)), str(f)))
+    return [f for _, f in sorted(found)]
+
+
+def _pooled_stats(out: Path, scale: Scale, base_det: str) -> dict | None:
+    """``berryrl stats`` of the baselines and of every agent row over every seed found (``rlstats``), in
+    ``out/stats``; and the truth-trained agent's loss with the detector, seeds paired. None before the
+    baselines and a first agent are evaluated. A row whose folders are of different configurations is
+    refused (RLError)."""
+    from .. import rlstats
+
+    if not (out / base_det / "results.json").exists():
+        return None
+    rows = rlstats.load_baselines(out / base_det)
+    n_base, seeds = len(rows), []
+    for spec in scale.agents:
+        folders = _seed_folders(out, spec, "detector")
+        if not folders:
+            continue
+        for pol in ("agent", "hybrid"):
+            have = [f for f in folders if pol in policy_rows(f)]
+            if have:
+                rows.append(rlstats.load_row(f"{spec.name} {pol}", have, pol))
+        seeds.append(f"{spec.name}: {len(folders)}")
+    if len(rows) == n_base:
+        return None
+    result = rlstats.run_stats(rows, out / "stats")
+    pooled = {"stats": result, "seeds_text": ", ".join(seeds)}
+    truth = next((s for s in scale.agents if s.role == "truth"), None)
+    if truth is not None:
+        t_t, t_d = _seed_folders(out, truth, "truth"), _seed_folders(out, truth, "detector")
+        both_t = {Path(f).name.rsplit("-", 1)[0]: f for f in t_t}
+        pairs = [(both_t[Path(f).name.rsplit("-", 1)[0]], f) for f in t_d if Path(f).name.rsplit("-", 1)[0] in both_t]
+        if pairs:
+            a = rlstats.load_row("truth-evaluated", [p[0] for p in pairs])
+            b = rlstats.load_row("detector-evaluated", [p[1] for p in pairs])
+            if a.plant_ids == b.plant_ids:
+                lost, ci = rlstats.bootstrap([b.scores["return"], a.scores["return"]],
+                                             lambda d, t: 1.0 - d.mean() / t.mean() if t.mean() > 0 else float("nan"),
+                                             paired_runs=True)
+                pooled["cost"] = {"runs": len(pairs), "lost": lost, "lost_ci95": list(ci),
+                                  "folders": [list(p) for p in pairs]}
+    return pooled
+
+
+def rlstats_table(result: dict) -> str:
+    from .. import rlstats
+
+    return rlstats.table(result)
+
+
 def write_report(out: Path, scale: Scale) -> dict:
     """REPORT.md, figures/ and report.json from the stages' files in ``out``; every number read from a
     file the stages wrote, each table row naming its command and files."""
@@ -179,6 +239,7 @@ def write_report(out: Path, scale: Scale) -> dict:
     loss = lost(float(np.mean(t_t)), float(np.mean(t_d)))
     cost_folders = [agent_eval(truth, s, o) for s in shared for o in ("truth", "detector")]
     missing = sorted(set(missing))
+    pooled = _pooled_stats(out, scale, base_det)
 
     # the paper's figures beside ours
     op = det_m["operating_point"]
@@ -257,6 +318,21 @@ def write_report(out: Path, scale: Scale) -> dict:
         L += [f"## Seeds of {title} ({spec.label})", "",
               markdown_table(["seed", "agent return", "agent steps to first reward", "hybrid return", "hybrid steps",
                               "from"], cells), ""]
+    if pooled:
+        L += ["## Every seed pooled: intervals from rliable", "",
+              f"Each agent row pools every training seed evaluated in this folder ({pooled['seeds_text']}), "
+              f"each run on the same {scale.episodes} {scale.plants} plants with the detector as the oracle; a "
+              "baseline is one run. Return and steps to the first reward (an episode without one counts "
+              "max_steps + 1, so every policy is measured on every plant): mean and interquartile mean, and "
+              "against each baseline the probability of improvement and the mean paired difference; each "
+              "[low, high] is a 95 % stratified-bootstrap interval over seeds × plants (`berryrl stats`, "
+              f"its files in `stats/`). The checkpoint of every run: {scale.checkpoint_file()} (the protocol's rule).",
+              "", rlstats_table(pooled["stats"]), "", "![performance profiles](stats/profile_return.png)", ""]
+        if pooled.get("cost"):
+            c = pooled["cost"]
+            L += [f"The truth-trained agent ({c['runs']} seeds) loses {_fmt(c['lost'], pct=True)} "
+                  f"[{_fmt(c['lost_ci95'][0], pct=True)}, {_fmt(c['lost_ci95'][1], pct=True)}] of its truth-evaluated "
+                  "return when the detector rewards it (95 % stratified-bootstrap interval, the seeds paired).", ""]
     L += ["## What the detector's errors cost the agent", "",
           "The default preset trained with the truth oracle or with the detector, each evaluated with either (seed"
           f"{'s' if len(shared) > 1 else ''} {', '.join(map(str, shared))}, the same {scale.episodes} plants); "
@@ -288,7 +364,8 @@ def write_report(out: Path, scale: Scale) -> dict:
         L.append("")
     text = "\n".join(L)
     atomic_write_text(out / "REPORT.md", text)
-    data = {"format": REPORT_FORMAT, "scale": scale.name, "not_evaluated": missing, "paper_rows": paper_rows, "detector": {
+    data = {"format": REPORT_FORMAT, "scale": scale.name, "not_evaluated": missing, "paper_rows": paper_rows,
+            "pooled": pooled and {"stats": pooled["stats"], "cost": pooled.get("cost")}, "detector": {
         k: det_m[k] for k in ("AP", "AP50", "AP75", "per_class", "operating_point")}, "evaluation": table,
         "headline": heads, "paper_agent_headline": pheads, "seeds": seeds, "paper_seeds": paper_seeds, "cost": cost,
         "truth_agent_return_lost_with_detector": loss, "truth_agent_return_lost_by_seed": [

@@ -12,12 +12,14 @@ from berrydata.options import to_argv
 from berrydet.config import TrainConfig as DetectorConfig
 
 from ..config import TrainConfig
+from ..errors import RLError
+from ..protocol import CHECKPOINT_FILES, CHECKPOINT_RULE, PLANT_SETS
 
 __all__ = ["AgentSpec", "Scale", "SCALES", "STAGES", "REPORT_FORMAT", "PAPER_FIGURES", "cost_seeds", "agent_dir",
            "eval_dir", "render_size"]
 
 STAGES = ("dataset", "detector", "agents", "evaluations", "report")
-REPORT_FORMAT = "berryrl-reproduce-1"
+REPORT_FORMAT = "berryrl-reproduce-2"  # 2: the final-test plants, the checkpoint rule, the seeds pooled
 DATASET, DETECTOR = "dataset", "detector"  # the run folder's dataset and detector folders
 
 
@@ -56,6 +58,19 @@ class Scale:
     workers: int | None = None  # evaluation processes (None: the usable cores)
     budget: str = ""  # what it is sized for, in words
     notes: tuple[str, ...] = field(default_factory=tuple)
+    plants: str = "test"  # the plant set every reported evaluation runs on (berryrl.protocol)
+    checkpoint: str = CHECKPOINT_RULE  # the run's checkpoint every evaluation takes (the protocol's rule)
+
+    def __post_init__(self):
+        if self.plants not in PLANT_SETS or self.plants == "validation":
+            raise RLError(f"a scale reports on the test plants (or the development set evaluation), not {self.plants!r}: "
+                          "choices are made on validation plants before, by the protocol's rules")
+        if self.checkpoint not in CHECKPOINT_FILES:
+            raise RLError(f"a scale's checkpoint is one of the protocol's rules ({', '.join(CHECKPOINT_FILES)}), "
+                          f"chosen on validation plants, not {self.checkpoint!r}")
+
+    def checkpoint_file(self) -> str:
+        return CHECKPOINT_FILES[self.checkpoint]
 
     def collect_args(self) -> list[str]:
         return [a for k, v in self.collect.items() for a in (f"--{k.replace('_', '-')}", str(v))]
@@ -80,8 +95,9 @@ _SMOKE_ENV = {"max_steps": 8}
 
 def _cpu_train(minutes: int) -> dict:
     """The cpu scale's training options for a ``minutes`` budget (the paper preset's 10k random warm-up
-    steps would fill an 8-minute budget: 2k, as the modern preset's)."""
-    return dict(steps=400_000, warmup=2000, validate_episodes=6, checkpoint_every=2500, max_minutes=minutes)
+    steps would fill an 8-minute budget: 2k, as the modern preset's), best.pt on the protocol's 30
+    validation plants."""
+    return dict(steps=400_000, warmup=2000, validate_episodes=30, checkpoint_every=2500, max_minutes=minutes)
 
 
 _FULL_TRAIN = dict(steps=1_000_000, validate_episodes=20, checkpoint_every=20_000)
@@ -89,16 +105,16 @@ _FULL_TRAIN = dict(steps=1_000_000, validate_episodes=20, checkpoint_every=20_00
 
 def _agents(paper_obs: int, ours_obs: int, train: dict, paper_label: str, env: dict | None = None,
             truth_seeds: tuple[int, ...] = (0,), paper_preset: str = "paper", paper_train: dict | None = None,
-            paper_seeds: tuple[int, ...] = (0,)) -> tuple[AgentSpec, ...]:
+            paper_seeds: tuple[int, ...] = (0,), seeds: tuple[int, ...] = (0, 1, 2)) -> tuple[AgentSpec, ...]:
     """A scale's three agents: the paper's (``paper_preset`` with ``paper_train``, by default ``train``,
-    over ``paper_seeds``), the default preset over three seeds, the same with the truth oracle (over
+    over ``paper_seeds``), the default preset over ``seeds``, the same with the truth oracle (over
     ``truth_seeds``: the cost table has a row for each seed the two share)."""
     env = env or {}
     ours = _train(preset="berry", **train)
     return (
         AgentSpec("paper", "paper", "detector", _train(preset=paper_preset, **(paper_train or train)),
                   {"image_size": paper_obs, **env}, paper_seeds, label=paper_label),
-        AgentSpec("ours", "headline", "detector", ours, {"image_size": ours_obs, **env}, (0, 1, 2),
+        AgentSpec("ours", "headline", "detector", ours, {"image_size": ours_obs, **env}, seeds,
                   label="our agent (preset berry: modern DDPG + the oracle's confidence)"),
         AgentSpec("ours-truth", "truth", "truth", ours, {"image_size": ours_obs, **env}, truth_seeds,
                   label="the same preset, trained with the truth oracle"),
@@ -110,6 +126,8 @@ def cost_seeds(scale: Scale) -> tuple[int, ...]:
     roles = {s.role: s for s in scale.agents}
     return tuple(s for s in roles["headline"].seeds if s in roles["truth"].seeds)
 
+
+FIVE = (0, 1, 2, 3, 4)  # the protocol's seeds of every agent row
 
 SCALES: dict[str, Scale] = {
     "smoke": Scale(
@@ -133,10 +151,12 @@ SCALES: dict[str, Scale] = {
         # checkpoint at 25 000 steps, about 24 minutes in: docs/experiments/2026-12-17-paper-agent-8min.md,
         # docs/experiments/2026-12-17-reproduce-cpu-paper-30min.md)
         agents=_agents(64, 64, _cpu_train(8), "the paper's agent (64 px image + pose, preset modern, 25 min)",
-                       paper_preset="modern", paper_train=_cpu_train(25)),
+                       paper_preset="modern", paper_train=_cpu_train(25), seeds=FIVE, truth_seeds=FIVE,
+                       paper_seeds=FIVE),
         episodes=100,
-        budget="2 CPU cores: the paper's dataset and detector, the paper's agent (25 min), four 8-minute agents "
-               "of the default preset, every evaluation on 100 plants"),
+        budget="2 CPU cores: the paper's dataset and detector, five seeds of each agent (the paper's agent 25 min, "
+               "the default preset and its truth-trained twin 8 min each), every evaluation on the 100 final-test "
+               "plants"),
     "full": Scale(
         name="full",
         collect={},
