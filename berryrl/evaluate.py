@@ -25,7 +25,7 @@ from berrydata import pool
 from .env import rollout
 from .episode import Episode
 from .errors import RLError
-from .protocol import EVAL_PLANT_BASE, PLANT_SETS, plant_range
+from .protocol import EVAL_PLANT_BASE, PLANT_SETS, check_final_test, checkpoint_kind, plant_range
 from .report import BASELINE_IMAGE_SIZE
 
 __all__ = ["run_episode", "evaluate", "make_policies", "run_evaluation", "BASELINE_IMAGE_SIZE", "PLANTS"]
@@ -106,7 +106,7 @@ def _agent_run(agent_path) -> dict:
 
     p = Path(agent_path)
     run = p.parent.parent if p.parent.name == "checkpoints" else p.parent
-    kind = {"best.pt": "best", "agent.pt": "last"}.get(p.name, p.name) if run == p.parent else p.name
+    kind = checkpoint_kind(p)
     try:
         config = json.loads((run / "config.json").read_text())
     except (OSError, ValueError):
@@ -136,6 +136,7 @@ def run_evaluation(out, oracle: str, agent_path=None, episodes: int = 100, plant
     if episodes < 1:
         raise RLError(f"episodes must be >= 1, got {episodes}")
     ids = plant_range(plants, episodes, first_plant)
+    check_final_test(plants, agent_path)
     opts = {"image_size": BASELINE_IMAGE_SIZE}
     if agent_path:
         _, c = load_agent(agent_path)

@@ -24,12 +24,14 @@ k = 0, 1, ... in order, from ``first`` (``berryrl eval --first-plant``). A set h
 
 The checkpoint rule (``CHECKPOINT_RULE``): which of a run's checkpoints a figure evaluates, fixed
 before any final-test evaluation. ``best`` is ``best.pt``, the best on the first
-``--validate-episodes`` validation plants; ``last`` is ``agent.pt``, the end of the run. The rule is
-measured on validation plants that the best checkpoint was not chosen on (``--first-plant`` past
-them); docs/berryrl.md#the-evaluation-protocol says what it measured.
+``--validate-episodes`` validation plants; ``last`` is ``agent.pt``, the end of the run. It is measured
+on validation plants that the best checkpoint was not chosen on (``--first-plant`` past them);
+docs/berryrl.md#the-evaluation-protocol names the measurement.
 
-Choosing on the final-test plants is refused: ``check_choice`` raises for the test set (a comparison
-of checkpoints or configurations, ``berryrl eval`` with several agents, ``research.select_snapshot``).
+Nothing is chosen on the final-test plants: ``best.pt`` is chosen on validation plants only
+(``ddpg.validate``), and ``check_final_test`` refuses a final-test evaluation of any checkpoint but
+the rule's (``berryrl eval --plants test --agent RUN/best.pt`` is a choice of checkpoint); ``berryrl
+reproduce`` evaluates the rule's checkpoint and its scales report on the test plants.
 """
 
 from __future__ import annotations
@@ -40,7 +42,7 @@ from .errors import RLError
 
 __all__ = ["PlantSet", "PLANT_SETS", "TRAIN_PLANT_END", "EVAL_PLANT_BASE", "TEST_PLANT_BASE", "VALID_PLANT_BASE",
            "MIN_VALIDATION_PLANTS", "MIN_TEST_PLANTS", "CHECKPOINT_RULE", "CHECKPOINT_FILES", "plant_range",
-           "plant_set_of", "check_choice", "checkpoint_of"]
+           "plant_set_of", "check_final_test", "checkpoint_of", "checkpoint_kind"]
 
 TRAIN_PLANT_END = 1 << 30  # training plants are drawn in [0, TRAIN_PLANT_END)
 EVAL_PLANT_BASE = TRAIN_PLANT_END  # the paper's evaluation plants ("previously unseen"): a development set
@@ -51,7 +53,7 @@ MIN_VALIDATION_PLANTS = 30  # a choice between runs is made on at least this man
 MIN_TEST_PLANTS = 100  # a final-test figure is measured on at least this many test plants
 
 CHECKPOINT_FILES = {"best": "best.pt", "last": "agent.pt"}
-CHECKPOINT_RULE = "last"  # measured on held-out validation plants: docs/berryrl.md#the-evaluation-protocol
+CHECKPOINT_RULE = "last"  # docs/berryrl.md#the-evaluation-protocol: where it was measured
 
 
 @dataclass(frozen=True)
@@ -102,11 +104,25 @@ def plant_set_of(plant_id: int) -> str:
     raise RLError(f"plant id {plant_id} is in no plant set")
 
 
-def check_choice(plants: str, what: str) -> None:
-    """Refuse a choice (``what``: e.g. "choosing between checkpoints") on the final-test plants."""
-    if plants == "test":
-        raise RLError(f"{what} is a choice, and choices are made on the validation plants: the test plants are "
-                      "scored once, after every choice (--plants validation)")
+def checkpoint_kind(path) -> str:
+    """Which checkpoint of its run an agent file is: "best" (best.pt), "last" (agent.pt) or its file name."""
+    from pathlib import Path
+
+    p = Path(path)
+    inside = p.parent.name != "checkpoints"
+    return {v: k for k, v in CHECKPOINT_FILES.items()}.get(p.name, p.name) if inside else p.name
+
+
+def check_final_test(plants: str, agent_path) -> None:
+    """Refuse a final-test evaluation of an agent checkpoint other than the rule's: which checkpoint
+    to report is a choice, made on validation plants, and the rule fixes it."""
+    if plants != "test" or not agent_path:
+        return
+    kind = checkpoint_kind(agent_path)
+    if kind != CHECKPOINT_RULE:
+        want = CHECKPOINT_FILES[CHECKPOINT_RULE]
+        raise RLError(f"the test plants evaluate a run's {want} (the protocol's checkpoint rule {CHECKPOINT_RULE!r}), "
+                      f"not {agent_path}: choosing another checkpoint is done on --plants validation")
 
 
 def checkpoint_of(run_dir, rule: str = CHECKPOINT_RULE):

@@ -17,10 +17,14 @@ Per row and metric: the mean and the interquartile mean (``rliable.metrics.aggre
 stratified-bootstrap interval: each resample draws the plants with replacement (the plants are a sample
 of the plant population) and, for each drawn plant, the runs with replacement (the seeds are a sample
 of the training seeds): rliable's ``StratifiedBootstrap(task_bootstrap=True)``, percentile intervals.
-Between two rows (``compare``): the probability of improvement (rliable's: P(X > Y) on a plant, ties
-half, averaged over the plants; for steps, X faster) and the mean paired difference X - Y, each with
-the same bootstrap, the plants drawn once for both rows (paired by plant, clustered: a plant's
-seeds move together) and the runs of each row drawn on their own (the seed variance of both included).
+Between two rows (``compare``): the probability of improvement (rliable's point estimate: P(X > Y) on
+a plant, ties half, averaged over the plants; for steps, X faster) and the mean paired difference
+X - Y (for steps, negative is faster), each with the same bootstrap, the plants drawn once for both
+rows (paired by plant, clustered: a plant's seeds move together) and the runs of each row drawn on
+their own (the seed variance of both included). rliable's own interval for the probability of
+improvement resamples the runs only (the plants fixed); drawing the plants too makes it wider: it
+speaks of new plants, not only of new seeds. A resample whose statistic is undefined (NaN) is left
+out of the interval; ``bootstrap`` says how many were.
 The bootstrap here is that scheme written out with a local generator (rliable's draws from numpy's
 global one) and allows rows with different numbers of runs; ``tests/test_rl_stats.py`` checks it
 against ``rliable.library.get_interval_estimates``. Performance profiles are rliable's
@@ -102,7 +106,10 @@ def bootstrap(arrays: list[np.ndarray], func, reps: int = REPS, seed: int = 0, s
         else:
             res = [a[rng.integers(0, a.shape[0], (a.shape[0], plants)), p[None, :]] for a in arrays]
         stats[b] = func(*res)
-    lo, hi = np.percentile(stats, [100 * (1 - size) / 2, 100 * (1 + size) / 2])
+    ok = stats[np.isfinite(stats)]
+    if ok.size < reps / 2:  # undefined in most resamples: no interval
+        return point, (float("nan"), float("nan"))
+    lo, hi = np.percentile(ok, [100 * (1 - size) / 2, 100 * (1 + size) / 2])
     return point, (float(lo), float(hi))
 
 
@@ -111,12 +118,15 @@ def bootstrap(arrays: list[np.ndarray], func, reps: int = REPS, seed: int = 0, s
 # ---------------------------------------------------------------------------------------------------
 def expand(patterns: list[str]) -> list[str]:
     """Folders named by ``patterns`` (each a path or a glob), in order, each once."""
-    out = []
+    out, seen = [], set()
     for p in patterns:
         hits = sorted(glob.glob(p)) if any(c in p for c in "*?[") else [p]
         if not hits:
             raise RLError(f"no folder matches {p!r}")
-        out += [h for h in hits if h not in out]
+        for h in hits:
+            if Path(h).resolve() not in seen:
+                seen.add(Path(h).resolve())
+                out.append(h)
     return out
 
 
@@ -128,7 +138,7 @@ def _run_config(meta: dict, folder) -> dict | None:
     agent = meta.get("agent")
     if not agent:
         return None
-    for base in (Path.cwd(), *Path(folder).resolve().parents):
+    for base in (*Path(folder).resolve().parents, Path.cwd()):
         p = base / agent
         if p.is_file():
             run = p.parent.parent if p.parent.name == "checkpoints" else p.parent
@@ -145,15 +155,31 @@ def config_key(meta: dict, folder) -> dict:
     cfg = _run_config(meta, folder)
     if cfg is None:
         raise RLError(f"{folder}: the agent's run config.json is not found (evaluate a checkpoint inside its run folder)")
-    train = {k: v for k, v in (cfg.get("train") or {}).items() if k not in RUN_FIELDS_NOT_CONFIG}
-    ckpt = meta.get("agent_checkpoint") or {"best.pt": "best", "agent.pt": "last"}.get(Path(meta["agent"]).name, "?")
+    train = {k: v for k, v in _train_fields(cfg).items() if k not in RUN_FIELDS_NOT_CONFIG}
+    from .protocol import checkpoint_kind
+
+    ckpt = meta.get("agent_checkpoint") or checkpoint_kind(meta["agent"])
     return {"preset": cfg.get("preset"), "ddpg": cfg.get("ddpg"), "env": cfg.get("env"), "train": train,
             "checkpoint": ckpt}
 
 
+def _train_fields(cfg: dict) -> dict:
+    """A run config.json's training fields: its "train" (berryrl since the presets), else the top-level
+    fields of an older config.json (steps, seed, parallel, actors)."""
+    if cfg.get("train") is not None:
+        return cfg["train"]
+    return {k: v for k, v in cfg.items() if k not in ("preset", "ddpg", "env")}
+
+
 def _seed_of(meta: dict, folder):
+    return _train_fields(_run_config(meta, folder) or {}).get("seed")
+
+
+def _run_id(meta: dict, folder):
+    """What identifies the evaluated run's checkpoint: its run folder and which checkpoint, or the path."""
     cfg = _run_config(meta, folder) or {}
-    return (cfg.get("train") or {}).get("seed")
+    out = _train_fields(cfg).get("out")
+    return (out, meta.get("agent_checkpoint")) if out else (meta.get("agent"),)
 
 
 def _diff(a: dict, b: dict, prefix: str = "") -> list[str]:
@@ -191,7 +217,7 @@ def load_row(name: str, folders: list[str], policy: str = "agent") -> Row:
     folders' agents are of different configurations or the folders ran different episodes."""
     if not folders:
         raise RLError(f"row {name!r} names no folder")
-    row, first = None, None
+    row, first, runs = None, None, {}
     for f in folders:
         eps, meta, world, max_steps = _episodes(f, policy)
         key = config_key(meta, f) if policy in ("agent", "hybrid") else {"policy": policy}
@@ -206,11 +232,19 @@ def load_row(name: str, folders: list[str], policy: str = "agent") -> Row:
             if world != first[1] or ids != row.plant_ids:
                 what = ", ".join(_diff(world, first[1])) or "plant ids"
                 raise RLError(f"{f} and {first[0]} did not run the same episodes (they differ in {what})")
+        if policy in ("agent", "hybrid"):
+            rid = _run_id(meta, f)
+            if rid in runs:
+                raise RLError(f"{f} and {runs[rid]} evaluated the same checkpoint of the same run: a run counts once "
+                              "(a rerun is a new training)")
+            runs[rid] = f
         row.folders.append(str(f))
         row.seeds.append(_seed_of(meta, f) if policy in ("agent", "hybrid") else meta.get("seed"))
         for m, v in _scores(eps, max_steps).items():
             row.scores[m].append(v)
-    row.scores = {m: np.stack(v) for m, v in row.scores.items()}
+    order = sorted(range(len(row.folders)), key=lambda i: (row.seeds[i] is None, row.seeds[i] or 0, row.folders[i]))
+    row.folders, row.seeds = [row.folders[i] for i in order], [row.seeds[i] for i in order]
+    row.scores = {m: np.stack([v[i] for i in order]) for m, v in row.scores.items()}
     row.world = first[1]
     return row
 
@@ -260,7 +294,7 @@ def compare(x: Row, y: Row, reps: int = REPS, seed: int = 0) -> dict:
 
 def plot_profiles(rows: list[Row], path, metric: str = "return", reps: int = 200, seed: int = 0) -> None:
     """rliable's performance profile of ``metric``: the share of runs x plants scoring above tau, with
-    its bootstrap band, one curve per row (numpy's global generator, which rliable draws from, is seeded
+    its bootstrap band (``reps`` resamples: a picture, not a figure), one curve per row (numpy's global generator, which rliable draws from, is seeded
     for the call and put back as it was)."""
     from matplotlib.figure import Figure
     from rliable import library as rly
@@ -361,7 +395,11 @@ def table(result: dict) -> str:
     from .report import markdown_table
 
     def ci(v, lo_hi, nd=2):
-        return f"{v:.{nd}f} [{lo_hi[0]:.{nd}f}, {lo_hi[1]:.{nd}f}]" if math.isfinite(v) else "–"
+        if not math.isfinite(v):
+            return "–"
+        if not all(math.isfinite(x) for x in lo_hi):
+            return f"{v:.{nd}f} [–]"
+        return f"{v:.{nd}f} [{lo_hi[0]:.{nd}f}, {lo_hi[1]:.{nd}f}]"
 
     rows = [[a["row"], a["runs"], a["plants"], ci(a["return"]["mean"], a["return"]["mean_ci95"]),
              ci(a["return"]["iqm"], a["return"]["iqm_ci95"]), ci(a["steps"]["mean"], a["steps"]["mean_ci95"], 1),
@@ -374,6 +412,6 @@ def table(result: dict) -> str:
                  ci(c["steps"]["probability_of_improvement"], c["steps"]["poi_ci95"]),
                  ci(c["steps"]["mean_difference"], c["steps"]["difference_ci95"], 1)] for c in result["comparisons"]]
         lines += ["", markdown_table(["row", "versus", "return: P(improvement)", "return: difference",
-                                      "steps: P(faster)", "steps: difference"], comp)]
+                                      "steps: P(faster)", "steps: difference (< 0: faster)"], comp)]
     lines += ["", f"[lo, hi]: {result['interval']}, {result['reps']} resamples."]
     return "\n".join(lines)

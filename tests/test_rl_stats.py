@@ -35,9 +35,15 @@ def test_the_plant_sets_are_disjoint_and_the_test_plants_are_new():
         P.plant_range("evaluation", 100, P.PLANT_SETS["evaluation"].capacity - 50)
     with pytest.raises(RLError, match="into the validation plants"):
         P.plant_range("test", 10, P.PLANT_SETS["test"].capacity - 1)
-    with pytest.raises(RLError, match="choices are made on the validation plants"):
-        P.check_choice("test", "choosing between checkpoints")
-    P.check_choice("validation", "choosing between checkpoints")
+    # the final-test plants evaluate the rule's checkpoint only: another one is a choice
+    rule_file = P.CHECKPOINT_FILES[P.CHECKPOINT_RULE]
+    other = next(f for k, f in P.CHECKPOINT_FILES.items() if k != P.CHECKPOINT_RULE)
+    P.check_final_test("test", f"runs/x/{rule_file}")
+    P.check_final_test("validation", f"runs/x/{other}")
+    for bad in (f"runs/x/{other}", "runs/x/checkpoints/agent-5000.pt"):
+        with pytest.raises(RLError, match="checkpoint rule"):
+            P.check_final_test("test", bad)
+    assert P.checkpoint_kind("r/best.pt") == "best" and P.checkpoint_kind("r/checkpoints/agent.pt") == "agent.pt"
 
 
 def test_checkpoint_rule_names_a_file_of_the_run(tmp_path):
@@ -174,12 +180,19 @@ def test_stats_refuses_mixing_configurations_or_plants(tmp_path):
         assert r.exit_code == 2, r.output
         assert len(r.output.strip().splitlines()) == 1 and __import__("re").search(msg, r.output), r.output
     assert not (tmp_path / "o").exists()  # nothing written
-    # the same configuration over seeds (a rerun of a seed too) pools
-    e = _eval_dir(tmp_path / "eval", "e", tmp_path / "runs" / "d", rng.normal(0, 1, 4), [2] * 4)
-    from berryrl.rlstats import load_row
+    # the same configuration over seeds (a rerun of a seed too: a new training) pools, by seed
+    e = _eval_dir(tmp_path / "eval", "e", _run_dir(tmp_path / "runs", "e", 3), rng.normal(0, 1, 4), [2] * 4)
+    from berryrl.rlstats import expand, load_row
 
-    row = load_row("x", [str(a), str(d), str(e)])
+    row = load_row("x", [str(d), str(a), str(e)])
     assert row.runs == 3 and row.seeds == [0, 3, 3]
+    assert row.scores["return"].shape == (3, 4)
+    # the same checkpoint evaluated twice is one run: refused, and one folder named twice counts once
+    again = _eval_dir(tmp_path / "eval", "again", tmp_path / "runs" / "d", rng.normal(0, 1, 4), [2] * 4)
+    with pytest.raises(RLError, match="the same checkpoint of the same run"):
+        load_row("x", [str(d), str(again)])
+    assert expand([str(tmp_path / "eval" / "a*"), str(tmp_path / "eval" / "a") + "/"]) == [
+        str(tmp_path / "eval" / "a"), str(tmp_path / "eval" / "again")]
 
 
 def test_eval_on_the_test_plants_names_them(tmp_path):
@@ -197,3 +210,11 @@ def test_eval_on_the_test_plants_names_them(tmp_path):
     r = CliRunner().invoke(main, ["eval", "--oracle", "truth", "--episodes", "5", "--plants", "evaluation",
                                   "--first-plant", str((1 << 28) - 2), "--out", str(tmp_path / "bad")])
     assert r.exit_code == 2 and "into the test plants" in r.output and not (tmp_path / "bad").exists()
+    # a final-test evaluation asked for another checkpoint than the rule's: refused before anything runs
+    from berryrl.protocol import CHECKPOINT_FILES, CHECKPOINT_RULE
+
+    other = next(f for k, f in CHECKPOINT_FILES.items() if k != CHECKPOINT_RULE)
+    r = CliRunner().invoke(main, ["eval", "--oracle", "truth", "--agent", str(tmp_path / "run" / other), "--plants",
+                                  "test", "--out", str(tmp_path / "bad")])
+    assert r.exit_code == 2 and "checkpoint rule" in r.output and len(r.output.strip().splitlines()) == 1
+    assert not (tmp_path / "bad").exists()

@@ -13,7 +13,7 @@ from berrydet.config import TrainConfig as DetectorConfig
 
 from ..config import TrainConfig
 from ..errors import RLError
-from ..protocol import CHECKPOINT_FILES, CHECKPOINT_RULE, PLANT_SETS
+from ..protocol import CHECKPOINT_FILES, CHECKPOINT_RULE, MIN_TEST_PLANTS, MIN_VALIDATION_PLANTS, PLANT_SETS
 
 __all__ = ["AgentSpec", "Scale", "SCALES", "STAGES", "REPORT_FORMAT", "PAPER_FIGURES", "cost_seeds", "agent_dir",
            "eval_dir", "render_size"]
@@ -68,6 +68,12 @@ class Scale:
         if self.checkpoint not in CHECKPOINT_FILES:
             raise RLError(f"a scale's checkpoint is one of the protocol's rules ({', '.join(CHECKPOINT_FILES)}), "
                           f"chosen on validation plants, not {self.checkpoint!r}")
+        if self.name != "smoke":  # the toy scale of the tests is exempt
+            few = [a.name for a in self.agents if 0 < a.train.validate_episodes < MIN_VALIDATION_PLANTS]
+            if self.episodes < MIN_TEST_PLANTS or few:
+                raise RLError(f"scale {self.name}: the protocol wants at least {MIN_TEST_PLANTS} test plants and "
+                              f"{MIN_VALIDATION_PLANTS} validation plants (episodes {self.episodes}"
+                              + (f"; agents validating on fewer: {', '.join(few)}" if few else "") + ")")
 
     def checkpoint_file(self) -> str:
         return CHECKPOINT_FILES[self.checkpoint]
@@ -100,7 +106,7 @@ def _cpu_train(minutes: int) -> dict:
     return dict(steps=400_000, warmup=2000, validate_episodes=30, checkpoint_every=2500, max_minutes=minutes)
 
 
-_FULL_TRAIN = dict(steps=1_000_000, validate_episodes=20, checkpoint_every=20_000)
+_FULL_TRAIN = dict(steps=1_000_000, validate_episodes=30, checkpoint_every=20_000)
 
 
 def _agents(paper_obs: int, ours_obs: int, train: dict, paper_label: str, env: dict | None = None,
