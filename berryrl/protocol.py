@@ -53,7 +53,9 @@ MIN_VALIDATION_PLANTS = 30  # a choice between runs is made on at least this man
 MIN_TEST_PLANTS = 100  # a final-test figure is measured on at least this many test plants
 
 CHECKPOINT_FILES = {"best": "best.pt", "last": "agent.pt"}
-CHECKPOINT_RULE = "last"  # docs/berryrl.md#the-evaluation-protocol: where it was measured
+# measured on 50 validation plants best.pt was not chosen on, 3 seeds of the preset berry: best 67.93, last
+# 63.50 (docs/experiments/2026-12-18-rl-protocol.md)
+CHECKPOINT_RULE = "best"
 
 
 @dataclass(frozen=True)
