@@ -25,7 +25,7 @@ from berrydata import pool
 from .env import rollout
 from .episode import Episode
 from .errors import RLError
-from .protocol import EVAL_PLANT_BASE, PLANT_SETS, check_final_test, checkpoint_kind, plant_range
+from .protocol import EVAL_PLANT_BASE, PLANT_SETS, check_final_test, checkpoint_kind, plant_range, run_dir_of
 from .report import BASELINE_IMAGE_SIZE
 
 __all__ = ["run_episode", "evaluate", "make_policies", "run_evaluation", "BASELINE_IMAGE_SIZE", "PLANTS"]
@@ -104,14 +104,11 @@ def _agent_run(agent_path) -> dict:
         return {}
     import json
 
-    p = Path(agent_path)
-    run = p.parent.parent if p.parent.name == "checkpoints" else p.parent
-    kind = checkpoint_kind(p)
     try:
-        config = json.loads((run / "config.json").read_text())
+        config = json.loads((run_dir_of(agent_path) / "config.json").read_text())
     except (OSError, ValueError):
         config = None
-    return {"agent_run": config, "agent_checkpoint": kind}
+    return {"agent_run": config, "agent_checkpoint": checkpoint_kind(agent_path)}
 
 
 def run_evaluation(out, oracle: str, agent_path=None, episodes: int = 100, plants: str = "evaluation",

@@ -42,7 +42,7 @@ from .errors import RLError
 
 __all__ = ["PlantSet", "PLANT_SETS", "TRAIN_PLANT_END", "EVAL_PLANT_BASE", "TEST_PLANT_BASE", "VALID_PLANT_BASE",
            "MIN_VALIDATION_PLANTS", "MIN_TEST_PLANTS", "CHECKPOINT_RULE", "CHECKPOINT_FILES", "plant_range",
-           "plant_set_of", "check_final_test", "checkpoint_of", "checkpoint_kind"]
+           "plant_set_of", "check_final_test", "checkpoint_of", "checkpoint_kind", "run_dir_of"]
 
 TRAIN_PLANT_END = 1 << 30  # training plants are drawn in [0, TRAIN_PLANT_END)
 EVAL_PLANT_BASE = TRAIN_PLANT_END  # the paper's evaluation plants ("previously unseen"): a development set
@@ -104,6 +104,14 @@ def plant_set_of(plant_id: int) -> str:
         if s.base <= plant_id < s.base + s.capacity:
             return s.name
     raise RLError(f"plant id {plant_id} is in no plant set")
+
+
+def run_dir_of(path):
+    """The run folder of an agent checkpoint file (``RUN/best.pt``, ``RUN/checkpoints/agent-N.pt``), a Path."""
+    from pathlib import Path
+
+    p = Path(path)
+    return p.parent.parent if p.parent.name == "checkpoints" else p.parent
 
 
 def checkpoint_kind(path) -> str:

@@ -141,9 +141,10 @@ def _run_config(meta: dict, folder) -> dict | None:
     for base in (*Path(folder).resolve().parents, Path.cwd()):
         p = base / agent
         if p.is_file():
-            run = p.parent.parent if p.parent.name == "checkpoints" else p.parent
+            from .protocol import run_dir_of
+
             try:
-                return json.loads((run / "config.json").read_text())
+                return json.loads((run_dir_of(p) / "config.json").read_text())
             except (OSError, ValueError):
                 return None
     return None

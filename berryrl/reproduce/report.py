@@ -109,8 +109,11 @@ def _pooled_stats(out: Path, scale: Scale, base_det: str) -> dict | None:
     truth = next((s for s in scale.agents if s.role == "truth"), None)
     if truth is not None:
         t_t, t_d = _seed_folders(out, truth, "truth"), _seed_folders(out, truth, "detector")
-        both_t = {Path(f).name.rsplit("-", 1)[0]: f for f in t_t}
-        pairs = [(both_t[Path(f).name.rsplit("-", 1)[0]], f) for f in t_d if Path(f).name.rsplit("-", 1)[0] in both_t]
+        def run_name(f):  # eval/NAME-sK-ORACLE -> NAME-sK
+            return Path(f).name.rsplit("-", 1)[0]
+
+        by_run = {run_name(f): f for f in t_t}
+        pairs = [(by_run[run_name(f)], f) for f in t_d if run_name(f) in by_run]
         if pairs:
             a = rlstats.load_row("truth-evaluated", [p[0] for p in pairs])
             b = rlstats.load_row("detector-evaluated", [p[1] for p in pairs])
@@ -123,19 +126,13 @@ def _pooled_stats(out: Path, scale: Scale, base_det: str) -> dict | None:
     return pooled
 
 
-def rlstats_table(result: dict) -> str:
-    from .. import rlstats
-
-    return rlstats.table(result)
-
-
 def write_report(out: Path, scale: Scale) -> dict:
     """REPORT.md, figures/ and report.json from the stages' files in ``out``; every number read from a
     file the stages wrote, each table row naming its command and files."""
     import numpy as np
 
     from .. import report as rep
-    from .. import stats
+    from .. import rlstats, stats
 
     out = Path(out)
     cmds = plan(scale)
@@ -327,7 +324,7 @@ def write_report(out: Path, scale: Scale) -> dict:
               "against each baseline the probability of improvement and the mean paired difference; each "
               "[low, high] is a 95 % stratified-bootstrap interval over seeds × plants (`berryrl stats`, "
               f"its files in `stats/`). The checkpoint of every run: {scale.checkpoint_file()} (the protocol's rule).",
-              "", rlstats_table(pooled["stats"]), "", "![performance profiles](stats/profile_return.png)", ""]
+              "", rlstats.table(pooled["stats"]), "", "![performance profiles](stats/profile_return.png)", ""]
         if pooled.get("cost"):
             c = pooled["cost"]
             L += [f"The truth-trained agent ({c['runs']} seeds) loses {_fmt(c['lost'], pct=True)} "
