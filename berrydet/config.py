@@ -26,7 +26,9 @@ OPTIMIZERS = ("adamw", "sgd")
 ANCHOR_SOURCES = ("kmeans", "voc")
 PRECISIONS = ("auto", "fp32", "bf16", "fp16")  # berrydet.device.autocast_dtype resolves "auto"
 BOX_LOSSES = ("mse", "ciou")  # "mse": YOLOv2's; "ciou": 1 - complete IoU of the decoded box (departure)
-OBJ_LOSSES = ("mse", "bce")  # "mse": YOLOv2's on sigmoid(to); "bce": binary cross-entropy to the same targets (departure)
+# "mse": YOLOv2's on sigmoid(to); "bce": binary cross-entropy to the same targets; "qfl": quality focal loss, the
+# cross-entropy weighted by |target - sigmoid(to)|^2 (Li et al. 2020, GFL) (departures)
+OBJ_LOSSES = ("mse", "bce", "qfl")
 # cells that learn a box: its centre's (YOLOv2's), or also the two nearest neighbours (YOLOv5's), and the
 # model's ``xy_scale`` each needs (how far beyond its cell a prediction's centre reaches: ``model.cell_offset``)
 CELLS_XY_SCALE = {1: 1.0, 3: 2.0}
@@ -83,6 +85,8 @@ class TrainConfig:
     # -- departures from YOLOv2's recipe (docs/detector.md, "Training recipe"); "yolov2" turns each off
     mosaic: float = setting(0.0, "Share of training images that are 4-image mosaics (YOLOv4's; measured -0.029 AP).",
                             min=0, max=1)
+    close_mosaic: int = setting(0, "With --mosaic: no mosaics in the last N epochs (YOLOv8's close_mosaic; 0: mosaics "
+                                "in every epoch).", min=0)
     ema: float = setting(0.999, "Decay of an exponential moving average of the weights, validated and saved "
                          "(0: none).", min=0, max=1, max_open=True)
     positive_iou: float = setting(0.35, "Anchors of shape IoU >= this with a box learn it besides the best one "
@@ -90,7 +94,8 @@ class TrainConfig:
     box_loss: str = setting("ciou", "mse: YOLOv2's on tx ty tw th; ciou: 1 - complete IoU of the decoded box.",
                             choices=BOX_LOSSES)
     obj_loss: str = setting("mse", "Objectness loss to its targets (the IoU of a responsible prediction, 0 elsewhere): "
-                            "mse, YOLOv2's on sigmoid(to), or bce, binary cross-entropy on its logit.",
+                            "mse, YOLOv2's on sigmoid(to); bce, binary cross-entropy on its logit; qfl, the quality focal loss "
+                            "(that cross-entropy times |target - sigmoid(to)|^2, GFL's).",
                             choices=OBJ_LOSSES)
     cells: int = setting(1, "Cells that learn a box: 1, the cell of its centre (YOLOv2's); 3, also the horizontal and "
                          "vertical neighbours nearest the centre, with centre offsets 2 sigmoid - 0.5 that reach "
@@ -139,4 +144,4 @@ class TrainConfig:
 
 # what a resumed run must share with the run it continues (the rest: where it runs, its epochs, its data)
 COMPARED_ON_RESUME = ("model", "width", "img", "batch", "lr", "optimizer", "weight_decay", "warmup_epochs", "anchors",
-                      "augment", "multiscale", "mosaic", "ema", "positive_iou", "box_loss", "obj_loss", "cells", "seed")
+                      "augment", "multiscale", "mosaic", "close_mosaic", "ema", "positive_iou", "box_loss", "obj_loss", "cells", "seed")

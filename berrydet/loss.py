@@ -20,6 +20,8 @@ YOLOv4/v5 assigners; YOLOv2 has one); ``box_loss="ciou"`` replaces the coordinat
 the decoded box with its ground truth (Zheng et al. 2020), at the same scale; ``obj_loss="bce"``
 replaces the objectness MSE on sigmoid(to) by binary cross-entropy on its logit, to the same targets
 and at the same scales (the IoU as a soft label, as YOLOv5's and the IoU-aware detectors' objectness);
+``obj_loss="qfl"`` weights that cross-entropy by |target - sigmoid(to)|^2 (the quality focal loss of GFL,
+Li et al. 2020: easy cells, most of the no-object ones, fall silent as under the squared error);
 ``cells=3`` makes the same anchors of the horizontal and the vertical neighbour nearest the centre
 responsible too (YOLOv5's assignment: three cells a box), with the model's centre offsets reaching
 half a cell beyond their own (``model.cell_offset`` at ``xy_scale`` 2).
@@ -55,7 +57,7 @@ class LossConfig:
     # YOLOv2's (the "yolov2" config's); berrydet train passes its TrainConfig's
     positive_iou: float = CONFIGS["yolov2"]["positive_iou"]  # 0: the best anchor only; else also every anchor of shape IoU >= this
     box_loss: str = CONFIGS["yolov2"]["box_loss"]  # "mse" or "ciou"
-    obj_loss: str = CONFIGS["yolov2"]["obj_loss"]  # "mse" or "bce"
+    obj_loss: str = CONFIGS["yolov2"]["obj_loss"]  # "mse", "bce" or "qfl"
     cells: int = CONFIGS["yolov2"]["cells"]  # 1: the centre's cell; 3: and its two nearest neighbours
 
 
@@ -177,11 +179,13 @@ def region_loss(raw: torch.Tensor, targets: Targets, anchors: torch.Tensor, seen
                           + (pred[:, 2] - t.tw) ** 2 + (pred[:, 3] - t.th) ** 2)).sum()
     with torch.no_grad():
         iou = box_iou(pb.detach(), t.boxes).diagonal() if len(pb) else pb.new_zeros(0)
-    if cfg.obj_loss == "bce":
-        logit = raw[..., 4]
-        objl = cfg.object_scale * F.binary_cross_entropy_with_logits(logit[t.index], iou.clamp(0, 1), reduction="sum")
-        noobjl = cfg.noobject_scale * F.binary_cross_entropy_with_logits(
-            logit[noobj], torch.zeros_like(logit[noobj]), reduction="sum")
+    if cfg.obj_loss in ("bce", "qfl"):
+        logit, y = raw[..., 4], iou.clamp(0, 1)
+        pos = F.binary_cross_entropy_with_logits(logit[t.index], y, reduction="none")
+        neg = F.binary_cross_entropy_with_logits(logit[noobj], torch.zeros_like(logit[noobj]), reduction="none")
+        if cfg.obj_loss == "qfl":  # the focal weight |y - p|^2 (the targets detached, p with its gradient: GFL's)
+            pos, neg = pos * (obj[t.index] - y) ** 2, neg * obj[noobj] ** 2
+        objl, noobjl = cfg.object_scale * pos.sum(), cfg.noobject_scale * neg.sum()
     else:
         objl = cfg.object_scale * ((obj[t.index] - iou) ** 2).sum()
         noobjl = cfg.noobject_scale * (obj[noobj] ** 2).sum()

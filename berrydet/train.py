@@ -46,6 +46,11 @@ def _lr_at(step: float, total: float, warmup: float, lr: float) -> float:
     return lr * (0.05 + 0.95 * 0.5 * (1 + math.cos(math.pi * min(1.0, p))))
 
 
+def mosaic_share(cfg: TrainConfig, epoch: int) -> float:
+    """The share of mosaics in epoch ``epoch`` (0-based): ``cfg.mosaic``, or 0 in the last ``cfg.close_mosaic``."""
+    return cfg.mosaic if epoch < cfg.epochs - cfg.close_mosaic else 0.0
+
+
 def _resize_batch(x: torch.Tensor, t: Targets, size: int) -> tuple[torch.Tensor, Targets]:
     s = size / x.shape[-1]
     return F.interpolate(x, size=(size, size), mode="bilinear", align_corners=False), \
@@ -223,6 +228,8 @@ def _train(cfg: TrainConfig, d: Dist, progress: bool, log) -> dict:
         tb = _tensorboard(cfg, out, purge_step=start_epoch * steps_per_epoch)
     for epoch in range(start_epoch, cfg.epochs):
         train_ds.set_epoch(epoch)
+        if cfg.augment:
+            train_ds.augment = Augment(mosaic=mosaic_share(cfg, epoch))
         sampler.set_epoch(epoch)  # permutation seed: seed * 1000 + epoch
         loader = torch.utils.data.DataLoader(train_ds, batch_size=cfg.batch // d.world, sampler=sampler,
                                              num_workers=cfg.workers, collate_fn=collate, drop_last=False,

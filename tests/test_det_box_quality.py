@@ -57,7 +57,7 @@ def test_centre_offsets_at_xy_scale_2_reach_half_a_cell_beyond_and_decode_a_neig
 
 
 @pytest.mark.parametrize("cfg", [LossConfig(cells=3, box_loss="ciou", positive_iou=0.35), LossConfig(cells=3),
-                                 LossConfig(obj_loss="bce", box_loss="ciou")])
+                                 LossConfig(obj_loss="bce", box_loss="ciou"), LossConfig(obj_loss="qfl", box_loss="ciou")])
 def test_the_box_quality_departures_learn_a_fixed_batch(cfg):
     torch.manual_seed(0)
     m = YOLO("yolov2-tiny-s16", 2, [[0.6, 0.6], [1.0, 1.0], [1.6, 1.6], [2.5, 2.5], [4.0, 3.0]], width=0.25,
@@ -87,6 +87,17 @@ def test_bce_objectness_is_the_cross_entropy_to_the_same_targets():
     assert mse["noobj"] == pytest.approx(7 * float(p) ** 2, rel=1e-5)
     assert bce["noobj"] == pytest.approx(7 * -float(torch.log(1 - p)), rel=1e-5)
     assert bce["coord"] == mse["coord"] and bce["cls"] == mse["cls"]
+    _, qfl = region_loss(raw, t, ANCHORS, cfg=LossConfig(obj_loss="qfl"), stride=16)
+    assert qfl["noobj"] == pytest.approx(7 * -float(torch.log(1 - p)) * float(p) ** 2, rel=1e-5)  # weighted by p^2
+    assert qfl["obj"] < bce["obj"] and qfl["coord"] == mse["coord"]
+
+
+def test_close_mosaic_turns_mosaics_off_for_the_last_epochs():
+    from berrydet.train import mosaic_share
+
+    cfg = TrainConfig(data="d", out="o", epochs=5, mosaic=0.5, close_mosaic=2)
+    assert [mosaic_share(cfg, e) for e in range(5)] == [0.5, 0.5, 0.5, 0.0, 0.0]
+    assert [mosaic_share(TrainConfig(data="d", out="o", epochs=3, mosaic=0.5), e) for e in range(3)] == [0.5] * 3
 
 
 @pytest.mark.parametrize("size", [(96, 96), (128, 64)])
