@@ -5,6 +5,8 @@ kind: a tensor for a tensor (its dtype and device), a float64 numpy array otherw
 an empty ``(N, M)`` answer.
 
 * ``box_iou(a, b)`` (N, M): area of overlap / area of union.
+* ``paired_iou(a, b)`` (N,): the IoU of a[i] with b[i] (torch tensors), ``box_iou(a, b).diagonal()``
+  without the N x N matrix.
 * ``shape_iou(wh, anchors)`` (N, K): the IoU of sizes ``(w, h)`` as boxes centred at the origin (YOLOv2's
   anchor matching and k-means distance), min(w) min(h) / (wa ha + wb hb - min(w) min(h)).
 * ``box_ioa(a, regions)`` (N, M): area of overlap / area of ``a`` (how much of a box lies inside an ignore
@@ -18,7 +20,7 @@ import numpy as np
 import torch
 from torchvision.ops import box_iou as _tv_box_iou
 
-__all__ = ["box_iou", "shape_iou", "box_ioa"]
+__all__ = ["box_iou", "paired_iou", "shape_iou", "box_ioa"]
 
 
 def _f64(x, cols: int) -> torch.Tensor:
@@ -30,6 +32,15 @@ def box_iou(a, b):
     if isinstance(a, torch.Tensor):
         return _tv_box_iou(a, torch.as_tensor(b).to(a))
     return _tv_box_iou(_f64(a, 4), _f64(b, 4)).numpy()
+
+
+def paired_iou(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """IoU of box a[i] with b[i], both (N, 4) xyxy tensors: (N,), in torchvision's arithmetic."""
+    lt, rb = torch.maximum(a[:, :2], b[:, :2]), torch.minimum(a[:, 2:], b[:, 2:])
+    wh = (rb - lt).clamp(min=0)
+    inter = wh[:, 0] * wh[:, 1]
+    area = lambda x: (x[:, 2] - x[:, 0]) * (x[:, 3] - x[:, 1])  # noqa: E731
+    return inter / (area(a) + area(b) - inter)
 
 
 def _centred(wh: torch.Tensor) -> torch.Tensor:

@@ -2,7 +2,7 @@
 
 A checkpoint is a dict of plain values and tensors::
 
-    format "berrydet-1", model, width, xy_scale (absent: 1), img_size, anchors (A, 2) grid cells, class_names,
+    format "berrydet-1", model, width, xy_scale (absent: 1), head (absent: "coupled"), img_size, anchors (A, 2) grid cells, class_names,
     category_ids, state_dict, and for resuming: epoch, optimizer, best_map, history, seed, args
 """
 
@@ -25,7 +25,8 @@ REQUIRED = ("model", "width", "img_size", "anchors", "class_names", "category_id
 
 def save_checkpoint(path: str | Path, model: YOLO, img_size: int, class_names, category_ids, **extra) -> None:
     """Write atomically (``berrydata.atomic.atomic_open``: a unique temporary file, fsync, rename)."""
-    ckpt = {"format": FORMAT, "model": model.name, "width": model.width, "xy_scale": model.xy_scale, "img_size": int(img_size),
+    ckpt = {"format": FORMAT, "model": model.name, "width": model.width, "xy_scale": model.xy_scale,
+            "head": model.head_kind, "img_size": int(img_size),
             "anchors": model.anchors.detach().cpu().tolist(), "class_names": list(class_names),
             "category_ids": [int(c) for c in category_ids],
             "state_dict": {k: v.detach().cpu() for k, v in model.state_dict().items()}, **extra}
@@ -49,7 +50,8 @@ def load_checkpoint(path: str | Path) -> dict:
 
 def model_from_checkpoint(ckpt: dict) -> YOLO:
     try:
-        model = YOLO(ckpt["model"], len(ckpt["class_names"]), ckpt["anchors"], ckpt["width"], ckpt.get("xy_scale", 1.0))
+        model = YOLO(ckpt["model"], len(ckpt["class_names"]), ckpt["anchors"], ckpt["width"], ckpt.get("xy_scale", 1.0),
+                     ckpt.get("head", "coupled"))
         model.load_state_dict(ckpt["state_dict"])
     except (ValueError, RuntimeError, KeyError, TypeError) as e:
         raise DetError(f"checkpoint does not fit its model: {e}") from None
@@ -58,8 +60,8 @@ def model_from_checkpoint(ckpt: dict) -> YOLO:
 
 def init_weights(model: YOLO, ckpt: dict, class_names: list[str]) -> list[str]:
     """Fine-tuning's start: ``model``'s weights from checkpoint ``ckpt`` (the same model, width and number
-    of anchors), its head mapped class by class by name: each anchor's box and objectness outputs come
-    from the checkpoint, a class of ``class_names`` that the checkpoint has gets its class output, any
+    of anchors and head), its head mapped class by class by name: each anchor's box and objectness outputs
+    come from the checkpoint, a class of ``class_names`` that the checkpoint has gets its class output, any
     other keeps the fresh head's. Returns the names kept."""
     src = {k: v for k, v in ckpt["state_dict"].items()}
     own = model.state_dict()
@@ -67,14 +69,20 @@ def init_weights(model: YOLO, ckpt: dict, class_names: list[str]) -> list[str]:
     if len(ckpt["anchors"]) != a:
         raise DetError(f"the checkpoint has {len(ckpt['anchors'])} anchors, the model {a}")
     kept = [n for n in class_names if n in ckpt["class_names"]]
+    if ckpt.get("head", "coupled") != model.head_kind:
+        raise DetError(f"the checkpoint has a {ckpt.get('head', 'coupled')} head, the model a {model.head_kind} one")
+    # the outputs with per-anchor class channels, and how many box channels come before them in each anchor's
+    per_class = {"head.weight": 5, "head.bias": 5} if model.head_kind == "coupled" else \
+        {"head.cls_out.weight": 0, "head.cls_out.bias": 0}
     for key, value in own.items():
-        if key.startswith("head."):
-            w = src[key].reshape(a, 5 + c_src, *src[key].shape[1:])
-            out = value.clone().reshape(a, 5 + c_dst, *value.shape[1:])
-            out[:, :5] = w[:, :5]
+        if key in per_class:
+            n = per_class[key]
+            w = src[key].reshape(a, n + c_src, *src[key].shape[1:])
+            out = value.clone().reshape(a, n + c_dst, *value.shape[1:])
+            out[:, :n] = w[:, :n]
             for k, name in enumerate(class_names):
                 if name in ckpt["class_names"]:
-                    out[:, 5 + k] = w[:, 5 + ckpt["class_names"].index(name)]
+                    out[:, n + k] = w[:, n + ckpt["class_names"].index(name)]
             own[key] = out.reshape(value.shape)
         elif key in src and src[key].shape == value.shape:
             own[key] = src[key]

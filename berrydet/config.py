@@ -18,12 +18,14 @@ from berrydata.options import check_settings, default_of, setting
 from .errors import DetError
 
 __all__ = ["TrainConfig", "CONFIGS", "DEFAULT_CONFIG", "MODEL_NAMES", "OPTIMIZERS", "ANCHOR_SOURCES", "BOX_LOSSES",
-           "OBJ_LOSSES", "CELLS", "CELLS_XY_SCALE", "cells_of", "NUM_ANCHORS", "PRECISIONS", "default_of",
+           "OBJ_LOSSES", "HEADS", "ASSIGNERS", "CELLS", "CELLS_XY_SCALE", "cells_of", "NUM_ANCHORS", "PRECISIONS", "default_of",
            "COMPARED_ON_RESUME"]
 
 MODEL_NAMES = ("yolov2-tiny", "yolov2", "yolov2-tiny-s16", "yolov2-tiny-s8")  # ``berrydet.model.MODELS`` maps these to their backbones
 OPTIMIZERS = ("adamw", "sgd")
 ANCHOR_SOURCES = ("kmeans", "voc")
+HEADS = ("coupled", "decoupled")  # ``berrydet.model.HEADS``: YOLOv2's one 1x1 conv, or a box and a class branch
+ASSIGNERS = ("shape", "task")  # which anchors learn a box (``berrydet.loss.build_targets``, ``task_aligned``)
 PRECISIONS = ("auto", "fp32", "bf16", "fp16")  # berrydet.device.autocast_dtype resolves "auto"
 BOX_LOSSES = ("mse", "ciou")  # "mse": YOLOv2's; "ciou": 1 - complete IoU of the decoded box (departure)
 # "mse": YOLOv2's on sigmoid(to); "bce": binary cross-entropy to the same targets; "qfl": quality focal loss, the
@@ -54,7 +56,7 @@ CONFIGS: dict[str, dict] = {
     "berry-s16": {"model": "yolov2-tiny-s16", "epochs": 6},
     # the paper's detector settings (tiny YOLOv2 at 416 px, YOLOv2's loss and assignment), every departure off
     "yolov2": {"model": "yolov2-tiny", "width": 1.0, "epochs": 30, "mosaic": 0.0, "ema": 0.0, "positive_iou": 0.0,
-               "box_loss": "mse", "obj_loss": "mse", "cells": 1},
+               "box_loss": "mse", "obj_loss": "mse", "cells": 1, "head": "coupled", "assign": "shape", "close_mosaic": 0},
 }
 
 
@@ -69,6 +71,8 @@ class TrainConfig:
     model: str = setting("yolov2-tiny-s8", "Model: tiny YOLOv2 (the original's), its stride-16 or stride-8 variant, or YOLOv2.",
                          choices=MODEL_NAMES)
     width: float = setting(0.5, "Channel width multiplier.", min=0, max=4, min_open=True)
+    head: str = setting("coupled", "Head: coupled, YOLOv2's one 1x1 conv for boxes, objectness and classes; or "
+                        "decoupled, a 3x3 box branch and a 3x3 class branch (YOLOX's).", choices=HEADS)
     img: int = setting(416, "Input size, a multiple of 32 (the original: 416).", min=64, max=1024)
     epochs: int = setting(12, "Training epochs.", min=1)
     batch: int = setting(16, "Global batch size.", min=1)
@@ -91,6 +95,10 @@ class TrainConfig:
                          "(0: none).", min=0, max=1, max_open=True)
     positive_iou: float = setting(0.35, "Anchors of shape IoU >= this with a box learn it besides the best one "
                                   "(0: the best only, YOLOv2's).", min=0, max=1)
+    assign: str = setting("shape", "Which anchors of a box's cell learn it: shape, the best anchor by shape IoU and "
+                          "those reaching --positive-iou; task, the best by shape and the two others of highest "
+                          "alignment (predicted class confidence x IoU^6 of the predicted box, TOOD's metric).",
+                          choices=ASSIGNERS)
     box_loss: str = setting("ciou", "mse: YOLOv2's on tx ty tw th; ciou: 1 - complete IoU of the decoded box.",
                             choices=BOX_LOSSES)
     obj_loss: str = setting("mse", "Objectness loss to its targets (the IoU of a responsible prediction, 0 elsewhere): "
@@ -143,5 +151,5 @@ class TrainConfig:
 
 
 # what a resumed run must share with the run it continues (the rest: where it runs, its epochs, its data)
-COMPARED_ON_RESUME = ("model", "width", "img", "batch", "lr", "optimizer", "weight_decay", "warmup_epochs", "anchors",
+COMPARED_ON_RESUME = ("model", "width", "head", "assign", "img", "batch", "lr", "optimizer", "weight_decay", "warmup_epochs", "anchors",
                       "augment", "multiscale", "mosaic", "close_mosaic", "ema", "positive_iou", "box_loss", "obj_loss", "cells", "seed")

@@ -63,7 +63,7 @@ def export_onnx(ckpt: str | Path, out: str | Path, img_size: int | None = None, 
     size = int(img_size or c["img_size"])
     if size < INPUT_MULTIPLE or size % INPUT_MULTIPLE:
         raise DetError(f"--img must be a positive multiple of {INPUT_MULTIPLE}, got {size}")
-    meta = {"format": ONNX_FORMAT, "berrydet": __version__, "model": c["model"], "width": c["width"],
+    meta = {"format": ONNX_FORMAT, "berrydet": __version__, "model": c["model"], "width": c["width"], "head": model.head_kind,
             "img_size": size, "stride": model.stride, "anchors": c["anchors"], "class_names": c["class_names"],
             "category_ids": c["category_ids"], "dynamic_batch": bool(dynamic_batch), "outputs": list(OUTPUTS),
             "input": "images (B, 3, S, S) float32 RGB in [0, 1], letterboxed", "nms": "outside the graph"}

@@ -24,7 +24,11 @@ and at the same scales (the IoU as a soft label, as YOLOv5's and the IoU-aware d
 Li et al. 2020: easy cells, most of the no-object ones, fall silent as under the squared error);
 ``cells=3`` makes the same anchors of the horizontal and the vertical neighbour nearest the centre
 responsible too (YOLOv5's assignment: three cells a box), with the model's centre offsets reaching
-half a cell beyond their own (``model.cell_offset`` at ``xy_scale`` 2).
+half a cell beyond their own (``model.cell_offset`` at ``xy_scale`` 2); ``assign="task"`` chooses a
+box's anchors by the predictions (``task_aligned``): in its cell(s), the anchor of the best shape IoU and
+the ``task_topk`` - 1 others of the highest alignment metric s * u^6 (TOOD's, Feng et al. 2021: s the
+predicted confidence of the box's class, u the IoU of the predicted box with it), instead of a fixed
+shape-IoU threshold (``positive_iou`` is then unused).
 
 All sizes are clamped before exp/log; a non-finite loss raises ``FloatingPointError``.
 """
@@ -38,7 +42,7 @@ import torch
 import torch.nn.functional as F
 from torchvision.ops import complete_box_iou_loss
 
-from .boxes import box_iou, shape_iou
+from .boxes import box_iou, paired_iou, shape_iou
 from .config import CELLS_XY_SCALE, CONFIGS
 from .model import TW_CLAMP, cell_offset, decode
 
@@ -59,6 +63,8 @@ class LossConfig:
     box_loss: str = CONFIGS["yolov2"]["box_loss"]  # "mse" or "ciou"
     obj_loss: str = CONFIGS["yolov2"]["obj_loss"]  # "mse", "bce" or "qfl"
     cells: int = CONFIGS["yolov2"]["cells"]  # 1: the centre's cell; 3: and its two nearest neighbours
+    assign: str = CONFIGS["yolov2"]["assign"]  # "shape" (by shape IoU) or "task" (task_aligned)
+    task_topk: int = 3  # with assign "task": anchors a box (the best by shape, and the most aligned others)
 
 
 @dataclass
@@ -88,6 +94,8 @@ class Assigned(NamedTuple):
     classes: torch.Tensor  # (M,) 0-based
     wh_norm: torch.Tensor  # (M, 2) box size over the image size
     boxes: torch.Tensor  # (M, 4) xyxy input pixels
+    gt: torch.Tensor  # (M,) which non-crowd box of the batch the row is (0..boxes-1)
+    best: torch.Tensor  # (M,) bool: the anchor of the best shape IoU (not an extra positive)
 
     @property
     def index(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -96,12 +104,13 @@ class Assigned(NamedTuple):
 
 
 def build_targets(targets: Targets, anchors: torch.Tensor, grid: tuple[int, int], stride: int = 32,
-                  positive_iou: float = 0.0, cells: int = 1) -> Assigned:
+                  positive_iou: float = 0.0, cells: int = 1, every_anchor: bool = False) -> Assigned:
     """The responsible (image, anchor, row, col) of each non-crowd box and its regression targets: the
     anchor of the best shape IoU, and with ``positive_iou`` > 0 also every anchor whose shape IoU reaches
-    it (one row per pair; best pairs first); with ``cells`` 3, each of those pairs also in the cell left
-    or right of the centre's, whichever the centre is nearer, and in the cell above or below (none past
-    the grid's edge), after the centre's rows.
+    it (with ``every_anchor``, every anchor: the candidates of ``task_aligned``) (one row per pair; best
+    pairs first); with ``cells`` 3, each of those pairs also in the cell left or right of the centre's,
+    whichever the centre is nearer, and in the cell above or below (none past the grid's edge), after
+    the centre's rows.
     """
     keep = ~targets.crowd
     boxes, classes, bi = targets.boxes[keep], targets.classes[keep], targets.batch_index[keep]
@@ -114,13 +123,16 @@ def build_targets(targets: Targets, anchors: torch.Tensor, grid: tuple[int, int]
     gy = cy.floor().long().clamp(0, h - 1)
     ious = shape_iou(torch.stack([bw, bh], 1), anchors)
     a = ious.argmax(1)
-    if positive_iou > 0 and len(boxes):
-        extra = ious >= positive_iou
+    gt = torch.arange(len(a), device=a.device)
+    best = torch.ones(len(a), dtype=torch.bool, device=a.device)
+    if (positive_iou > 0 or every_anchor) and len(boxes):
+        extra = torch.ones_like(ious, dtype=torch.bool) if every_anchor else ious >= positive_iou
         extra[torch.arange(len(a), device=a.device), a] = False
         m, ea = torch.nonzero(extra, as_tuple=True)
         take = torch.cat([torch.arange(len(a), device=a.device), m])
         a = torch.cat([a, ea])
-        boxes, classes, bi = boxes[take], classes[take], bi[take]
+        best = torch.cat([best, torch.zeros(len(m), dtype=torch.bool, device=a.device)])
+        boxes, classes, bi, gt = boxes[take], classes[take], bi[take], gt[take]
         cx, cy, bw, bh, gx, gy = (v[take] for v in (cx, cy, bw, bh, gx, gy))
     lo, hi = 1e-4, 1 - 1e-4
     if cells == 3 and len(boxes):
@@ -131,7 +143,7 @@ def build_targets(targets: Targets, anchors: torch.Tensor, grid: tuple[int, int]
         sel = torch.cat([torch.arange(len(a), device=a.device), torch.nonzero(inx)[:, 0], torch.nonzero(iny)[:, 0]])
         col = torch.cat([gx, nx[inx], gx[iny]])
         row = torch.cat([gy, gy[inx], ny[iny]])
-        a, boxes, classes, bi = a[sel], boxes[sel], classes[sel], bi[sel]
+        a, boxes, classes, bi, gt, best = a[sel], boxes[sel], classes[sel], bi[sel], gt[sel], best[sel]
         cx, cy, bw, bh, gx, gy = cx[sel], cy[sel], bw[sel], bh[sel], col, row
         lo, hi = -0.5 + 1e-4, 1.5 - 1e-4  # what cell_offset reaches at xy_scale 2
     return Assigned(
@@ -139,7 +151,31 @@ def build_targets(targets: Targets, anchors: torch.Tensor, grid: tuple[int, int]
         tx=(cx - gx).clamp(lo, hi), ty=(cy - gy).clamp(lo, hi),
         tw=torch.log(bw / anchors[a, 0]).clamp(-TW_CLAMP, TW_CLAMP),
         th=torch.log(bh / anchors[a, 1]).clamp(-TW_CLAMP, TW_CLAMP),
-        classes=classes, wh_norm=torch.stack([bw / w, bh / h], 1), boxes=boxes)
+        classes=classes, wh_norm=torch.stack([bw / w, bh / h], 1), boxes=boxes, gt=gt, best=best)
+
+
+def task_aligned(t: Assigned, raw: torch.Tensor, boxes: torch.Tensor, topk: int) -> torch.Tensor:
+    """Which candidate rows of ``t`` (every anchor of a box's cells, ``build_targets(every_anchor=True)``)
+    learn their box: the best by shape IoU, and per box the ``topk`` - 1 other rows of the highest
+    alignment s * u^6 (TOOD's metric, alpha 1, beta 6), s the predicted confidence of the box's class
+    (objectness x class probability) and u the IoU of the predicted box ``boxes`` (B, A, h, w, 4) with it.
+    Returns a (M,) bool mask; the metric is computed without gradient."""
+    with torch.no_grad():
+        pred = raw[t.index]
+        s = torch.sigmoid(pred[:, 4]) * torch.softmax(pred[:, 5:].float(), -1).gather(1, t.classes[:, None])[:, 0]
+        u = paired_iou(boxes[t.index], t.boxes)
+        metric = torch.where(t.best, torch.inf, s * u ** 6)  # the best by shape first in its box's ranking
+        order = torch.argsort(metric, descending=True, stable=True)
+        order = order[torch.argsort(t.gt[order], stable=True)]  # grouped by box, most aligned first
+        g = t.gt[order]
+        rank = torch.arange(len(g), device=g.device) - torch.searchsorted(g, g)
+        keep = torch.zeros(len(g), dtype=torch.bool, device=g.device)
+        keep[order] = rank < topk
+        return keep | t.best
+
+
+def _select(t: Assigned, keep: torch.Tensor) -> Assigned:
+    return Assigned(*(v[keep] for v in t))
 
 
 def region_loss(raw: torch.Tensor, targets: Targets, anchors: torch.Tensor, seen: int = 10**9,
@@ -166,7 +202,11 @@ def region_loss(raw: torch.Tensor, targets: Targets, anchors: torch.Tensor, seen
             if len(gt):
                 best = box_iou(boxes[b], gt).max(1).values.view(A, h, w)
                 noobj[b] &= best <= cfg.ignore_iou
-    t = build_targets(targets, anchors, (h, w), stride, cfg.positive_iou, cfg.cells)
+    if cfg.assign == "task":
+        t = build_targets(targets, anchors, (h, w), stride, cells=cfg.cells, every_anchor=True)
+        t = _select(t, task_aligned(t, raw, boxes.view(B, A, h, w, 4), cfg.task_topk))
+    else:
+        t = build_targets(targets, anchors, (h, w), stride, cfg.positive_iou, cfg.cells)
     noobj[t.index] = False
     terms = {}
     pred = raw[t.index]  # (M, 5 + C)
@@ -178,7 +218,7 @@ def region_loss(raw: torch.Tensor, targets: Targets, anchors: torch.Tensor, seen
         coord = (scale * ((cell_offset(pred[:, 0], xy_scale) - t.tx) ** 2 + (cell_offset(pred[:, 1], xy_scale) - t.ty) ** 2
                           + (pred[:, 2] - t.tw) ** 2 + (pred[:, 3] - t.th) ** 2)).sum()
     with torch.no_grad():
-        iou = box_iou(pb.detach(), t.boxes).diagonal() if len(pb) else pb.new_zeros(0)
+        iou = paired_iou(pb.detach(), t.boxes)
     if cfg.obj_loss in ("bce", "qfl"):
         logit, y = raw[..., 4], iou.clamp(0, 1)
         pos = F.binary_cross_entropy_with_logits(logit[t.index], y, reduction="none")

@@ -26,7 +26,7 @@ import torch.nn.functional as F
 from torch import nn
 from torchvision.ops import batched_nms
 
-from .config import MODEL_NAMES
+from .config import HEADS, MODEL_NAMES
 
 __all__ = ["MODELS", "VOC_ANCHORS", "YOLO", "build_model", "split_head", "cell_offset", "decode", "scores", "postprocess",
            "postprocess_scores", "Detections"]
@@ -159,14 +159,40 @@ MODELS = dict(zip(MODEL_NAMES, (TinyBackbone, Darknet19Backbone, TinyS16Backbone
 INPUT_MULTIPLE = 32  # every backbone pools to stride 32: inputs are multiples of 32 whatever the output stride
 
 
+class DecoupledHead(nn.Module):
+    """A decoupled head (departure; YOLOX's, Ge et al. 2021, one 3x3 conv a branch at this size): a box
+    branch (3x3 conv, then 1x1 to each anchor's tx ty tw th and objectness) and a class branch (3x3 conv,
+    then 1x1 to each anchor's class logits), instead of YOLOv2's one 1x1 conv for all of them. Gives the
+    same layout as that conv: (B, A (5 + C), h, w), each anchor's 5 box channels before its C classes."""
+
+    def __init__(self, cin: int, num_anchors: int, num_classes: int):
+        super().__init__()
+        self.num_anchors, self.num_classes = num_anchors, num_classes
+        self.box_branch, self.box_out = ConvBN(cin, cin), nn.Conv2d(cin, num_anchors * 5, 1)
+        self.cls_branch, self.cls_out = ConvBN(cin, cin), nn.Conv2d(cin, num_anchors * num_classes, 1)
+
+    def outputs(self) -> tuple[nn.Conv2d, nn.Conv2d]:
+        return self.box_out, self.cls_out
+
+    def forward(self, f: torch.Tensor) -> torch.Tensor:
+        b, _, h, w = f.shape
+        box = self.box_out(self.box_branch(f)).reshape(b, self.num_anchors, 5, h, w)
+        cls = self.cls_out(self.cls_branch(f)).reshape(b, self.num_anchors, self.num_classes, h, w)
+        return torch.cat([box, cls], 2).reshape(b, -1, h, w)
+
+
 class YOLO(nn.Module):
     """A YOLOv2-family detector: backbone + 1x1 head of A * (5 + C) channels at the backbone's stride
-    (``stride``: 32, 16 for ``yolov2-tiny-s16``, 8 for ``-s8``); anchors in grid cells of that stride;
-    ``xy_scale`` how far from its cell a prediction's centre reaches (``decode``)."""
+    (``stride``: 32, 16 for ``yolov2-tiny-s16``, 8 for ``-s8``), or with ``head="decoupled"`` a
+    ``DecoupledHead`` of the same layout; anchors in grid cells of that stride; ``xy_scale`` how far
+    from its cell a prediction's centre reaches (``decode``)."""
 
     def __init__(self, name: str = "yolov2-tiny", num_classes: int = 2, anchors=VOC_ANCHORS, width: float = 1.0,
-                 xy_scale: float = 1.0):
+                 xy_scale: float = 1.0, head: str = "coupled"):
         super().__init__()
+        if head not in HEADS:
+            raise ValueError(f"unknown head {head!r} (known: {', '.join(HEADS)})")
+        self.head_kind = head
         if xy_scale < 1:
             raise ValueError(f"xy_scale must be >= 1, got {xy_scale}")
         self.xy_scale = float(xy_scale)  # centre offsets xy_scale * sigmoid - (xy_scale - 1) / 2 (``decode``)
@@ -178,7 +204,9 @@ class YOLO(nn.Module):
         self.register_buffer("anchors", torch.as_tensor(anchors, dtype=torch.float32).reshape(-1, 2))
         self.backbone = MODELS[name](width)
         self.stride = int(self.backbone.stride)
-        self.head = nn.Conv2d(self.backbone.out_channels, self.num_anchors * (5 + self.num_classes), 1)
+        c = self.backbone.out_channels
+        self.head = nn.Conv2d(c, self.num_anchors * (5 + self.num_classes), 1) if head == "coupled" \
+            else DecoupledHead(c, self.num_anchors, self.num_classes)
         self._init_head()
 
     @property
@@ -186,10 +214,12 @@ class YOLO(nn.Module):
         return int(self.anchors.shape[0])
 
     def _init_head(self):
-        nn.init.normal_(self.head.weight, std=0.01)
-        nn.init.zeros_(self.head.bias)
+        outs = (self.head,) if self.head_kind == "coupled" else self.head.outputs()
+        for conv in outs:
+            nn.init.normal_(conv.weight, std=0.01)
+            nn.init.zeros_(conv.bias)
         with torch.no_grad():  # start with objectness ~0.01 everywhere (a common prior, not darknet's)
-            b = self.head.bias.view(self.num_anchors, 5 + self.num_classes)
+            b = outs[0].bias.view(self.num_anchors, -1)
             b[:, 4] = -math.log(99.0)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -199,8 +229,9 @@ class YOLO(nn.Module):
         return split_head(self.head(self.backbone(x)), self.num_anchors)
 
 
-def build_model(name: str, num_classes: int, anchors, width: float = 1.0, xy_scale: float = 1.0) -> YOLO:
-    return YOLO(name, num_classes, anchors, width, xy_scale)
+def build_model(name: str, num_classes: int, anchors, width: float = 1.0, xy_scale: float = 1.0,
+                head: str = "coupled") -> YOLO:
+    return YOLO(name, num_classes, anchors, width, xy_scale, head)
 
 
 def split_head(out: torch.Tensor, num_anchors: int) -> torch.Tensor:

@@ -160,6 +160,9 @@ def _train(cfg: TrainConfig, d: Dist, progress: bool, log) -> dict:
         if (init["model"], float(init["width"])) != (cfg.model, float(cfg.width)):
             raise DetError(f"--init {cfg.init} is {init['model']} x{init['width']:g}, this run {cfg.model} "
                            f"x{cfg.width:g}: give its --model and --width (or its --config)")
+        if init.get("head", "coupled") != cfg.head:
+            raise DetError(f"--init {cfg.init} has a {init.get('head', 'coupled')} head, this run a {cfg.head} one: "
+                           f"give its --head")
         if cells_of(init.get("xy_scale", 1.0)) != cfg.cells:
             raise DetError(f"--init {cfg.init} was trained with --cells {cells_of(init.get('xy_scale', 1.0))}, "
                            f"this run with --cells {cfg.cells}: give its --cells")
@@ -177,7 +180,7 @@ def _train(cfg: TrainConfig, d: Dist, progress: bool, log) -> dict:
         log(f"anchors (k-means, grid cells of {stride} px): {np.round(anchors, 2).tolist()}; mean best IoU "
             f"{mean_best_iou(wh, anchors * stride):.3f} (VOC anchors: {mean_best_iou(wh, voc * stride):.3f})"
             if enough else f"fewer than {NUM_ANCHORS} boxes: VOC anchors")
-    model = YOLO(cfg.model, len(train_ds.class_names), anchors.tolist(), cfg.width, xy_scale)
+    model = YOLO(cfg.model, len(train_ds.class_names), anchors.tolist(), cfg.width, xy_scale, cfg.head)
     if init is not None:
         kept = init_weights(model, init, train_ds.class_names)
         log(f"weights of {cfg.init}; classes by name: " + (", ".join(kept) if kept else "none in common (a new head)"))
@@ -203,7 +206,8 @@ def _train(cfg: TrainConfig, d: Dist, progress: bool, log) -> dict:
             return history[-1] if history else {}
     if cfg.ema and ema is None:
         ema = WeightEMA(model, cfg.ema)
-    loss_cfg = LossConfig(positive_iou=cfg.positive_iou, box_loss=cfg.box_loss, obj_loss=cfg.obj_loss, cells=cfg.cells)
+    loss_cfg = LossConfig(positive_iou=cfg.positive_iou, box_loss=cfg.box_loss, obj_loss=cfg.obj_loss, cells=cfg.cells,
+                          assign=cfg.assign)
     # data parallel: each rank a replica; its share of every global batch (DistributedSampler's
     # interleaving of one permutation: one process draws that permutation and takes it whole)
     net = model

@@ -107,7 +107,8 @@ def main():
     from berrydet.config import cells_of
 
     ck = load_checkpoint(a.init)
-    model = ["--model", ck["model"], "--width", f"{ck['width']:g}", "--cells", str(cells_of(ck.get("xy_scale", 1.0)))]
+    model = ["--model", ck["model"], "--width", f"{ck['width']:g}", "--cells", str(cells_of(ck.get("xy_scale", 1.0))),
+             "--head", ck.get("head", "coupled")]
     rows = []
     for n in [int(s) for s in a.sizes.split(",")]:
         d = subset(a.data, a.out, n, a.budget) if n else a.data
