@@ -1,13 +1,15 @@
 """Benchmark of berrydet (not a test): oracle latency, batch throughput, training images/s, and the
 same oracle exported to ONNX and run by onnxruntime.
 
-    python bench/detector.py [--img 416] [--repeats 20] [--models yolov2-tiny:0.5,yolov2:1.0] [--no-onnx]
+    python bench/detector.py [--img 416] [--repeats 20] [--models yolov2-tiny:0.5,yolov2-tiny-s8:0.5:decoupled] [--no-onnx]
 
 For each model and width shipped (yolov2-tiny at widths 0.25, 0.5, 1.0; yolov2 at 0.5, 1.0), on this
 machine's CPU (or CUDA when present), prints one table of medians measured in this run:
 * oracle latency per 416 px frame, one frame a call, including letterbox, decode and the maximum over
   cells (``Detector.max_confidence``) and, separately, with NMS (``Detector.detect``); target <= 33 ms;
 * batch throughput of ``max_confidence`` on 16 frames (frames/s);
+* where ``--precision auto`` would use autocast (a CPU with native bf16, or CUDA), the same oracle and
+  batch figures with the network under it (``Detector(precision="auto")``; the decode in fp32);
 * training images/s: forward, region loss, backward and an optimiser step on batches of 16 random
   frames with 6 boxes each (data loading excluded; ``bench/train.py`` times the whole loop), channels-last,
   in fp32 and, where ``--precision auto`` would use it (a CPU with native bf16, or CUDA), autocast;
@@ -72,10 +74,12 @@ def main():
     ap.add_argument("--img", type=int, default=416)
     ap.add_argument("--repeats", type=int, default=20)
     ap.add_argument("--device", default=None)
-    ap.add_argument("--models", default=None, help="name:width,... (default: every shipped configuration)")
+    ap.add_argument("--models", default=None, help="name:width[:head],... (default: every shipped configuration, "
+                    "coupled heads)")
     ap.add_argument("--no-onnx", action="store_true", help="leave onnxruntime out")
     args = ap.parse_args()
-    configs = CONFIGS if not args.models else [(m.split(":")[0], float(m.split(":")[1])) for m in args.models.split(",")]
+    configs = [(n, w, "coupled") for n, w in CONFIGS] if not args.models else \
+        [(m.split(":")[0], float(m.split(":")[1]), (m.split(":") + ["coupled"])[2]) for m in args.models.split(",")]
     device = pick_device(args.device)
     with_onnx = not args.no_onnx and importlib.util.find_spec("onnxruntime") is not None
     half = autocast_dtype(device, "auto")  # what berrydet train's --precision auto runs at (None: fp32 only)
@@ -83,16 +87,20 @@ def main():
     frame = rng.integers(0, 255, (args.img, args.img, 3), dtype=np.uint8)
     frames = [rng.integers(0, 255, (args.img, args.img, 3), dtype=np.uint8) for _ in range(16)]
     rows = []
-    for name, width in configs:
+    for name, width, kind in configs:
         torch.manual_seed(0)
-        model = YOLO(name, 2, width=width)
+        model = YOLO(name, 2, width=width, head=kind)
         det = Detector(model, args.img, ["unripe", "ripe"], device=device)
         params = sum(p.numel() for p in model.parameters()) / 1e6
         oracle = _median_ms(lambda: det.max_confidence([frame]), args.repeats)
         detect = _median_ms(lambda: det.detect([frame]), args.repeats)
         batch = _median_ms(lambda: det.max_confidence(frames), max(3, args.repeats // 4), warmup=1)
+        if half is not None:
+            det_h = Detector(model, args.img, ["unripe", "ripe"], device=device, precision="auto")
+            oracle_h = _median_ms(lambda: det_h.max_confidence([frame]), args.repeats)
+            batch_h = _median_ms(lambda: det_h.max_confidence(frames), max(3, args.repeats // 4), warmup=1)
         # training step
-        train_model = YOLO(name, 2, width=width).to(device, memory_format=torch.channels_last).train()
+        train_model = YOLO(name, 2, width=width, head=kind).to(device, memory_format=torch.channels_last).train()
         opt = torch.optim.AdamW(train_model.parameters(), 1e-3)
         x = torch.rand(16, 3, args.img, args.img, device=device)
         xy = torch.rand(96, 2) * (args.img - 40)
@@ -108,19 +116,21 @@ def main():
             opt.step()
 
         train_ms = _median_ms(step, max(3, args.repeats // 5), warmup=1)
-        row = [f"{name} x{width}", f"{params:.2f}", f"{oracle:.1f}", f"{detect:.1f}", f"{16000 / batch:.1f}",
-               f"{16000 / train_ms:.1f}"]
+        row = [f"{name} x{width}" + (f" {kind}" if kind != "coupled" else ""), f"{params:.2f}", f"{oracle:.1f}",
+               f"{detect:.1f}", f"{16000 / batch:.1f}", f"{16000 / train_ms:.1f}"]
         if half is not None:
             row.append(f"{16000 / _median_ms(lambda: step(half), max(3, args.repeats // 5), warmup=1):.1f}")
+            row += [f"{oracle_h:.1f}", f"{16000 / batch_h:.1f}"]
         if with_onnx:
-            o_ms, o_fps = _onnx_figures(YOLO(name, 2, width=width), args.img, frame, frames, args.repeats)
+            o_ms, o_fps = _onnx_figures(YOLO(name, 2, width=width, head=kind), args.img, frame, frames, args.repeats)
             row += [f"{o_ms:.1f}", f"{oracle / o_ms:.2f}", f"{o_fps:.1f}", f"{o_fps * batch / 16000:.2f}"]
         rows.append(row)
     print(f"berrydet benchmark: {args.img} px, device {device}, torch {torch.__version__}, "
           f"{torch.get_num_threads()} threads; medians of {args.repeats} calls")
     head = ["model", "params (M)", "oracle ms/frame", "detect+NMS ms/frame", "batch-16 frames/s", "train img/s"]
     if half is not None:
-        head.append(f"train img/s, {str(half).removeprefix('torch.')} autocast")
+        h = str(half).removeprefix("torch.")
+        head += [f"train img/s, {h} autocast", f"oracle ms/frame, {h} autocast", f"batch-16 frames/s, {h} autocast"]
     if with_onnx:
         import onnxruntime
 

@@ -16,7 +16,7 @@ from berrydata.errors import OneLineGroup, one_line_errors
 from . import __version__
 from berrydata.options import default_of, options_from
 
-from .config import CONFIGS, DEFAULT_CONFIG, NUM_ANCHORS, TrainConfig
+from .config import CONFIGS, DEFAULT_CONFIG, NUM_ANCHORS, PRECISIONS, TrainConfig
 from .errors import DetError
 
 
@@ -121,12 +121,15 @@ def anchors(data, split, img, k, seed):
 @click.option("--device", default=None)
 @click.option("--img", default=None, type=click.IntRange(min=32),
               help="Run the detector at this input side, a multiple of its stride [default: its training size].")
+@click.option("--precision", default="fp32", show_default=True, type=click.Choice(PRECISIONS),
+              help="The network's arithmetic (autocast; the decode in fp32): bf16 on a CPU with native bf16, fp16 "
+                   "on CUDA, auto as training's.")
 @click.option("--unmatched", default=0, show_default=True, type=click.IntRange(min=0),
               help="Also draw the N highest-scoring detections at the reward point (confidence 0.6) that no "
                    "labelled box takes (IoU 0.5) on unmatched.png, listed in unmatched.json: on a partially "
                    "labelled set, are they unlabelled objects?")
 @one_line_errors
-def evaluate(ckpt, data, split, out, category, device, img, unmatched):
+def evaluate(ckpt, data, split, out, category, device, img, precision, unmatched):
     """COCO AP (AP, AP50, AP75, per class) and the paper's precision-recall curves on DATA's SPLIT.
 
     On a dataset imported with --partial-labels the headline is the recall of the labelled objects at
@@ -139,7 +142,7 @@ def evaluate(ckpt, data, split, out, category, device, img, unmatched):
     from .evaluate import coco_metrics, pr_curves, predict_dataset
     from .plots import plot_pr
 
-    det = Detector.load(ckpt, device, img_size=img)
+    det = Detector.load(ckpt, device, img_size=img, precision=precision)
     ann, root = resolve_split(data, split)
     ds = CocoDetection(ann, root, det.img_size)
     if category not in ds.class_names:
@@ -151,6 +154,7 @@ def evaluate(ckpt, data, split, out, category, device, img, unmatched):
     i5 = pr["ious"].index(0.5)
     j6 = pr["confidences"].index(0.6)
     metrics.update({"split": split, "images": len(ds), "category": category, "img_size": det.img_size,
+                    "precision": det.precision,
                     "operating_point": {"confidence": 0.6, "iou": 0.5, "precision": pr["precision"][i5][j6],
                                         "recall": pr["recall"][i5][j6]},
                     "pr_curve": pr, "partial_labels": _partially_labelled(data)})

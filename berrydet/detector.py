@@ -5,6 +5,7 @@
     det.detect(images)                            # boxes (K, 4) xyxy original pixels, scores, classes
     det.category_ids[c]                           # the COCO category id of class c (from the checkpoint)
     Detector.load("runs/x/best.onnx")             # an export (berrydet.export): onnxruntime, the same API
+    Detector.load("runs/x/best.pt", precision="bf16")  # the network under bf16 autocast (the decode in fp32)
 
 Images are uint8 HWC RGB numpy arrays of any size (a list, or one (N, H, W, 3) array).
 """
@@ -18,7 +19,7 @@ import torch
 
 from .checkpoint import load_checkpoint, model_from_checkpoint
 from .data import letterbox, unletterbox
-from .device import pick_device
+from .device import autocast_dtype, pick_device
 from .errors import DetError
 from .model import INPUT_MULTIPLE, Detections, postprocess_scores, scores
 from .onnxfile import OUTPUTS, open_session, providers, read_metadata, track
@@ -28,11 +29,14 @@ __all__ = ["Detector", "OnnxDetector"]
 
 class Detector:
     """A model with its input size and classes. ``category_ids`` are the COCO ids of ``class_names`` (as
-    the checkpoint stores them; ``None`` for a model built in memory without them)."""
+    the checkpoint stores them; ``None`` for a model built in memory without them). ``precision``: the
+    network's arithmetic (``berrydet.device.autocast_dtype``): fp32 (the default), bf16 (on a CPU with
+    AMX, 2.3x faster at batch 1) or fp16 (CUDA), or auto (as training's); the decode is fp32 always."""
 
     def __init__(self, model, img_size: int, class_names, device=None, conf_thresh: float = 0.01,
-                 nms_iou: float = 0.4, category_ids=None):
+                 nms_iou: float = 0.4, category_ids=None, precision: str = "fp32"):
         self.device = pick_device(device)
+        self.precision, self.autocast = precision, autocast_dtype(self.device, precision)  # autocast None: fp32
         self.model = model.to(self.device).eval()
         # on a CPU, convolutions and pools run 1.2-1.3x faster on NHWC tensors (the same outputs to ~1e-6)
         self.memory_format = torch.channels_last if self.device.type == "cpu" else torch.contiguous_format
@@ -59,12 +63,14 @@ class Detector:
     def at_size(self, img_size: int) -> "Detector":
         """The same detector at another input size (the same model and classes)."""
         return Detector(self.model, img_size, self.class_names, self.device, self.conf_thresh, self.nms_iou,
-                        self.category_ids)
+                        self.category_ids, self.precision)
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Letterboxed inputs (B, 3, S, S) in [0, 1] -> boxes (B, N, 4) xyxy input pixels and confidences
         (B, N, C), objectness x class probability."""
-        return scores(self.model(x), self.model.anchors, self.model.stride, self.model.xy_scale)
+        with torch.autocast(self.device.type, dtype=self.autocast, enabled=self.autocast is not None):
+            raw = self.model(x)
+        return scores(raw.float(), self.model.anchors, self.model.stride, self.model.xy_scale)
 
     def _batch(self, images):
         if isinstance(images, np.ndarray) and images.ndim == 3:
@@ -106,8 +112,12 @@ class OnnxDetector(Detector):
     in Python, the network and its decode in onnxruntime). Outputs are CPU tensors."""
 
     def __init__(self, path: str | Path, device=None, img_size: int | None = None, conf_thresh: float = 0.01,
-                 nms_iou: float = 0.4):
+                 nms_iou: float = 0.4, precision: str = "fp32"):
+        if precision != "fp32":
+            raise DetError(f"an ONNX export runs in fp32 (its graph's arithmetic), not {precision}: load the "
+                           f"checkpoint for --precision {precision}")
         providers_, self.device = providers(device)
+        self.precision, self.autocast = "fp32", None
         self.path = Path(path)
         self.session = open_session(self.path, providers_)
         self.meta = read_metadata(self.path, self.session)

@@ -158,3 +158,18 @@ def test_training_with_three_cells_and_bf16_keeps_xy_scale_through_checkpoint_on
     with pytest.raises(DetError, match="--cells"):  # fine-tuning keeps the decoding it was trained with
         train(TrainConfig(out=str(tmp_path / "ft"), init=str(tmp_path / "c3" / "best.pt"), **kw), progress=False,
               log=lambda *_: None)
+
+
+def test_a_detector_under_bf16_autocast_gives_the_fp32_confidences_to_bf16_rounding():
+    torch.manual_seed(0)
+    m = YOLO("yolov2-tiny-s8", 2, width=0.25)
+    frames = list(np.random.default_rng(1).integers(0, 255, (2, 64, 64, 3), dtype=np.uint8))
+    fp32 = Detector(m, 64, ["unripe", "ripe"], device="cpu")
+    bf16 = Detector(m, 64, ["unripe", "ripe"], device="cpu", precision="bf16")
+    assert fp32.autocast is None and bf16.autocast == torch.bfloat16 and bf16.at_size(96).precision == "bf16"
+    a, b = fp32.max_confidence(frames), bf16.max_confidence(frames)
+    assert b.dtype == np.float64 and np.allclose(a, b, rtol=0.05) and not np.array_equal(a, b)
+    boxes = bf16.forward(bf16._batch(frames)[0])[0]
+    assert boxes.dtype == torch.float32
+    with pytest.raises(DetError, match="fp16 needs a CUDA device"):
+        Detector(m, 64, ["unripe", "ripe"], device="cpu", precision="fp16")

@@ -96,6 +96,15 @@ def test_decoupled_head_and_task_assignment_train_through_checkpoint_onnx_and_in
     with pytest.raises(DetError, match="--head"):
         train(TrainConfig(out=str(tmp_path / "ft"), init=str(run / "best.pt"), **kw), progress=False,
               log=lambda *_: None)
+    # scored under bf16 autocast: the run's metrics say so
+    from click.testing import CliRunner
+
+    from berrydet.cli import main
+
+    res = CliRunner().invoke(main, ["eval", str(run / "best.pt"), str(out), "--split", "test", "--precision", "bf16",
+                                    "--out", str(tmp_path / "e")])
+    assert res.exit_code == 0, res.output
+    assert json.loads((tmp_path / "e" / "metrics.json").read_text())["precision"] == "bf16"
     pytest.importorskip("onnxruntime")
     from berrydet.export import export_onnx
 
@@ -103,3 +112,5 @@ def test_decoupled_head_and_task_assignment_train_through_checkpoint_onnx_and_in
     assert meta["head"] == "decoupled"
     assert np.allclose(Detector.load(tmp_path / "dec.onnx").max_confidence([frame]), det.max_confidence([frame]),
                        atol=1e-4)
+    with pytest.raises(DetError, match="runs in fp32"):
+        Detector.load(tmp_path / "dec.onnx", precision="bf16")
