@@ -54,9 +54,10 @@ def main():
 def train(data, out, resume, nproc, quiet, **given):
     """Train on DATA's train split, validating on val each epoch.
 
-    Without flags it trains the best configuration measured (--config berry: yolov2-tiny-s8 x0.5 with
-    CIoU, several positive anchors and a moving average of the weights, 12 epochs, bf16 where the CPU has
-    it); --config berry-s16 is the default before it, --config yolov2 the paper's YOLOv2 settings. Flags override single fields. The run folder gets results.csv (per
+    Without flags it trains the best configuration measured (--config berry: yolov2-tiny-s8 x0.5 with a
+    decoupled head, CIoU, several positive anchors and a moving average of the weights, 12 epochs, bf16
+    where the CPU has it); --config berry-s8 and berry-s16 are the defaults before it, --config yolov2 the
+    paper's YOLOv2 settings. Flags override single fields. The run folder gets results.csv (per
     epoch), steps.csv (per step), results.png (loss and mAP curves), best.pt, last.pt and args.json (the
     config's name and every resolved field), and TensorBoard event files when tensorboard is installed.
     Under torchrun (torchrun --nproc_per_node N -m berrydet train ...) it trains data-parallel, as --nproc N.

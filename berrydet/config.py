@@ -46,14 +46,18 @@ DEFAULT_CONFIG = "berry"
 # The named configurations: each a set of fields that differ from TrainConfig's defaults (which are
 # "berry"'s). A later measured improvement changes TrainConfig's defaults, and "yolov2" keeps the paper's.
 CONFIGS: dict[str, dict] = {
-    # the best measured on the paper recipe's dataset: a stride-8 tiny YOLOv2 at width 0.5 with the three
-    # departures that each helped (CIoU +0.031 AP, several positives +0.008, EMA +0.008), 12 epochs in bf16
-    # (docs/experiments/2026-12-18-box-quality.md)
+    # the best measured on the paper recipe's dataset: a stride-8 tiny YOLOv2 at width 0.5 with a decoupled head
+    # (+0.024 and +0.021 validation AP at 2 epochs on two seeds, docs/experiments/2026-12-18-box-departures.md)
+    # and the three departures that each helped (CIoU +0.031 AP, several positives +0.008, EMA +0.008), 12
+    # epochs in bf16
     "berry": {},
-    # the default before it, 2026-12-16 to 2026-12-18 (in fp32 then: add --precision fp32 to rerun a record
+    # the default before it, 2026-12-18: the coupled head (docs/experiments/2026-12-18-box-quality.md: test
+    # AP 0.684, AP75 0.820 in 43.8 min)
+    "berry-s8": {"head": "coupled"},
+    # the default before that, 2026-12-16 to 2026-12-18 (in fp32 then: add --precision fp32 to rerun a record
     # of those days exactly): stride 16, 6 epochs, 41 min on 2 cores, test AP 0.629, AP75 0.731
     # (docs/experiments/2026-12-16-detector-ablation.md)
-    "berry-s16": {"model": "yolov2-tiny-s16", "epochs": 6},
+    "berry-s16": {"model": "yolov2-tiny-s16", "epochs": 6, "head": "coupled"},
     # the paper's detector settings (tiny YOLOv2 at 416 px, YOLOv2's loss and assignment), every departure off
     "yolov2": {"model": "yolov2-tiny", "width": 1.0, "epochs": 30, "mosaic": 0.0, "ema": 0.0, "positive_iou": 0.0,
                "box_loss": "mse", "obj_loss": "mse", "cells": 1, "head": "coupled", "assign": "shape", "close_mosaic": 0},
@@ -65,13 +69,13 @@ class TrainConfig:
     data: str = setting(cli=False)
     out: str = setting(cli=False)
     config: str = setting(DEFAULT_CONFIG, "Named configuration the other fields start from: berry (the best "
-                          "measured), berry-s16 (the default before it) or yolov2 (the paper's, every departure "
-                          "off); flags override single fields.",
+                          "measured), berry-s8 and berry-s16 (the defaults before it) or yolov2 (the paper's, every "
+                          "departure off); flags override single fields.",
                           choices=tuple(CONFIGS))
     model: str = setting("yolov2-tiny-s8", "Model: tiny YOLOv2 (the original's), its stride-16 or stride-8 variant, or YOLOv2.",
                          choices=MODEL_NAMES)
     width: float = setting(0.5, "Channel width multiplier.", min=0, max=4, min_open=True)
-    head: str = setting("coupled", "Head: coupled, YOLOv2's one 1x1 conv for boxes, objectness and classes; or "
+    head: str = setting("decoupled", "Head: coupled, YOLOv2's one 1x1 conv for boxes, objectness and classes; or "
                         "decoupled, a 3x3 box branch and a 3x3 class branch (YOLOX's).", choices=HEADS)
     img: int = setting(416, "Input size, a multiple of 32 (the original: 416).", min=64, max=1024)
     epochs: int = setting(12, "Training epochs.", min=1)

@@ -66,7 +66,9 @@ def test_no_flags_train_the_default_config_and_yolov2_turns_every_departure_off(
     assert (berry.model, berry.width, berry.epochs, berry.ema, berry.box_loss, berry.positive_iou) == \
         ("yolov2-tiny-s8", 0.5, 12, 0.999, "ciou", 0.35)
     before = _train_config(["--config", "berry-s16"])
-    assert dataclasses.replace(before, model="yolov2-tiny-s8", epochs=12, config="berry") == berry
+    assert dataclasses.replace(before, model="yolov2-tiny-s8", epochs=12, head="decoupled", config="berry") == berry
+    s8 = _train_config(["--config", "berry-s8"])
+    assert dataclasses.replace(s8, head="decoupled", config="berry") == berry and s8.head == "coupled"
     paper = _train_config(["--config", "yolov2"])
     assert paper.config == "yolov2" and all(getattr(paper, k) == v for k, v in CONFIGS["yolov2"].items())
     assert (paper.ema, paper.positive_iou, paper.box_loss, paper.mosaic) == (0.0, 0.0, "mse", 0.0)

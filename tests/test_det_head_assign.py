@@ -94,7 +94,7 @@ def test_decoupled_head_and_task_assignment_train_through_checkpoint_onnx_and_in
     with pytest.raises(DetError, match="head"):
         init_weights(YOLO(ck["model"], 2, ck["anchors"], ck["width"]), ck, ck["class_names"])
     with pytest.raises(DetError, match="--head"):
-        train(TrainConfig(out=str(tmp_path / "ft"), init=str(run / "best.pt"), **kw), progress=False,
+        train(TrainConfig(out=str(tmp_path / "ft"), init=str(run / "best.pt"), head="coupled", **kw), progress=False,
               log=lambda *_: None)
     # scored under bf16 autocast: the run's metrics say so
     from click.testing import CliRunner

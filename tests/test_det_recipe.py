@@ -106,10 +106,10 @@ def test_ema_training_saves_the_average_and_resumes_exactly(tiny_dataset, tmp_pa
     ck = load_checkpoint(tmp_path / "whole" / "last.pt")
     steps = len(ck["steps"])
     assert ck["ema_updates"] == steps > 0 and set(ck["train_state_dict"]) == set(ck["state_dict"])
-    w = ck["state_dict"]["head.weight"]
-    assert not torch.equal(w, ck["train_state_dict"]["head.weight"])  # the average is not the last weights
+    w = ck["state_dict"]["head.box_out.weight"]  # the default's decoupled head
+    assert not torch.equal(w, ck["train_state_dict"]["head.box_out.weight"])  # the average is not the last weights
     det = Detector.load(tmp_path / "whole" / "last.pt")  # predicts with the average
-    assert torch.equal(det.model.head.weight.detach().cpu(), w)
+    assert torch.equal(det.model.head.box_out.weight.detach().cpu(), w)
     # one epoch, then resumed to two: the same weights and average as the whole run
     train(TrainConfig(out=str(tmp_path / "split"), **{**base, "epochs": 1}), progress=False, log=lambda *_: None)
     train(TrainConfig(out=str(tmp_path / "split"), **base, resume=True), progress=False, log=lambda *_: None)

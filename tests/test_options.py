@@ -84,7 +84,7 @@ def test_every_reproduce_command_resolves_to_its_scales_configs():
 
 def test_the_defaults_are_the_measured_rows():
     """berrydet train's default is the command of the README's headline detector row
-    (docs/experiments/2026-12-18-box-quality.md), and berryrl train's default preset is
+    (docs/experiments/2026-12-18-box-departures.md), and berryrl train's default preset is
     the reproduce record's "our agent" (--preset modern --image-size 64 --observe-confidence)."""
     from dataclasses import replace
 
@@ -93,7 +93,7 @@ def test_the_defaults_are_the_measured_rows():
     from berryrl.env import EnvConfig
 
     measured = DetConfig.named("yolov2", data="d", out="o", model="yolov2-tiny-s8", width=0.5, epochs=12, ema=0.999,
-                               box_loss="ciou", positive_iou=0.35)
+                               box_loss="ciou", positive_iou=0.35, head="decoupled")
     assert replace(measured, config="berry") == DetConfig(data="d", out="o")
     berry, modern = TrainConfig(out="o"), TrainConfig(out="o", preset="modern")
     assert berry.preset == "berry" and replace(berry.ddpg(), preset="modern") == modern.ddpg()
