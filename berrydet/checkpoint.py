@@ -17,7 +17,7 @@ from berrydata.atomic import atomic_open
 from .errors import DetError
 from .model import YOLO
 
-__all__ = ["FORMAT", "save_checkpoint", "load_checkpoint", "model_from_checkpoint", "init_weights"]
+__all__ = ["FORMAT", "save_checkpoint", "load_checkpoint", "model_from_checkpoint", "init_weights", "head_of"]
 
 FORMAT = "berrydet-1"
 REQUIRED = ("model", "width", "img_size", "anchors", "class_names", "category_ids", "state_dict")
@@ -48,10 +48,15 @@ def load_checkpoint(path: str | Path) -> dict:
     return ckpt
 
 
+def head_of(ckpt: dict) -> str:
+    """The head kind a checkpoint's model has (written before heads had kinds: YOLOv2's coupled one)."""
+    return ckpt.get("head", "coupled")
+
+
 def model_from_checkpoint(ckpt: dict) -> YOLO:
     try:
         model = YOLO(ckpt["model"], len(ckpt["class_names"]), ckpt["anchors"], ckpt["width"], ckpt.get("xy_scale", 1.0),
-                     ckpt.get("head", "coupled"))
+                     head_of(ckpt))
         model.load_state_dict(ckpt["state_dict"])
     except (ValueError, RuntimeError, KeyError, TypeError) as e:
         raise DetError(f"checkpoint does not fit its model: {e}") from None
@@ -69,8 +74,8 @@ def init_weights(model: YOLO, ckpt: dict, class_names: list[str]) -> list[str]:
     if len(ckpt["anchors"]) != a:
         raise DetError(f"the checkpoint has {len(ckpt['anchors'])} anchors, the model {a}")
     kept = [n for n in class_names if n in ckpt["class_names"]]
-    if ckpt.get("head", "coupled") != model.head_kind:
-        raise DetError(f"the checkpoint has a {ckpt.get('head', 'coupled')} head, the model a {model.head_kind} one")
+    if head_of(ckpt) != model.head_kind:
+        raise DetError(f"the checkpoint has a {head_of(ckpt)} head, the model a {model.head_kind} one")
     # the outputs with per-anchor class channels, and how many box channels come before them in each anchor's
     per_class = {"head.weight": 5, "head.bias": 5} if model.head_kind == "coupled" else \
         {"head.cls_out.weight": 0, "head.cls_out.bias": 0}

@@ -162,7 +162,7 @@ def task_aligned(t: Assigned, raw: torch.Tensor, boxes: torch.Tensor, topk: int)
     Returns a (M,) bool mask; the metric is computed without gradient."""
     with torch.no_grad():
         pred = raw[t.index]
-        s = torch.sigmoid(pred[:, 4]) * torch.softmax(pred[:, 5:].float(), -1).gather(1, t.classes[:, None])[:, 0]
+        s = torch.sigmoid(pred[:, 4]) * torch.softmax(pred[:, 5:], -1).gather(1, t.classes[:, None])[:, 0]
         u = paired_iou(boxes[t.index], t.boxes)
         metric = torch.where(t.best, torch.inf, s * u ** 6)  # the best by shape first in its box's ranking
         order = torch.argsort(metric, descending=True, stable=True)

@@ -25,7 +25,7 @@ import torch.nn.functional as F
 from berrydata.atomic import atomic_open, atomic_write_json
 
 from .anchors import kmeans_anchors, mean_best_iou
-from .checkpoint import init_weights, load_checkpoint, save_checkpoint
+from .checkpoint import head_of, init_weights, load_checkpoint, save_checkpoint
 from .config import CELLS_XY_SCALE, NUM_ANCHORS, TrainConfig, cells_of
 from .data import Augment, CocoDetection, collate, resolve_split
 from .device import autocast_dtype, pick_device
@@ -160,8 +160,8 @@ def _train(cfg: TrainConfig, d: Dist, progress: bool, log) -> dict:
         if (init["model"], float(init["width"])) != (cfg.model, float(cfg.width)):
             raise DetError(f"--init {cfg.init} is {init['model']} x{init['width']:g}, this run {cfg.model} "
                            f"x{cfg.width:g}: give its --model and --width (or its --config)")
-        if init.get("head", "coupled") != cfg.head:
-            raise DetError(f"--init {cfg.init} has a {init.get('head', 'coupled')} head, this run a {cfg.head} one: "
+        if head_of(init) != cfg.head:
+            raise DetError(f"--init {cfg.init} has a {head_of(init)} head, this run a {cfg.head} one: "
                            f"give its --head")
         if cells_of(init.get("xy_scale", 1.0)) != cfg.cells:
             raise DetError(f"--init {cfg.init} was trained with --cells {cells_of(init.get('xy_scale', 1.0))}, "

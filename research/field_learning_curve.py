@@ -103,12 +103,12 @@ def main():
     a = ap.parse_args()
     starts = a.starts.split(",")
     # both starts train INIT's model (the default config's other fields): pre-trained and scratch alike
-    from berrydet.checkpoint import load_checkpoint
+    from berrydet.checkpoint import head_of, load_checkpoint
     from berrydet.config import cells_of
 
     ck = load_checkpoint(a.init)
     model = ["--model", ck["model"], "--width", f"{ck['width']:g}", "--cells", str(cells_of(ck.get("xy_scale", 1.0))),
-             "--head", ck.get("head", "coupled")]
+             "--head", head_of(ck)]
     rows = []
     for n in [int(s) for s in a.sizes.split(",")]:
         d = subset(a.data, a.out, n, a.budget) if n else a.data
