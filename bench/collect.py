@@ -12,6 +12,8 @@ TinyRenderer), on the paper recipe's settings (416 px, shadows), prints figures 
   same scenes, and the gl / tiny ratio;
 * the pipeline's time per view over the bare render time, and where the rest goes (plant build and
   upload, pixel noise, annotation, JPEG encoding and writing), measured in one process;
+* for gl, the bare draw with every tile of the world drawn (``GLBackend.cull = False``: the same image)
+  against the default's, view by view in turn on the same scenes, and their ratio;
 * the paper recipe's wall time at 2 workers: extrapolated from the measured throughput, or measured
   whole with --paper-full;
 * with ``--recipes paper,NAME``: the same figures for the embedded recipe NAME (its own 416 px views),
@@ -36,6 +38,8 @@ from berrydata import render as collect_mod  # noqa: E402 - the module that call
 from berrydata import scene as scene_mod  # noqa: E402
 from berrydata.collect import PlantRenderer, assign_splits, collect  # noqa: E402
 from berrydata.recipe import load_recipe  # noqa: E402
+from berrydata.render import plant_world, view_camera  # noqa: E402
+from berrydata.seeds import view_rng  # noqa: E402
 
 
 def throughput(recipe, workers: int, repeats: int) -> float:
@@ -98,6 +102,27 @@ def breakdown(recipe) -> dict:
     return ms
 
 
+def draw_culled_and_whole(recipe) -> tuple[float, float]:
+    """Median ms of the gl draw of each view of the recipe's plants, with the tiles out of reach left
+    out (the default) and with every tile drawn, the two in turn on each view."""
+    from berrydata.scene import Lighting, Scene
+
+    ts = {True: [], False: []}
+    with Scene(recipe.scene, leaflet_size=recipe.plant.leaflet_size) as sc:
+        for p in range(recipe.dataset.num_plants):
+            sc.set_plant(*plant_world(recipe, p))
+            for v in range(recipe.dataset.num_views):
+                rng = view_rng(recipe.dataset.seed, p, v)
+                cam, light = view_camera(recipe, p, v, rng), Lighting.sample(recipe.scene, rng)
+                for cull in (True, False):
+                    sc.backend.cull = cull
+                    sc.backend._shadow_key = None  # each draws its own sun's map, as a new view does
+                    t = time.perf_counter()
+                    sc.backend.draw(cam, light)
+                    ts[cull].append(time.perf_counter() - t)
+    return 1000 * statistics.median(ts[True]), 1000 * statistics.median(ts[False])
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--plants", type=int, default=6, help="plants per throughput run")
@@ -119,6 +144,8 @@ def main():
         small = paper.override(**{"dataset.num_plants": args.plants, "dataset.num_views": args.views})
         f = {"v1": throughput(small, 1, args.repeats), "v2": throughput(small, 2, args.repeats),
              "ms": breakdown(small)}
+        if r == "gl":
+            f["cull"] = draw_culled_and_whole(small)
         if args.paper_full:
             out = Path(tempfile.mkdtemp(prefix="berry-paper-"))
             t = time.perf_counter()
@@ -140,6 +167,8 @@ def main():
             (f"{r}: views/s, 2 workers", f"{f['v2']:.2f}"),
             (f"{r}: scaling 2 / 1 workers", f"{f['v2'] / f['v1']:.2f}x"),
             (f"{r}: render ms / frame (bare draw, 1 process)", f"{ms['render']:.1f}"),
+            *([(f"{r}: draw ms / frame, tiles in reach / every tile (the same image)",
+                f"{f['cull'][0]:.1f} / {f['cull'][1]:.1f} ({f['cull'][1] / f['cull'][0]:.2f}x)")] if "cull" in f else []),
             (f"{r}: pipeline ms / view (1 process)", f"{ms['pipeline']:.1f}"),
             (f"{r}: pipeline / render", f"{ms['pipeline'] / ms['render']:.2f}"),
             (f"{r}: of which ms / view: plant build + upload, noise, annotate, JPEG, write, other",

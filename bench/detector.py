@@ -7,6 +7,8 @@ For each model and width shipped (yolov2-tiny at widths 0.25, 0.5, 1.0; yolov2 a
 machine's CPU (or CUDA when present), prints one table of medians measured in this run:
 * oracle latency per 416 px frame, one frame a call, including letterbox, decode and the maximum over
   cells (``Detector.max_confidence``) and, separately, with NMS (``Detector.detect``); target <= 33 ms;
+  beside it, alternating call by call, the same oracle with its BatchNorms left unfolded (the
+  ``Detector`` before ``berrydet.model.fused_for_inference``), and the ratio of the two times;
 * batch throughput of ``max_confidence`` on 16 frames (frames/s);
 * where ``--precision auto`` would use autocast (a CPU with native bf16, or CUDA), the same oracle and
   batch figures with the network under it (``Detector(precision="auto")``; the decode in fp32);
@@ -21,6 +23,7 @@ machine's CPU (or CUDA when present), prints one table of medians measured in th
 from __future__ import annotations
 
 import argparse
+import copy
 import importlib.util
 import statistics
 import sys
@@ -52,6 +55,21 @@ def _median_ms(fn, repeats: int, warmup: int = 3) -> float:
         fn()
         ts.append(time.perf_counter() - t)
     return 1000 * statistics.median(ts)
+
+
+def _paired_median_ms(fns, repeats: int, warmup: int = 3) -> list[float]:
+    """Median ms of each of ``fns``, called in turn (one call of each per round): drifts of a noisy
+    machine's speed fall on all of them alike."""
+    for _ in range(warmup):
+        for fn in fns:
+            fn()
+    ts = [[] for _ in fns]
+    for _ in range(repeats):
+        for k, fn in enumerate(fns):
+            t = time.perf_counter()
+            fn()
+            ts[k].append(time.perf_counter() - t)
+    return [1000 * statistics.median(t) for t in ts]
 
 
 def _onnx_figures(model, img: int, frame, frames, repeats: int) -> tuple[float, float]:
@@ -92,7 +110,10 @@ def main():
         model = YOLO(name, 2, width=width, head=kind)
         det = Detector(model, args.img, ["unripe", "ripe"], device=device)
         params = sum(p.numel() for p in model.parameters()) / 1e6
-        oracle = _median_ms(lambda: det.max_confidence([frame]), args.repeats)
+        unfolded = Detector(model, args.img, ["unripe", "ripe"], device=device)
+        unfolded.model = copy.deepcopy(model).eval().to(device, memory_format=det.memory_format)
+        oracle, oracle_bn = _paired_median_ms([lambda: det.max_confidence([frame]),
+                                               lambda: unfolded.max_confidence([frame])], args.repeats)
         detect = _median_ms(lambda: det.detect([frame]), args.repeats)
         batch = _median_ms(lambda: det.max_confidence(frames), max(3, args.repeats // 4), warmup=1)
         if half is not None:
@@ -117,7 +138,7 @@ def main():
 
         train_ms = _median_ms(step, max(3, args.repeats // 5), warmup=1)
         row = [f"{name} x{width}" + (f" {kind}" if kind != "coupled" else ""), f"{params:.2f}", f"{oracle:.1f}",
-               f"{detect:.1f}", f"{16000 / batch:.1f}", f"{16000 / train_ms:.1f}"]
+               f"{oracle_bn:.1f}", f"{oracle_bn / oracle:.2f}", f"{detect:.1f}", f"{16000 / batch:.1f}", f"{16000 / train_ms:.1f}"]
         if half is not None:
             row.append(f"{16000 / _median_ms(lambda: step(half), max(3, args.repeats // 5), warmup=1):.1f}")
             row += [f"{oracle_h:.1f}", f"{16000 / batch_h:.1f}"]
@@ -127,7 +148,8 @@ def main():
         rows.append(row)
     print(f"berrydet benchmark: {args.img} px, device {device}, torch {torch.__version__}, "
           f"{torch.get_num_threads()} threads; medians of {args.repeats} calls")
-    head = ["model", "params (M)", "oracle ms/frame", "detect+NMS ms/frame", "batch-16 frames/s", "train img/s"]
+    head = ["model", "params (M)", "oracle ms/frame", "oracle ms/frame, BatchNorm unfolded", "unfolded / folded time",
+            "detect+NMS ms/frame", "batch-16 frames/s", "train img/s"]
     if half is not None:
         h = str(half).removeprefix("torch.")
         head += [f"train img/s, {h} autocast", f"oracle ms/frame, {h} autocast", f"batch-16 frames/s, {h} autocast"]

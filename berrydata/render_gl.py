@@ -305,6 +305,70 @@ def _mat(m: np.ndarray) -> bytes:
     return np.ascontiguousarray(np.asarray(m, np.float64).T, dtype=np.float32).tobytes()
 
 
+TILE_ABOVE = 0.6  # metres: a body wider than this is drawn in tiles of TILE metres of its triangles' centres
+TILE = 0.25
+_CUBE_EDGES = [(a, b) for a in range(8) for b in range(a + 1, 8) if bin(a ^ b).count("1") == 1]
+
+
+def _tiles(vertices: np.ndarray, faces: np.ndarray) -> tuple[list[np.ndarray], np.ndarray, np.ndarray]:
+    """``faces`` as one part, or for a body wider than ``TILE_ABOVE`` in x or y, as parts of the faces
+    whose centres fall in one TILE x TILE cell of the ground, each in its original order; with each
+    part's bounding box: (parts, lo (P, 3), hi (P, 3))."""
+    if len(faces) == 0:
+        return [faces], np.full((1, 3), np.inf), np.full((1, 3), -np.inf)
+    a, b, c = (vertices[faces[:, k]] for k in range(3))  # each face's corners (elementwise: 5x a reduce's speed)
+    lo, hi = np.minimum(np.minimum(a, b), c), np.maximum(np.maximum(a, b), c)
+    if float((vertices[:, :2].max(0) - vertices[:, :2].min(0)).max()) <= TILE_ABOVE:
+        return [faces], lo.min(0, keepdims=True), hi.max(0, keepdims=True)
+    cell = np.floor((a[:, :2] + b[:, :2] + c[:, :2]) / (3 * TILE)).astype(np.int64)
+    cell -= cell.min(0)
+    order = np.argsort(cell[:, 0] * (int(cell[:, 1].max()) + 1) + cell[:, 1], kind="stable")
+    key = cell[order]
+    starts = np.concatenate([[0], np.flatnonzero(np.any(key[1:] != key[:-1], axis=1)) + 1])
+    return (np.split(faces[order], starts[1:]), np.minimum.reduceat(lo[order], starts),
+            np.maximum.reduceat(hi[order], starts))
+
+
+def _view_box(mvp: np.ndarray, z_low: float, z_high: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """The bounding box (lo, hi) of what the frustum of ``mvp`` (world -> clip) holds between heights
+    ``z_low`` and ``z_high`` (the world's): exact for that convex solid (its corners are the frustum's
+    corners between the heights and the frustum edges' crossings of them). None: nothing in reach."""
+    corners = np.array([[x, y, z, 1.0] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) @ np.linalg.inv(mvp).T
+    c = corners[:, :3] / corners[:, 3:]
+    pts = [p for p in c if z_low <= p[2] <= z_high]
+    for a, b in _CUBE_EDGES:
+        for z in (z_low, z_high):
+            da, db = c[a, 2] - z, c[b, 2] - z
+            if da * db < 0:
+                pts.append(c[a] + (c[b] - c[a]) * (da / (da - db)))
+    if not pts:
+        return None
+    p = np.array(pts)
+    return p.min(0), p.max(0)
+
+
+def _caster_box(view_box, direction, z_high: float, margin: float):
+    """The box that holds every point from which a sun ray reaches ``view_box`` below ``z_high``: the
+    view's box swept towards the sun (``direction``) to that height, grown by ``margin`` (the shadow
+    map's texels). None (every caster) for a view of nothing or a sun at the horizon."""
+    if view_box is None:
+        return None
+    d = np.asarray(direction, float)
+    d = d / np.linalg.norm(d)
+    if d[2] <= 1e-3:
+        return None
+    lo, hi = view_box
+    shift = d * max(0.0, (z_high - lo[2]) / d[2])
+    return np.minimum(lo, lo + shift) - margin, np.maximum(hi, hi + shift) + margin
+
+
+def _reaches(lo: np.ndarray, hi: np.ndarray, box, eps: float = 1e-4) -> np.ndarray:
+    """Which of the boxes ``lo``, ``hi`` (P, 3) meet ``box`` (lo, hi; None: every one): (P,) bool."""
+    if box is None:
+        return np.ones(len(lo), bool)
+    return np.all(lo <= box[1] + eps, axis=1) & np.all(hi >= box[0] - eps, axis=1)
+
+
 def light_matrix(direction, target, extent: float, z_low: float, z_high: float) -> tuple[np.ndarray, float, float]:
     """Orthographic world -> light clip transform (4, 4) fitted to the box target +- extent (x, y),
     [z_low, z_high] (z), looking along -direction; the depth range it spans and its wider side (metres)."""
@@ -348,7 +412,11 @@ class GLBackend:
         except Exception as e:  # moderngl.Error: a driver that cannot compile or upload what we need
             msg = " ".join(str(e).split()) or type(e).__name__
             raise RendererError(f"the OpenGL context cannot run berrydata's shaders: {msg}; use --renderer tiny") from None
-        self._bodies: list[tuple] = []  # (vao, depth vao or None, texture, buffers, gloss)
+        self._bodies: list[tuple] = []  # (its parts' indices, texture, buffers, gloss)
+        self._parts: list[tuple] = []  # (vao, depth vao or None) of each body's tiles, in drawing order
+        self._lo = self._hi = np.zeros((0, 3))  # (P, 3): each part's bounding box
+        self._world_z = None  # (lowest, highest) z of the bodies
+        self.cull = True  # draw only the tiles a view can see or be shadowed by (False: all; the same image)
         self._targets: dict[tuple[int, int], tuple] = {}  # (w, h) -> framebuffer and its attachments
         self._shadow = None  # (framebuffer, depth texture)
         self._shadow_key = None
@@ -360,35 +428,53 @@ class GLBackend:
 
     # -- bodies -------------------------------------------------------------------------------------
     def _release_bodies(self):
-        for vao, dvao, _, bufs, _ in self._bodies:
+        for vao, dvao in self._parts:
             vao.release()
             if dvao is not None:
                 dvao.release()
+        for _, _, bufs, _ in self._bodies:
             for b in bufs:
                 b.release()
-        self._bodies = []
+        self._bodies, self._parts = [], []
 
     def set_bodies(self, bodies: list[Body]) -> list[int]:
-        """Replace the world's bodies (buffers of the previous ones are released); returns their ids."""
+        """Replace the world's bodies (buffers of the previous ones are released); returns their ids.
+
+        A body wider than ``TILE_ABOVE`` metres (a row of plants, a long bed) is drawn in tiles of its
+        triangles (``_tiles``), each with its bounding box, so that a view draws only the tiles its
+        frustum can reach (``_view_box``) and the sun's map only those that can shadow what it sees."""
         self._release_bodies()
         self._shadow_key = None
         self._generation += 1
         ctx, prog, dprog = self.ctx, self._shared["program"], self._shared["depth_program"]
         z_high = -math.inf
+        los, his = [], []
         for b in bodies:
             m = b.mesh
-            v = np.hstack([m.vertices, m.vertex_normals, m.visual.uv]).astype(np.float32)
+            verts = np.asarray(m.vertices, np.float64)
+            v = np.hstack([verts, m.vertex_normals, m.visual.uv]).astype(np.float32)
             vbo = ctx.buffer(v.tobytes())
-            ibo = ctx.buffer(np.ascontiguousarray(m.faces, dtype=np.int32).tobytes())
-            vao = ctx.vertex_array(prog, [(vbo, "3f 3f 2f", "in_pos", "in_normal", "in_uv")], index_buffer=ibo,
-                                   index_element_size=4)
-            dvao = None
-            if b.caster:
-                dvao = ctx.vertex_array(dprog, [(vbo, "3f 20x", "in_pos")], index_buffer=ibo, index_element_size=4)
-                if not b.ground:  # the bed is long: the map's depth range is fitted to the plant
-                    z_high = max(z_high, float(m.vertices[:, 2].max()))
-            self._bodies.append((vao, dvao, b.texture, (vbo, ibo), float(b.gloss)))
+            bufs, first = [vbo], len(self._parts)
+            tiles, lo, hi = _tiles(verts, np.asarray(m.faces))
+            for faces in tiles:
+                ibo = ctx.buffer(np.ascontiguousarray(faces, dtype=np.int32).tobytes())
+                vao = ctx.vertex_array(prog, [(vbo, "3f 3f 2f", "in_pos", "in_normal", "in_uv")], index_buffer=ibo,
+                                       index_element_size=4)
+                dvao = ctx.vertex_array(dprog, [(vbo, "3f 20x", "in_pos")], index_buffer=ibo,
+                                        index_element_size=4) if b.caster else None
+                self._parts.append((vao, dvao))
+                bufs.append(ibo)
+            los.append(lo)
+            his.append(hi)
+            if b.caster and not b.ground:  # the bed is long: the map's depth range is fitted to the plant
+                z_high = max(z_high, float(m.vertices[:, 2].max()))
+            self._bodies.append((range(first, len(self._parts)), b.texture, bufs, float(b.gloss)))
+        self._lo = np.concatenate(los) if los else np.zeros((0, 3))
+        self._hi = np.concatenate(his) if his else np.zeros((0, 3))
+        self._casters = np.array([d is not None for _, d in self._parts], bool)
         self._z_high = z_high if math.isfinite(z_high) else 0.5
+        finite = np.isfinite(self._lo[:, 2])
+        self._world_z = (float(self._lo[finite, 2].min()), float(self._hi[finite, 2].max())) if finite.any() else None
         return list(range(len(bodies)))
 
     # -- drawing ------------------------------------------------------------------------------------
@@ -411,14 +497,19 @@ class GLBackend:
             self._targets[(w, h)] = got
         return got
 
-    def _shadow_pass(self, lighting: Lighting, target) -> tuple[bytes, float, float]:
-        """Draw the casters' depth from the sun (reused while the plant and the sun stay)."""
+    def _shadow_pass(self, lighting: Lighting, target, view_box) -> tuple[bytes, float, float]:
+        """Draw the casters' depth from the sun: those whose box meets the region that can shadow
+        ``view_box`` (``_caster_box``; all where it is None). Reused while the plant and the sun stay and
+        the map drawn holds every caster this view needs."""
         import moderngl
 
         cfg = self.config
         m, depth_range, side = light_matrix(lighting.direction, target, cfg.shadow_extent, -cfg.bed_height - 0.01,
                                             self._z_high + 0.01)
         key = (self._generation, tuple(lighting.direction), tuple(target))
+        box = None if view_box is None else _caster_box(view_box, lighting.direction, self._world_z[1],
+                                                        4.0 * side / cfg.shadow_map_size)
+        need = frozenset(np.flatnonzero(self._casters & _reaches(self._lo, self._hi, box)).tolist())
         if self._shadow is None:
             tex = self.ctx.depth_texture((cfg.shadow_map_size, cfg.shadow_map_size))
             tex.compare_func = "<="
@@ -426,17 +517,16 @@ class GLBackend:
             tex.repeat_x = tex.repeat_y = False
             self._shadow = (self.ctx.framebuffer(depth_attachment=tex), tex)
         mb = _mat(m)
-        if key != self._shadow_key:
+        if self._shadow_key is None or self._shadow_key[0] != key or not need <= self._shadow_key[1]:
             fbo, _ = self._shadow
             fbo.use()
             fbo.clear(depth=1.0)
             self.ctx.disable(moderngl.CULL_FACE)
             self.ctx.enable(moderngl.DEPTH_TEST)
             self._shared["depth_program"]["light_mvp"].write(mb)
-            for _, dvao, _, _, _ in self._bodies:
-                if dvao is not None:
-                    dvao.render(moderngl.TRIANGLES)
-            self._shadow_key = key
+            for k in sorted(need):
+                self._parts[k][1].render(moderngl.TRIANGLES)
+            self._shadow_key = (key, need)
         return mb, depth_range, side / cfg.shadow_map_size
 
     def draw(self, camera: Camera, lighting: Lighting) -> tuple[np.ndarray, np.ndarray]:
@@ -447,8 +537,11 @@ class GLBackend:
         ctx, prog, textures = self.ctx, self._shared["program"], self._shared["textures"]
         w, h = camera.size
         shadows = cfg.shadows and bool(self._bodies)
+        view = np.array(camera.gl_view_matrix(), float).reshape(4, 4).T
+        proj = np.array(camera.gl_projection_matrix(), float).reshape(4, 4).T
+        view_box = None if self._world_z is None or not self.cull else _view_box(proj @ view, *self._world_z)
         if shadows:
-            light_mvp, depth_range, texel = self._shadow_pass(lighting, camera.config.target)  # texel: metres
+            light_mvp, depth_range, texel = self._shadow_pass(lighting, camera.config.target, view_box)  # texel: metres
             prog["bias_const"].value = 1.0 * texel / depth_range
             prog["bias_slope"].value = 2.0 * texel / depth_range
             prog["light_mvp"].write(light_mvp)
@@ -459,19 +552,22 @@ class GLBackend:
         ctx.enable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
         ctx.front_face = "ccw"
         ctx.cull_face = "back"
-        view = np.array(camera.gl_view_matrix(), float).reshape(4, 4).T
-        proj = np.array(camera.gl_projection_matrix(), float).reshape(4, 4).T
         prog["mvp"].write(_mat(proj @ view))
         prog["light_dir"].value = tuple(float(x) for x in lighting.direction)
         prog["light_color"].value = tuple(float(x) for x in lighting.color)
         prog["coeffs"].value = (lighting.ambient, lighting.diffuse, lighting.specular)
         prog["shadows"].value = int(shadows)
         prog["eye"].value = tuple(float(x) for x in camera.position)
-        for i, (vao, _, texture, _, gloss) in enumerate(self._bodies):
+        seen = _reaches(self._lo, self._hi, view_box)  # a tile out of the frustum draws no pixel
+        for i, (parts, texture, _, gloss) in enumerate(self._bodies):
+            if not seen[parts.start:parts.stop].any():
+                continue
             textures[texture].use(location=0)
             prog["body"].value = i + 1
             prog["gloss"].value = gloss
-            vao.render(moderngl.TRIANGLES)
+            for k in parts:
+                if seen[k]:
+                    self._parts[k][0].render(moderngl.TRIANGLES)
         rgba = np.frombuffer(fbo.read(components=4, attachment=0, alignment=1), np.uint8).reshape(h, w, 4)
         ids = np.frombuffer(fbo.read(components=1, attachment=1, dtype="i4", alignment=1), np.int32).reshape(h, w)
         seg = ids[::-1] - 1

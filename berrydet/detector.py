@@ -21,7 +21,7 @@ from .checkpoint import load_checkpoint, model_from_checkpoint
 from .data import letterbox, unletterbox
 from .device import autocast_dtype, pick_device
 from .errors import DetError
-from .model import INPUT_MULTIPLE, Detections, postprocess_scores, scores
+from .model import INPUT_MULTIPLE, Detections, fused_for_inference, postprocess_scores, scores
 from .onnxfile import OUTPUTS, open_session, providers, read_metadata, track
 
 __all__ = ["Detector", "OnnxDetector"]
@@ -37,7 +37,9 @@ class Detector:
                  nms_iou: float = 0.4, category_ids=None, precision: str = "fp32"):
         self.device = pick_device(device)
         self.precision, self.autocast = precision, autocast_dtype(self.device, precision)  # autocast None: fp32
-        self.model = model.to(self.device).eval()
+        # an inference copy, BatchNorms folded into their convs (``fused_for_inference``: 0.9x the time of a
+        # frame, the same outputs to ~1e-6); ``model`` itself is not changed
+        self.model = fused_for_inference(model).to(self.device)
         # on a CPU, convolutions and pools run 1.2-1.3x faster on NHWC tensors (the same outputs to ~1e-6)
         self.memory_format = torch.channels_last if self.device.type == "cpu" else torch.contiguous_format
         self.model = self.model.to(memory_format=self.memory_format)

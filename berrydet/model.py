@@ -18,6 +18,7 @@ to, class logits...``. ``decode`` turns that into boxes ``(B, N, 4)`` xyxy in in
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass
 
@@ -28,7 +29,7 @@ from torchvision.ops import batched_nms
 
 from .config import HEADS, MODEL_NAMES
 
-__all__ = ["MODELS", "VOC_ANCHORS", "YOLO", "build_model", "split_head", "cell_offset", "decode", "scores", "postprocess",
+__all__ = ["MODELS", "VOC_ANCHORS", "YOLO", "build_model", "fused_for_inference", "split_head", "cell_offset", "decode", "scores", "postprocess",
            "postprocess_scores", "Detections"]
 
 #: The VOC anchors (grid cells at stride 32) the original used unfitted; berrydet fits its own by k-means.
@@ -232,6 +233,20 @@ class YOLO(nn.Module):
 def build_model(name: str, num_classes: int, anchors, width: float = 1.0, xy_scale: float = 1.0,
                 head: str = "coupled") -> YOLO:
     return YOLO(name, num_classes, anchors, width, xy_scale, head)
+
+
+def fused_for_inference(model: nn.Module) -> nn.Module:
+    """An inference copy of ``model`` (eval mode) with each ``ConvBN``'s BatchNorm folded into its conv
+    (its running statistics and affine into the conv's weight and a bias: ``fuse_conv_bn_eval``), one
+    pass over the activations less a layer; the same outputs to float rounding (~1e-6). ``model`` itself
+    is left as it is. Only for inference: the copy's BatchNorms are gone."""
+    from torch.nn.utils.fusion import fuse_conv_bn_eval
+
+    out = copy.deepcopy(model).eval()
+    for m in out.modules():
+        if isinstance(m, ConvBN) and isinstance(m[1], nn.BatchNorm2d):
+            m[0], m[1] = fuse_conv_bn_eval(m[0], m[1]), nn.Identity()
+    return out
 
 
 def split_head(out: torch.Tensor, num_anchors: int) -> torch.Tensor:

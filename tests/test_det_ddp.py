@@ -49,8 +49,11 @@ def test_two_gloo_processes_train_as_one_process_does(tiny_dataset, tmp_path):
         assert (two / f).is_file()
     assert not list(two.glob("events.out.tfevents.*"))  # --no-tensorboard
     # the two-process checkpoint is a checkpoint like any other: it loads and evaluates
+    from berrydet.checkpoint import load_checkpoint, model_from_checkpoint
+
+    assert type(model_from_checkpoint(load_checkpoint(two / "best.pt")).backbone.body[0][1]) is torch.nn.BatchNorm2d
     det = Detector.load(two / "best.pt")
-    assert type(det.model.backbone.body[0][1]) is torch.nn.BatchNorm2d
+    assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in det.model.modules())  # folded for inference
     res = CliRunner().invoke(main, ["eval", str(two / "best.pt"), str(out), "--split", "test", "--out", str(tmp_path / "e")])
     assert res.exit_code == 0, res.output
 

@@ -125,3 +125,36 @@ def test_detector_on_cpu_runs_channels_last_with_the_same_outputs():
         assert torch.allclose(det.model(x), plain(x.contiguous()), atol=1e-4)
     with pytest.raises(DetError, match="multiple of 32"):
         Detector(plain, 100, ["unripe", "ripe"], device="cpu")
+
+
+@pytest.mark.parametrize("name,head", [("yolov2-tiny", "coupled"), ("yolov2-tiny-s8", "decoupled"), ("yolov2", "coupled")])
+def test_the_oracle_folds_batchnorm_into_convs_leaving_the_model_as_it_was(name, head):
+    """``Detector`` runs an inference copy with every BatchNorm folded into its conv: the same raw outputs
+    as the model in eval mode (trained-looking BatchNorm statistics, not the identity ones), no BatchNorm
+    left in the copy, and the caller's model untouched (its BatchNorms, weights and training mode)."""
+    import copy
+
+    import numpy as np
+    import torch
+
+    from berrydet import Detector
+    from berrydet.model import YOLO, fused_for_inference
+
+    torch.manual_seed(1)
+    model = YOLO(name, 2, width=0.25, head=head)
+    for m in model.modules():
+        if isinstance(m, torch.nn.BatchNorm2d):
+            m.running_mean.uniform_(-0.5, 0.5)
+            m.running_var.uniform_(0.3, 3.0)
+            m.weight.data.uniform_(0.5, 1.5)
+            m.bias.data.uniform_(-0.3, 0.3)
+    before = copy.deepcopy(model.state_dict())
+    det = Detector(model, 64, ["unripe", "ripe"], device="cpu")
+    assert model.training and not any(isinstance(m, torch.nn.BatchNorm2d) for m in det.model.modules())
+    assert all(torch.equal(before[k], v) for k, v in model.state_dict().items())
+    x = torch.rand(2, 3, 64, 64)
+    with torch.no_grad():
+        ref = model.eval()(x)
+        assert torch.allclose(fused_for_inference(model)(x), ref, atol=1e-4, rtol=1e-4)
+        assert torch.allclose(det.model(x.contiguous(memory_format=det.memory_format)), ref, atol=1e-4, rtol=1e-4)
+        assert ref.abs().max() > 0.1  # the comparison is not of two near-zero outputs

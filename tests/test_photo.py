@@ -76,3 +76,21 @@ def test_the_field_recipe_turns_on_flowers_and_camera_effects_and_the_paper_reci
     assert field.photo.active and field.plant.flower_count[0] > 0 and field.workspace.phi_max < 1.2
     assert not paper.photo.active and paper.plant.flower_count == (0.0, 0.0)
     assert paper.plant == Recipe().plant and paper.scene == Recipe().scene  # the paper's world, as it was
+
+
+def test_exposure_and_white_balance_by_lookup_are_the_formula_on_every_pixel():
+    """``apply_photo``'s colour step looks each 8-bit value up in a table of the formula's values at the
+    256 levels: the same float32 image, bit for bit, as the formula (sRGB decoded, scaled, encoded,
+    clipped) run on every pixel, for gains of both signs of EV and for the identity."""
+    from berrydata import photo
+
+    rng = np.random.default_rng(5)
+    rgb = rng.integers(0, 256, (37, 53, 3), dtype=np.uint8)
+    rgb[0, :3] = [[0, 0, 0], [255, 255, 255], [10, 128, 250]]
+    for g in ([1.0, 1.0, 1.0], [0.85, 1.0, 1.15], [1.2 * 2 ** 0.9, 2 ** 0.9, 0.8 * 2 ** 0.9], [0.7, 0.5, 0.9]):
+        gains = np.asarray(g, np.float32)
+        img = rgb.astype(np.float32) / 255.0
+        if not np.allclose(gains, 1.0):
+            img = np.clip(photo._to_srgb(np.clip(photo._to_linear(img) * gains, 0.0, 1.0)), 0.0, 1.0).astype(np.float32)
+        got = photo._colour(rgb, gains)
+        assert got.dtype == np.float32 and np.array_equal(got, img)

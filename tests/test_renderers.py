@@ -117,7 +117,8 @@ def test_gl_releases_and_reproduces_across_plants():
 
         scene.set_plant(a)
         first = scene.render(cam, np.random.default_rng(0), light)
-        a_objects = [o for vao, dvao, _, bufs, _ in scene.backend._bodies for o in (vao, dvao, *bufs) if o is not None]
+        a_objects = [o for part in scene.backend._parts for o in part if o is not None]
+        a_objects += [o for _, _, bufs, _ in scene.backend._bodies for o in bufs]
         scene.set_plant(b)
         other = scene.render(cam, np.random.default_rng(0), light)
         assert all(isinstance(o.mglo, moderngl.InvalidObject) for o in a_objects)  # A's buffers are released
@@ -296,3 +297,42 @@ def test_a_process_that_renders_with_gl_can_then_load_torchs_compiler():
             "torch.optim.Adam([torch.zeros(1, requires_grad=True)]); print('ok')")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0 and r.stdout.strip() == "ok", r.stderr[-500:]
+
+
+def test_gl_draws_the_tiles_a_view_reaches_and_the_image_is_that_of_every_tile():
+    """A row of plants (the field recipe) is drawn in tiles of its wide bodies; each view draws only the
+    tiles its frustum reaches and the sun's map only the casters that can shadow them. The images and
+    body ids are those of drawing every tile, bit for bit, view after view (the map is redrawn when a
+    view needs a caster the last map left out), and each face is in exactly one tile."""
+    from berrydata import render_gl
+    from berrydata.recipe import load_recipe
+    from berrydata.render import plant_world, view_camera
+    from berrydata.scene import scene_bodies
+    from berrydata.seeds import view_rng
+
+    r = load_recipe("field").override(**{"scene.renderer": "gl", "camera.image_size": 96})
+    plant, look = plant_world(r, 2)
+    bodies = scene_bodies(plant, r.plant.leaflet_size, r.scene, look)
+    wide = bodies[0].mesh  # the row's leaves and stems: one body about 2 m long
+    verts, faces = np.asarray(wide.vertices), np.asarray(wide.faces)
+    tiles, lo, hi = render_gl._tiles(verts, faces)
+    assert len(tiles) > 4 and sorted(map(tuple, np.concatenate(tiles))) == sorted(map(tuple, faces))
+    for t, a, b in zip(tiles, lo, hi):  # each tile's box is its corners' box; the tile is no wider than a cell
+        assert np.array_equal(a, verts[t.ravel()].min(0)) and np.array_equal(b, verts[t.ravel()].max(0))
+        centres = verts[t].mean(1)[:, :2]
+        assert np.all(centres.max(0) - centres.min(0) <= render_gl.TILE + 1e-9)
+    drawn = []
+    with Scene(r.scene, leaflet_size=r.plant.leaflet_size) as culled, \
+            Scene(r.scene, leaflet_size=r.plant.leaflet_size) as whole:
+        whole.backend.cull = False
+        for sc in (culled, whole):
+            sc.set_plant(plant, look)
+        parts = int(culled.backend._casters.sum())  # the casters' tiles
+        for v in range(6):
+            cam = view_camera(r, 2, v, view_rng(r.dataset.seed, 2, v))
+            light = Lighting.sample(r.scene, view_rng(r.dataset.seed, 2, v))
+            a, b = culled.render(cam, np.random.default_rng(v), light), whole.render(cam, np.random.default_rng(v), light)
+            assert np.array_equal(a.rgb, b.rgb) and np.array_equal(a.seg, b.seg), v
+            assert len(whole.backend._shadow_key[1]) == parts
+            drawn.append(len(culled.backend._shadow_key[1]))
+    assert min(drawn) < parts / 2  # most of the row is out of a view's reach
