@@ -17,6 +17,7 @@ Triangle budget (TinyRenderer's cost grows with it): a berry ~ 450 triangles, a 
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -54,9 +55,18 @@ BERRY_FLESH_V = (0.0, 0.8)
 BERRY_CALYX_V = (0.86, 0.99)
 
 
+@functools.lru_cache(maxsize=1)
+def _no_material():
+    """trimesh's empty material, made once (it would build a new image for each mesh: 0.2 ms, a third of a
+    berry's mesh): the atlases are the renderers' (``scene.scene_textures``), the meshes carry only uv."""
+    from trimesh.visual.material import empty_material
+
+    return empty_material()
+
+
 def _mesh(vertices, faces, uv) -> trimesh.Trimesh:
     m = trimesh.Trimesh(np.asarray(vertices, float), np.asarray(faces, np.int64), process=False)
-    m.visual = TextureVisuals(uv=np.asarray(uv, float))
+    m.visual = TextureVisuals(uv=np.asarray(uv, float), material=_no_material())
     return m
 
 
@@ -165,7 +175,7 @@ def berry_mesh(radius: float, elongation: float = 1.2, shoulder: float = 0.32, n
     calyx_back = _mesh(sep_v, np.asarray(sep_f)[:, ::-1], sep_uv)
     m = merge([flesh, calyx, calyx_back])
     # bounding sphere on the axis: minimise the maximum distance over the centre height
-    V = m.vertices
+    V = np.array(m.vertices)  # a plain array: trimesh's tracked arrays cost 10x on these small sums
     rr = V[:, 0] ** 2 + V[:, 1] ** 2
     lo, hi = V[:, 2].min(), V[:, 2].max()
     for _ in range(60):  # the farthest-vertex distance is convex in the centre height: ternary search
