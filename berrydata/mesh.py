@@ -39,6 +39,7 @@ __all__ = [
     "plant_texture",
     "dirt_texture",
     "mulch_texture",
+    "leaf_look_texture",
     "box_mesh",
     "quad_mesh",
     "disc_mesh",
@@ -321,18 +322,25 @@ def _leaflet_rotation(yaw: float, pitch: float, roll: float) -> np.ndarray:
     return Rz @ Ry @ Rx
 
 
-def plant_static_mesh(plant: Plant, leaflet_size: float) -> trimesh.Trimesh:
-    """Everything of the plant but the berries, merged into one mesh (world metres, plant atlas)."""
-    crown = crown_mesh(plant.crown_height)
-    parts = [crown if (x, y) == (0.0, 0.0) else transformed(crown, np.eye(3), (x, y, 0.0)) for x, y in plant.crowns]
+def plant_static_mesh(plant: Plant, leaflet_size: float, look: int | None = None) -> trimesh.Trimesh | None:
+    """Everything of the plant but the berries, merged into one mesh (world metres, plant atlas); with
+    ``look`` (``plant.LEAF_LOOKS``), only the leaf stems of that look, and for look 0 the crowns and the
+    berries' stems besides (None: no leaf of that look)."""
+    stems = plant.leaf_stems if look is None else [s for s in plant.leaf_stems if s.look == look]
+    if look and not stems:
+        return None
+    parts = []
+    if not look:
+        crown = crown_mesh(plant.crown_height)
+        parts = [crown if (x, y) == (0.0, 0.0) else transformed(crown, np.eye(3), (x, y, 0.0)) for x, y in plant.crowns]
     lengths, curls, rots, origins = [], [], [], []
-    for stem in plant.leaf_stems:
+    for stem in stems:
         for (yaw, pitch, roll, scale), curl in zip(stem.leaflets, stem.curl):
             lengths.append(leaflet_size * scale)
             curls.append(curl)
             rots.append(_leaflet_rotation(yaw, pitch, roll))
             origins.append(stem.path[-1])
-    for group, radius, sides in (([s.path for s in plant.leaf_stems], 0.0018, 5), ([b.stem for b in plant.berries], 0.0012, 4)):
+    for group, radius, sides in (([s.path for s in stems], 0.0018, 5), ([b.stem for b in plant.berries] if not look else [], 0.0012, 4)):
         by_len: dict[int, list] = {}
         for path in group:
             by_len.setdefault(len(path), []).append(path)
@@ -387,6 +395,36 @@ def _noise(rng, shape, scale: int) -> np.ndarray:
     h, w = shape
     g = rng.uniform(-1, 1, size=(max(2, h // scale), max(2, w // scale))).astype(np.float32)
     return cv2.resize(g, (w, h), interpolation=cv2.INTER_CUBIC)
+
+
+#: How each of ``plant.LEAF_LOOKS`` recolours the plant atlas's leaves and petioles, in OpenCV HSV
+#: units (hue 0-180): a shift of hue and gains of saturation and value; an old leaf's turns (by patches
+#: of smooth noise) towards its colour, a hue, saturation and value (ours, from late-season photographs).
+LEAF_LOOK_SHIFTS = {"plant_light": (6.0, 0.85, 1.2), "plant_dark": (-5.0, 1.0, 0.72)}
+LEAF_LOOK_TURNS = {"plant_old_red": (5.0, 0.58, 0.46), "plant_old_yellow": (22.0, 0.55, 0.7)}
+
+
+def leaf_look_texture(plant_tex: np.ndarray, look: str, rng: np.random.Generator) -> np.ndarray:
+    """The plant atlas (``plant_texture``) with its leaf and stem quadrants recoloured to ``look``
+    (``LEAF_LOOK_SHIFTS`` or ``LEAF_LOOK_TURNS``); the crown's quadrant as it was."""
+    import cv2
+
+    H, W = plant_tex.shape[:2]
+    hsv = cv2.cvtColor(plant_tex, cv2.COLOR_RGB2HSV).astype(np.float32)
+    h, sat, val = hsv[..., 0], hsv[..., 1] / 255.0, hsv[..., 2] / 255.0
+    if look in LEAF_LOOK_SHIFTS:
+        dh, gs, gv = LEAF_LOOK_SHIFTS[look]
+        h, sat, val = (h + dh) % 180.0, sat * gs, val * gv
+    else:
+        th, ts, tv = LEAF_LOOK_TURNS[look]
+        m = np.clip(0.75 + 0.5 * _noise(rng, (H, W), 64), 0.0, 1.0)  # how far each texel has turned
+        h, sat, val = h + (th - h) * m, sat + (ts - sat) * m, val + (tv - val) * m
+    out = cv2.merge([np.clip(h, 0, 179.0), np.clip(sat, 0, 1) * 255.0, np.clip(val, 0, 1) * 255.0])
+    out = cv2.cvtColor(np.round(out).astype(np.uint8), cv2.COLOR_HSV2RGB)
+    u0, v0, _, _ = PLANT_REGIONS["crown"]
+    r0, c0 = int(v0 * H), int(u0 * W)
+    out[r0:, c0:] = plant_tex[r0:, c0:]
+    return out
 
 
 #: The "sunlit" look of ripe berries (ours, from field photographs): a brighter, more orange red, and

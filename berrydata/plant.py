@@ -17,7 +17,7 @@ import numpy as np
 
 from .errors import RecipeError
 
-__all__ = ["Stage", "STAGES", "CATEGORIES", "PlantConfig", "Berry", "LeafStem", "Flower", "Plant", "generate_plant",
+__all__ = ["Stage", "STAGES", "CATEGORIES", "LEAF_LOOKS", "PlantConfig", "Berry", "LeafStem", "Flower", "Plant", "generate_plant",
            "plant_row"]
 
 #: COCO categories: ids and names. The original's darknet classes were 0 = unripe, 1 = ripe.
@@ -62,6 +62,12 @@ RIPE_STAGES = tuple(i for i, s in enumerate(STAGES) if s.label == "ripe")
 PINK_STAGES = tuple(i for i, s in enumerate(STAGES) if s.name.startswith("pink"))
 GREEN_STAGES = (STAGE_INDEX["green"],)
 BERRY_LOOKS = 3  # texture variants of a stage's berries (as many again with the sunlit look)
+#: The leaves' looks (``LeafStem.look``): the paper's green, a plant's lighter yellow-green or darker
+#: blue-green (``PlantConfig.leaf_variety``), and an old leaf's red-brown or yellow (``old_leaves``); each
+#: the plant atlas recoloured (``mesh.leaf_look_texture``), drawn as the texture of the same name
+LEAF_LOOKS = ("plant", "plant_light", "plant_dark", "plant_old_red", "plant_old_yellow")
+VARIETY_LOOKS = (1, 2)
+OLD_LOOKS = (3, 4)
 
 
 @dataclass(frozen=True)
@@ -105,6 +111,12 @@ class PlantConfig:
     sunlit_berries: float = 0.0
     berry_gloss: tuple[float, float] = (0.0, 0.0)
     berry_elongation: tuple[float, float] = (1.05, 1.35)  # U(range): length / width of a berry (ours)
+    # -- the leaves' colour (ours; off: the paper's one green): the chance that a plant's leaves are a
+    # lighter yellow-green or a darker blue-green (one of the two, evenly), and each leaf's chance of
+    # being old, red-brown or yellowing (evenly): the red leaves are the berries' look-alikes of late
+    # season photos. Drawn after everything else: a plant without them draws what it drew before.
+    leaf_variety: float = 0.0
+    old_leaves: float = 0.0
 
     def __post_init__(self):
         for name in ("ripe_count", "unripe_count", "green_count", "stem_length", "leaf_stems",
@@ -114,8 +126,10 @@ class PlantConfig:
             if not (isinstance(v, (tuple, list)) and len(v) == 2 and all(isinstance(x, (int, float)) for x in v)):
                 raise RecipeError(f"plant.{name} must be a pair of numbers, got {v!r}")
             object.__setattr__(self, name, (float(v[0]), float(v[1])))
-        if not (isinstance(self.sunlit_berries, (int, float)) and 0 <= self.sunlit_berries <= 1):
-            raise RecipeError(f"plant.sunlit_berries must be a share in [0, 1], got {self.sunlit_berries!r}")
+        for name in ("sunlit_berries", "leaf_variety", "old_leaves"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and not isinstance(v, bool) and 0 <= v <= 1):
+                raise RecipeError(f"plant.{name} must be a share in [0, 1], got {v!r}")
         lo, hi = self.berry_gloss
         if not 0 <= lo <= hi <= 2:
             raise RecipeError(f"plant.berry_gloss must satisfy 0 <= low <= high <= 2, got {self.berry_gloss}")
@@ -178,6 +192,7 @@ class LeafStem:
     path: np.ndarray  # (M, 3) polyline, metres
     leaflets: tuple[tuple[float, float, float, float], ...]  # (yaw, pitch, roll, scale) per leaflet
     curl: tuple[float, ...]  # cupping of each leaflet (ours)
+    look: int = 0  # index of LEAF_LOOKS: the atlas its petiole and leaflets are drawn with (0: the paper's)
 
 
 @dataclass(frozen=True)
@@ -215,7 +230,7 @@ def plant_row(plants: list[Plant], offsets: list[tuple[float, float]]) -> Plant:
         for b in plant.berries:
             berries.append(Berry(len(berries), b.stage, tuple((np.array(b.center) + d).tolist()), b.radius,
                                  b.orientation, b.stem + d, b.shape, b.texture_variant, b.gloss))
-        stems += [LeafStem(ls.path + d, ls.leaflets, ls.curl) for ls in plant.leaf_stems]
+        stems += [LeafStem(ls.path + d, ls.leaflets, ls.curl, ls.look) for ls in plant.leaf_stems]
         flowers += [Flower(tuple((np.array(f.center) + d).tolist()), f.normal, f.radius, f.stalk + d, f.is_open, f.spin)
                     for f in plant.flowers]
         crowns += [(cx + dx, cy + dy) for cx, cy in plant.crowns]
@@ -390,4 +405,9 @@ def generate_plant(cfg: PlantConfig, rng: np.random.Generator, plant_id: int = 0
         gloss = float(rng.uniform(*cfg.berry_gloss))
         berries = [dataclasses.replace(b, gloss=gloss, texture_variant=b.texture_variant + BERRY_LOOKS * bool(rng.random() < cfg.sunlit_berries))
                    for b in berries]
+    # -- the leaves' colour, drawn last
+    if cfg.leaf_variety > 0 or cfg.old_leaves > 0:
+        base = int(rng.choice(VARIETY_LOOKS)) if rng.random() < cfg.leaf_variety else 0
+        looks = [int(rng.choice(OLD_LOOKS)) if rng.random() < cfg.old_leaves else base for _ in leaf_stems]
+        leaf_stems = [dataclasses.replace(ls, look=k) for ls, k in zip(leaf_stems, looks)]
     return Plant(plant_id, tuple(berries), tuple(leaf_stems), cfg.crown_height, dropped, tuple(flowers))

@@ -31,7 +31,7 @@ from .bed import BedLook, bed_top_mesh
 from .camera import Camera
 from .errors import RecipeError, RendererError, recipe_range
 from .flowers import flower_texture, flowers_mesh
-from .plant import BERRY_LOOKS, STAGES, Plant
+from .plant import BERRY_LOOKS, LEAF_LOOKS, STAGES, Plant
 
 __all__ = ["SceneConfig", "Render", "Lighting", "Scene", "Body", "RENDERERS", "scene_bodies", "scene_textures",
            "pixel_noise", "renderer_info", "describe_renderer"]
@@ -195,6 +195,8 @@ def scene_textures() -> dict[str, np.ndarray]:
     for si in range(len(STAGES)):  # the sunlit look: variants N .. 2N - 1 (plant.PlantConfig.sunlit_berries)
         for k in range(N_BERRY_TEXTURE_VARIANTS, 2 * N_BERRY_TEXTURE_VARIANTS):
             tex[f"berry_{si}_{k}"] = meshes.berry_texture(si, rng, style="sunlit")
+    for name in LEAF_LOOKS[1:]:  # the leaves' looks (plant.PlantConfig.leaf_variety, old_leaves), drawn last
+        tex[name] = meshes.leaf_look_texture(tex["plant"], name, rng)
     for a in tex.values():
         a.setflags(write=False)
     return tex
@@ -204,15 +206,18 @@ def scene_bodies(plant: Plant, leaflet_size: float, config: SceneConfig, look: B
     """The world around ``plant`` as bodies, in drawing order.
 
     The plant first (its highest triangles first: every camera looks down at the plant, so this is
-    roughly near-to-far and TinyRenderer's early depth test skips shading more hidden leaf pixels),
+    roughly near-to-far and TinyRenderer's early depth test skips shading more hidden leaf pixels), a
+    body for each of its leaves' looks beyond the paper's (``plant.LEAF_LOOKS``, each of its atlas),
     then each berry, then the planting holes, the bed and the ground (after the plant: near-to-far
     order saves ~20 % of a TinyRenderer frame). ``look`` is the bed's (``bed.sample_bed``; None: the
     paper's flat black bed over brown dirt).
     """
     look = look or BedLook()
-    static = meshes.plant_static_mesh(plant, leaflet_size)
-    order = np.argsort(-static.vertices[static.faces].mean(1)[:, 2], kind="stable")
-    bodies = [Body(meshes.reordered(static, order), "plant")]
+    bodies = []
+    for k in sorted({0, *(s.look for s in plant.leaf_stems)}):  # one body per leaf look (the paper's: one)
+        static = meshes.plant_static_mesh(plant, leaflet_size, k)
+        order = np.argsort(-static.vertices[static.faces].mean(1)[:, 2], kind="stable")
+        bodies.append(Body(meshes.reordered(static, order), LEAF_LOOKS[k]))
     blossoms = flowers_mesh(plant.flowers)
     if blossoms is not None:
         bodies.append(Body(blossoms, "flower"))

@@ -80,7 +80,8 @@ def test_the_folded_bed_top_lies_under_the_plants_and_is_flat_at_the_crowns():
 @pytest.mark.parametrize("bad", [{"bed.neighbours": -1}, {"bed.neighbours": 1.5}, {"bed.spacing": [0.4, 0.3]},
                                  {"bed.mulch": ["plaid"]}, {"bed.ground": []}, {"bed.wrinkles": [0, 1]},
                                  {"camera.distance": [1.0, 0.5]}, {"camera.aspect": [0.0, 1.0]},
-                                 {"camera.target_jitter": [0.1, 0.1]}])
+                                 {"camera.target_jitter": [0.1, 0.1]}, {"plant.old_leaves": 1.5},
+                                 {"plant.leaf_variety": -0.1}, {"plant.old_leaves": True}])
 def test_bad_bed_and_camera_settings_name_the_field(bad):
     with pytest.raises(RecipeError, match=next(iter(bad)).split(".")[1]):
         Recipe().override(**bad)
@@ -211,3 +212,48 @@ def test_the_sunlit_look_and_the_berries_gloss_are_drawn_last_and_keep_the_plant
     assert tex["berry_0_3"][10:90].reshape(-1, 3).mean(0)[0] > tex["berry_0_0"][10:90].reshape(-1, 3).mean(0)[0] + 10
     long = generate_plant(PlantConfig(berry_elongation=(1.5, 1.6)), plant_rng(0, 0), 0)
     assert all(1.5 <= b.shape[0] <= 1.6 for b in long.berries)
+
+
+def test_the_leaves_looks_are_drawn_last_keep_the_plant_and_render_with_both_renderers():
+    """``leaf_variety`` gives a plant's leaves one lighter or darker green, ``old_leaves`` turns single
+    leaves red-brown or yellow: drawn after everything else (the same plant, berry for berry and leaf for
+    leaf), each look a body of its own atlas (the paper's plant is one body, as before). Rendered, the
+    berries' pixels are where they were and an old plant's leaves are redder than a young one's."""
+    from berrydata.plant import LEAF_LOOKS, OLD_LOOKS, VARIETY_LOOKS
+    from berrydata.scene import Lighting, Scene, SceneConfig, scene_bodies, scene_textures
+
+    base = PlantConfig()
+    assert all(s.look == 0 for s in generate_plant(base, plant_rng(0, 0), 0).leaf_stems)
+    for pid in range(4):
+        a = generate_plant(base, plant_rng(0, pid), pid)
+        old = generate_plant(PlantConfig(old_leaves=1.0), plant_rng(0, pid), pid)
+        varied = generate_plant(PlantConfig(leaf_variety=1.0, old_leaves=0.3), plant_rng(0, pid), pid)
+        for p in (old, varied):
+            assert [x.center for x in a.berries] == [x.center for x in p.berries]
+            assert all(np.array_equal(x.path, y.path) and x.leaflets == y.leaflets for x, y in zip(a.leaf_stems, p.leaf_stems))
+        assert {s.look for s in old.leaf_stems} <= set(OLD_LOOKS)
+        assert {s.look for s in varied.leaf_stems} - set(OLD_LOOKS) in ({VARIETY_LOOKS[0]}, {VARIETY_LOOKS[1]})
+    tex = scene_textures()
+    assert all(tex[n].shape == tex["plant"].shape for n in LEAF_LOOKS)
+    leaf = (slice(10, 240), slice(10, 240))  # inside the leaf-top quadrant
+    red = lambda t: float((t[..., 0].astype(int) - t[..., 1]).mean())  # noqa: E731
+    assert red(tex["plant_old_red"][leaf]) > red(tex["plant"][leaf]) + 40
+    assert tex["plant_light"][leaf].mean() > tex["plant"][leaf].mean() > tex["plant_dark"][leaf].mean()
+    assert np.array_equal(tex["plant_old_red"][300:, 300:], tex["plant"][300:, 300:])  # the crown as it was
+    young, old = generate_plant(base, plant_rng(0, 1), 1), generate_plant(PlantConfig(old_leaves=1.0), plant_rng(0, 1), 1)
+    assert [b.texture for b in scene_bodies(young, 0.11, SceneConfig())][:2] == ["plant", "berry_" + str(young.berries[0].stage) + f"_{young.berries[0].texture_variant}"]
+    looks = [b.texture for b in scene_bodies(old, 0.11, SceneConfig()) if b.texture.startswith("plant")]
+    assert looks[0] == "plant" and set(looks[1:]) == {LEAF_LOOKS[k] for k in {s.look for s in old.leaf_stems}}
+    cam = CameraConfig(image_size=96).at(0.3, 0.4)
+    light = Lighting((0.3, 0.2, 0.93), (1.0, 1.0, 1.0), 0.6, 0.5, 0.1)
+    for renderer in ("gl", "tiny"):
+        with Scene(SceneConfig(renderer=renderer, noise_sigma=0.0)) as sc:
+            sc.set_plant(young)
+            ry = sc.render(cam, np.random.default_rng(0), light)
+            sc.set_plant(old)
+            ro = sc.render(cam, np.random.default_rng(0), light)
+        assert np.array_equal(ry.berry_mask, ro.berry_mask), renderer
+        plant_px = (ry.seg == 0) & (ry.berry_mask < 0)  # the young plant's one body: leaves, stems, crown
+        leaves_o = plant_px & (ro.seg > 0) & (ro.berry_mask < 0)  # the same pixels, now an old leaf's body
+        assert leaves_o.sum() > 100, renderer
+        assert red(ro.rgb[leaves_o]) > red(ry.rgb[leaves_o]) + 15, renderer
