@@ -134,7 +134,6 @@ def test_the_oracle_folds_batchnorm_into_convs_leaving_the_model_as_it_was(name,
     left in the copy, and the caller's model untouched (its BatchNorms, weights and training mode)."""
     import copy
 
-    import numpy as np
     import torch
 
     from berrydet import Detector
