@@ -110,7 +110,7 @@ def image_record(plant_id: int, view_id: int, num_views: int, file_name: str, ca
         "world_to_camera": np.round(camera.world_to_camera, 6).tolist(),
         "lighting": {"direction": [round(x, 4) for x in lt.direction], "color": [round(x, 4) for x in lt.color],
                      "ambient": round(lt.ambient, 4), "diffuse": round(lt.diffuse, 4),
-                     "specular": round(lt.specular, 4)},
+                     "specular": round(lt.specular, 4), **({"cloud": round(lt.cloud, 4)} if lt.cloud else {})},
     }
 
 
@@ -139,6 +139,7 @@ def annotation_record(a: BerryAnnotation, berry: Berry, bbox: str = "sphere") ->
         "hue_fraction": round(a.hue_fraction, 4),
         "bbox_visible": _xywh(a.bbox_visible) if a.bbox_visible else None,
         "bbox_sphere": _xywh(a.bbox_sphere),
+        **({"ripeness": berry.ripeness} if berry.ripeness is not None else {}),
     }
 
 

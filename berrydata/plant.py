@@ -17,7 +17,7 @@ import numpy as np
 
 from .errors import RecipeError
 
-__all__ = ["Stage", "STAGES", "CATEGORIES", "LEAF_LOOKS", "PlantConfig", "Berry", "LeafStem", "Flower", "Plant", "generate_plant",
+__all__ = ["Stage", "STAGES", "CATEGORIES", "LEAF_LOOKS", "RIPENESS_RAMP", "RIPE_ABOVE", "ripeness_rgb", "PlantConfig", "Berry", "LeafStem", "Flower", "Plant", "generate_plant",
            "plant_row"]
 
 #: COCO categories: ids and names. The original's darknet classes were 0 = unripe, 1 = ripe.
@@ -62,6 +62,20 @@ RIPE_STAGES = tuple(i for i, s in enumerate(STAGES) if s.label == "ripe")
 PINK_STAGES = tuple(i for i, s in enumerate(STAGES) if s.name.startswith("pink"))
 GREEN_STAGES = (STAGE_INDEX["green"],)
 BERRY_LOOKS = 3  # texture variants of a stage's berries (as many again with the sunlit look)
+#: The stages in the order a berry ripens: a berry's continuous ripeness (``Berry.ripeness``,
+#: ``PlantConfig.ripeness_spread``) is a position on this ramp, its colour the ramp's there
+#: (``ripeness_rgb``, linear between the stages' colours), its stage and label the nearest stage's: a
+#: berry is ripe exactly when its ripeness is above RIPE_ABOVE (half-way from pink_4 to red_1).
+RIPENESS_RAMP = ("green", "pink_1", "pink_2", "pink_3", "pink_4", "red_1", "red_2")
+RIPE_ABOVE = 4.5
+
+
+def ripeness_rgb(ripeness: float) -> tuple[float, float, float]:
+    """The flesh colour at ``ripeness`` on the ramp (0: green ... 6: red_2), between its two stages."""
+    r = min(max(float(ripeness), 0.0), len(RIPENESS_RAMP) - 1.0)
+    i = min(int(r), len(RIPENESS_RAMP) - 2)
+    a, b = STAGES[STAGE_INDEX[RIPENESS_RAMP[i]]].rgb, STAGES[STAGE_INDEX[RIPENESS_RAMP[i + 1]]].rgb
+    return tuple(x + (y - x) * (r - i) for x, y in zip(a, b))
 #: The leaves' looks (``LeafStem.look``): the paper's green, a plant's lighter yellow-green or darker
 #: blue-green (``PlantConfig.leaf_variety``), and an old leaf's red-brown or yellow (``old_leaves``); each
 #: the plant atlas recoloured (``mesh.leaf_look_texture``), drawn as the texture of the same name
@@ -117,6 +131,10 @@ class PlantConfig:
     # season photos. Drawn after everything else: a plant without them draws what it drew before.
     leaf_variety: float = 0.0
     old_leaves: float = 0.0
+    # -- a continuous ripeness (ours; 0: each stage its one colour, the paper's): each berry's ripeness is
+    # its stage's place on RIPENESS_RAMP moved by U(-spread/2, spread/2), its flesh that colour (gl only);
+    # below 1, so a berry's label stays its stage's (RIPE_ABOVE). Drawn last, like the leaves' colour.
+    ripeness_spread: float = 0.0
 
     def __post_init__(self):
         for name in ("ripe_count", "unripe_count", "green_count", "stem_length", "leaf_stems",
@@ -126,6 +144,9 @@ class PlantConfig:
             if not (isinstance(v, (tuple, list)) and len(v) == 2 and all(isinstance(x, (int, float)) for x in v)):
                 raise RecipeError(f"plant.{name} must be a pair of numbers, got {v!r}")
             object.__setattr__(self, name, (float(v[0]), float(v[1])))
+        if isinstance(self.ripeness_spread, bool) or not (isinstance(self.ripeness_spread, (int, float))
+                                                            and 0 <= self.ripeness_spread < 1):
+            raise RecipeError(f"plant.ripeness_spread must be in [0, 1) stages, got {self.ripeness_spread!r}")
         for name in ("sunlit_berries", "leaf_variety", "old_leaves"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and not isinstance(v, bool) and 0 <= v <= 1):
@@ -175,6 +196,16 @@ class Berry:
     shape: tuple[float, float]  # (elongation: length / width, shoulder: where along the axis it is widest)
     texture_variant: int  # below BERRY_LOOKS: the paper's look; above: the sunlit look (``PlantConfig.sunlit_berries``)
     gloss: float = 0.0  # the sun's white highlight on its skin (gl only; ``PlantConfig.berry_gloss``)
+    ripeness: float | None = None  # on the RIPENESS_RAMP, within half a step of its stage (``ripeness_spread``)
+
+    @property
+    def tint(self) -> tuple[float, float, float]:
+        """The factors (R, G, B) that turn its stage's flesh colour into that of its ``ripeness``
+        (``ripeness_rgb``); (1, 1, 1) without one."""
+        if self.ripeness is None:
+            return (1.0, 1.0, 1.0)
+        rgb, own = ripeness_rgb(self.ripeness), STAGES[self.stage].rgb
+        return tuple(round(a / b, 6) for a, b in zip(rgb, own))
 
     @property
     def stage_info(self) -> Stage:
@@ -229,7 +260,7 @@ def plant_row(plants: list[Plant], offsets: list[tuple[float, float]]) -> Plant:
         d = np.array([dx, dy, 0.0])
         for b in plant.berries:
             berries.append(Berry(len(berries), b.stage, tuple((np.array(b.center) + d).tolist()), b.radius,
-                                 b.orientation, b.stem + d, b.shape, b.texture_variant, b.gloss))
+                                 b.orientation, b.stem + d, b.shape, b.texture_variant, b.gloss, b.ripeness))
         stems += [LeafStem(ls.path + d, ls.leaflets, ls.curl, ls.look) for ls in plant.leaf_stems]
         flowers += [Flower(tuple((np.array(f.center) + d).tolist()), f.normal, f.radius, f.stalk + d, f.is_open, f.spin)
                     for f in plant.flowers]
@@ -410,4 +441,10 @@ def generate_plant(cfg: PlantConfig, rng: np.random.Generator, plant_id: int = 0
         base = int(rng.choice(VARIETY_LOOKS)) if rng.random() < cfg.leaf_variety else 0
         looks = [int(rng.choice(OLD_LOOKS)) if rng.random() < cfg.old_leaves else base for _ in leaf_stems]
         leaf_stems = [dataclasses.replace(ls, look=k) for ls, k in zip(leaf_stems, looks)]
+    # -- the berries' continuous ripeness, drawn last
+    if cfg.ripeness_spread > 0:
+        half = cfg.ripeness_spread / 2
+        berries = [dataclasses.replace(b, ripeness=round(RIPENESS_RAMP.index(STAGES[b.stage].name)
+                                                        + float(rng.uniform(-half, half)), 6)) for b in berries]
+        berries = [dataclasses.replace(b, ripeness=min(max(b.ripeness, 0.0), len(RIPENESS_RAMP) - 1.0)) for b in berries]
     return Plant(plant_id, tuple(berries), tuple(leaf_stems), cfg.crown_height, dropped, tuple(flowers))

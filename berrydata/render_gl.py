@@ -86,6 +86,9 @@ uniform float bias_const;
 uniform float bias_slope;
 uniform int body;
 uniform float gloss;  // the sun's white highlight (0: none, TinyRenderer's formula exactly)
+uniform float cloud;  // the sun behind cloud: shadows fade by this share (0: the sun's, exactly as without)
+uniform int tinted;  // a berry's ripeness: its flesh texels (v below the calyx) times tint, rounded
+uniform vec3 tint;
 uniform vec3 eye;
 in vec3 v_normal;
 in vec2 v_uv;
@@ -105,7 +108,14 @@ void main() {
         s = 0.8 + 0.2 * texture(shadow_map, vec3(v_light.xy, v_light.z - bias));
     }
     vec3 t = floor(texture(tex, v_uv).rgb * 255.0 + 0.5);
-    vec3 c = coeffs.x * t + s * (coeffs.y * diffuse + coeffs.z * specular) * t * light_color;
+    if (tinted == 1 && v_uv.y < 0.83) {
+        t = min(floor(t * tint + 0.5), vec3(255.0));
+    }
+    float lit = s;
+    if (cloud > 0.0) {
+        lit = s + (1.0 - s) * cloud;
+    }
+    vec3 c = coeffs.x * t + lit * (coeffs.y * diffuse + coeffs.z * specular) * t * light_color;
     if (gloss > 0.0) {
         float glare = pow(max(dot(reflect(-light_dir, n), normalize(eye - v_pos)), 0.0), 24.0);
         c += gloss * (s - 0.8) * 5.0 * glare * 255.0 * light_color;  // none in shadow
@@ -412,7 +422,7 @@ class GLBackend:
         except Exception as e:  # moderngl.Error: a driver that cannot compile or upload what we need
             msg = " ".join(str(e).split()) or type(e).__name__
             raise RendererError(f"the OpenGL context cannot run berrydata's shaders: {msg}; use --renderer tiny") from None
-        self._bodies: list[tuple] = []  # (its parts' indices, texture, buffers, gloss)
+        self._bodies: list[tuple] = []  # (its parts' indices, texture, buffers, gloss, tint or None)
         self._parts: list[tuple] = []  # (vao, depth vao or None) of each body's tiles, in drawing order
         self._lo = self._hi = np.zeros((0, 3))  # (P, 3): each part's bounding box
         self._world_z = None  # (lowest, highest) z of the bodies
@@ -432,7 +442,7 @@ class GLBackend:
             vao.release()
             if dvao is not None:
                 dvao.release()
-        for _, _, bufs, _ in self._bodies:
+        for _, _, bufs, *_ in self._bodies:
             for b in bufs:
                 b.release()
         self._bodies, self._parts = [], []
@@ -468,7 +478,8 @@ class GLBackend:
             his.append(hi)
             if b.caster and not b.ground:  # the bed is long: the map's depth range is fitted to the plant
                 z_high = max(z_high, float(m.vertices[:, 2].max()))
-            self._bodies.append((range(first, len(self._parts)), b.texture, bufs, float(b.gloss)))
+            tint = None if tuple(b.tint) == (1.0, 1.0, 1.0) else tuple(float(x) for x in b.tint)
+            self._bodies.append((range(first, len(self._parts)), b.texture, bufs, float(b.gloss), tint))
         self._lo = np.concatenate(los) if los else np.zeros((0, 3))
         self._hi = np.concatenate(his) if his else np.zeros((0, 3))
         self._casters = np.array([d is not None for _, d in self._parts], bool)
@@ -556,15 +567,19 @@ class GLBackend:
         prog["light_dir"].value = tuple(float(x) for x in lighting.direction)
         prog["light_color"].value = tuple(float(x) for x in lighting.color)
         prog["coeffs"].value = (lighting.ambient, lighting.diffuse, lighting.specular)
+        prog["cloud"].value = float(lighting.cloud)
         prog["shadows"].value = int(shadows)
         prog["eye"].value = tuple(float(x) for x in camera.position)
         seen = _reaches(self._lo, self._hi, view_box)  # a tile out of the frustum draws no pixel
-        for i, (parts, texture, _, gloss) in enumerate(self._bodies):
+        for i, (parts, texture, _, gloss, tint) in enumerate(self._bodies):
             if not seen[parts.start:parts.stop].any():
                 continue
             textures[texture].use(location=0)
             prog["body"].value = i + 1
-            prog["gloss"].value = gloss
+            prog["gloss"].value = gloss * (1.0 - lighting.cloud)  # no glare from a hidden sun
+            prog["tinted"].value = int(tint is not None)
+            if tint is not None:
+                prog["tint"].value = tint
             for k in parts:
                 if seen[k]:
                     self._parts[k][0].render(moderngl.TRIANGLES)

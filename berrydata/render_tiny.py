@@ -107,7 +107,7 @@ class TinyBackend:
             lightDirection=list(lighting.direction),
             lightColor=list(lighting.color),
             lightDistance=3.0,
-            shadow=int(self.config.shadows),
+            shadow=int(self.config.shadows and lighting.cloud < 0.5),  # on or off: off under thick cloud
             lightAmbientCoeff=lighting.ambient,
             lightDiffuseCoeff=lighting.diffuse,
             lightSpecularCoeff=lighting.specular,

@@ -59,6 +59,10 @@ class SceneConfig:
     ambient: tuple[float, float] = (0.45, 0.7)
     diffuse: tuple[float, float] = (0.35, 0.6)
     specular: tuple[float, float] = (0.0, 0.1)
+    # a view's chance of an overcast sky (ours; 0: the sun in every view, the paper's), and how thick the
+    # cloud then is, U(range) in (0, 1] (``Lighting.clouded``)
+    overcast: float = 0.0
+    cloud: tuple[float, float] = (0.5, 1.0)
     bed_width: float = 0.8  # metres, raised bed across y (a typical Californian bed is 0.8-1.3 m)
     bed_height: float = 0.15  # metres above the furrow dirt
     # gl only: the sun's shadow map (texels a side) covers the square of half-width shadow_extent
@@ -82,6 +86,11 @@ class SceneConfig:
         object.__setattr__(self, "ambient", recipe_range("scene", "ambient", self.ambient, 0, 2))
         object.__setattr__(self, "diffuse", recipe_range("scene", "diffuse", self.diffuse, 0, 2))
         object.__setattr__(self, "specular", recipe_range("scene", "specular", self.specular, 0, 2))
+        if isinstance(self.overcast, bool) or not (isinstance(self.overcast, (int, float)) and 0 <= self.overcast <= 1):
+            raise RecipeError(f"scene.overcast must be a share in [0, 1], got {self.overcast!r}")
+        object.__setattr__(self, "cloud", recipe_range("scene", "cloud", self.cloud, 0, 1))
+        if self.cloud[0] <= 0:
+            raise RecipeError(f"scene.cloud must satisfy 0 < low <= high <= 1, got {list(self.cloud)}")
         if not (0 <= self.light_color_jitter <= 0.5):
             raise RecipeError(f"scene.light_color_jitter must be in [0, 0.5], got {self.light_color_jitter}")
         if not (0.2 <= self.bed_width <= 5):
@@ -124,6 +133,7 @@ class Lighting:
     ambient: float
     diffuse: float
     specular: float
+    cloud: float = 0.0  # 0: the sun (hard shadows); up to 1: behind cloud (``SceneConfig.overcast``)
 
     @staticmethod
     def sample(cfg: SceneConfig, rng: np.random.Generator) -> "Lighting":
@@ -131,8 +141,20 @@ class Lighting:
         az = math.radians(rng.uniform(*cfg.light_azimuth_deg))
         d = (math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el))
         col = tuple(float(c) for c in np.clip(1.0 + rng.uniform(-1, 1, 3) * cfg.light_color_jitter, 0, 1.5))
-        return Lighting(d, col, float(rng.uniform(*cfg.ambient)), float(rng.uniform(*cfg.diffuse)),
-                        float(rng.uniform(*cfg.specular)))
+        light = Lighting(d, col, float(rng.uniform(*cfg.ambient)), float(rng.uniform(*cfg.diffuse)),
+                         float(rng.uniform(*cfg.specular)))
+        if cfg.overcast > 0 and rng.random() < cfg.overcast:  # drawn last: without overcast, as before
+            light = light.clouded(float(rng.uniform(*cfg.cloud)))
+        return light
+
+    def clouded(self, cloud: float) -> "Lighting":
+        """This light with the sun behind cloud ``cloud`` in (0, 1]: the sky fills in what the sun loses
+        (the ambient term gains half the direct light's loss), the direct light and its highlight fade by
+        that share (the highlight entirely) and the shadows fade with it (gl; TinyRenderer's shadows
+        are on or off: off from 0.5)."""
+        lost = self.diffuse * 0.7 * cloud
+        return Lighting(self.direction, self.color, self.ambient + 0.5 * lost, self.diffuse - lost,
+                        self.specular * (1.0 - cloud), cloud)
 
 
 @dataclass
@@ -175,6 +197,7 @@ class Body:
     caster: bool = True  # casts a shadow (the gl backend's shadow map is fitted to the casters)
     gloss: float = 0.0  # a white highlight of the sun (the mulch's glare; gl only)
     ground: bool = False  # the bed and the ground: the shadow map's depth range is fitted to the rest
+    tint: tuple[float, float, float] = (1.0, 1.0, 1.0)  # a berry's flesh texels times this (its ripeness; gl only)
 
 
 @functools.lru_cache(maxsize=1)
@@ -223,7 +246,7 @@ def scene_bodies(plant: Plant, leaflet_size: float, config: SceneConfig, look: B
         bodies.append(Body(blossoms, "flower"))
     for berry in plant.berries:
         bodies.append(Body(meshes.berry_world_mesh(berry), f"berry_{berry.stage}_{berry.texture_variant}", berry.berry_id,
-                           gloss=berry.gloss))
+                           gloss=berry.gloss, tint=berry.tint))
     hole = meshes.disc_mesh(look.hole, 0.0008, uv_scale=0.1)  # planting hole, over the plastic
     for x, y in plant.crowns:
         m = hole if (x, y) == (0.0, 0.0) else meshes.transformed(hole, np.eye(3), (x, y, 0.0))

@@ -257,3 +257,50 @@ def test_the_leaves_looks_are_drawn_last_keep_the_plant_and_render_with_both_ren
         leaves_o = plant_px & (ro.seg > 0) & (ro.berry_mask < 0)  # the same pixels, now an old leaf's body
         assert leaves_o.sum() > 100, renderer
         assert red(ro.rgb[leaves_o]) > red(ry.rgb[leaves_o]) + 15, renderer
+
+
+def test_a_continuous_ripeness_colours_each_berry_between_the_stages_and_keeps_its_label():
+    """``ripeness_spread``: each berry's ripeness is its stage's place on the ramp moved by less than
+    half a step, so its label is its stage's exactly (ripe iff the ripeness is above RIPE_ABOVE); its
+    flesh is the ramp's colour there (gl: the stage's flesh texels times the berry's tint); drawn last
+    (the same plant otherwise), and recorded in each annotation."""
+    from berrydata.coco import annotation_record
+    from berrydata.annotate import BerryAnnotation
+    from berrydata.plant import RIPE_ABOVE, RIPENESS_RAMP, STAGES, ripeness_rgb
+    from berrydata.scene import Lighting, Scene, SceneConfig
+
+    assert ripeness_rgb(RIPENESS_RAMP.index("red_1")) == STAGES[0].rgb and ripeness_rgb(0) == STAGES[-1].rgb
+    mid = ripeness_rgb(4.5)  # half-way from pink_4 to red_1
+    assert all(min(a, b) <= m <= max(a, b) for m, a, b in zip(mid, ripeness_rgb(4), ripeness_rgb(5)))
+    n_ripe = 0
+    for pid in range(8):
+        a = generate_plant(PlantConfig(), plant_rng(1, pid), pid)
+        b = generate_plant(PlantConfig(ripeness_spread=0.9), plant_rng(1, pid), pid)
+        assert [x.center for x in a.berries] == [x.center for x in b.berries] and all(x.ripeness is None for x in a.berries)
+        for x in b.berries:
+            assert abs(x.ripeness - RIPENESS_RAMP.index(STAGES[x.stage].name)) < 0.45 + 1e-9
+            assert (x.ripeness > RIPE_ABOVE) == (STAGES[x.stage].label == "ripe")
+            assert np.allclose(np.array(STAGES[x.stage].rgb) * x.tint, ripeness_rgb(x.ripeness), atol=1e-3)
+            n_ripe += STAGES[x.stage].label == "ripe"
+    assert n_ripe > 5
+    ann = BerryAnnotation(0, "red_1", 2, (0, 0, 1, 1), None, 1.0, 1.0, 1, 1, {}, True)
+    assert "ripeness" not in annotation_record(ann, a.berries[0]) and annotation_record(ann, b.berries[0])["ripeness"] == b.berries[0].ripeness
+    # rendered with gl: the berries' flesh moves towards the ramp's colour, nothing else changes
+    import dataclasses
+
+    plant = generate_plant(PlantConfig(), plant_rng(1, 3), 3)
+    red = dataclasses.replace(plant, berries=tuple(dataclasses.replace(x, ripeness=6.0) for x in plant.berries))  # all red_2
+    cam = CameraConfig(image_size=256).at(0.2, 0.3)
+    light = Lighting((0.3, 0.2, 0.93), (1.0, 1.0, 1.0), 0.6, 0.5, 0.0)
+    with Scene(SceneConfig(renderer="gl", noise_sigma=0.0)) as sc:
+        sc.set_plant(plant)
+        r0 = sc.render(cam, np.random.default_rng(0), light)
+        sc.set_plant(red)
+        r1 = sc.render(cam, np.random.default_rng(0), light)
+    assert np.array_equal(r0.seg, r1.seg)
+    berry = r0.berry_mask >= 0
+    assert np.array_equal(r0.rgb[~berry], r1.rgb[~berry])
+    unripe = np.isin(r0.berry_mask, [x.berry_id for x in plant.berries if STAGES[x.stage].label == "unripe"])
+    assert unripe.sum() > 20
+    g = lambda im: float(im[unripe][:, 1].astype(int).mean())  # noqa: E731 - green falls as they redden
+    assert g(r1.rgb) < g(r0.rgb) - 30

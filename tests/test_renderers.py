@@ -118,7 +118,7 @@ def test_gl_releases_and_reproduces_across_plants():
         scene.set_plant(a)
         first = scene.render(cam, np.random.default_rng(0), light)
         a_objects = [o for part in scene.backend._parts for o in part if o is not None]
-        a_objects += [o for _, _, bufs, _ in scene.backend._bodies for o in bufs]
+        a_objects += [o for _, _, bufs, *_ in scene.backend._bodies for o in bufs]
         scene.set_plant(b)
         other = scene.render(cam, np.random.default_rng(0), light)
         assert all(isinstance(o.mglo, moderngl.InvalidObject) for o in a_objects)  # A's buffers are released
@@ -336,3 +336,35 @@ def test_gl_draws_the_tiles_a_view_reaches_and_the_image_is_that_of_every_tile()
             assert len(whole.backend._shadow_key[1]) == parts
             drawn.append(len(culled.backend._shadow_key[1]))
     assert min(drawn) < parts / 2  # most of the row is out of a view's reach
+
+
+def test_an_overcast_sky_fills_in_fades_the_sun_and_its_shadows_and_is_drawn_last():
+    """``scene.overcast``: a view's chance of cloud, drawn after the rest of its light (the sun's
+    direction and colour as without it); the cloud takes direct light away, gives half back as sky fill
+    and fades the shadows: under full cloud a shadowed frame is the unshadowed one, bit for bit (gl; tiny
+    turns its shadows off from 0.5). The COCO image entry records the cloud, and only where there is one."""
+    from berrydata.coco import image_record
+    from berrydata.errors import RecipeError
+
+    sun, cloudy = SceneConfig(), SceneConfig(overcast=1.0, cloud=(0.6, 0.9))
+    for seed in range(5):
+        a, b = Lighting.sample(sun, np.random.default_rng(seed)), Lighting.sample(cloudy, np.random.default_rng(seed))
+        assert a.cloud == 0 and 0.6 <= b.cloud <= 0.9 and (a.direction, a.color) == (b.direction, b.color)
+        assert b.ambient > a.ambient and b.diffuse < a.diffuse and b.specular <= a.specular
+        assert b.ambient - a.ambient == pytest.approx(0.5 * (a.diffuse - b.diffuse))
+    plant = generate_plant(PlantConfig(), plant_rng(0, 2), 2)
+    cam = CameraConfig(image_size=96).at(0.5, 0.6)
+    light = Lighting((0.5, 0.3, 0.81), (1.0, 1.0, 1.0), 0.5, 0.6, 0.1)
+    for renderer, cloud in (("gl", 1.0), ("tiny", 0.6)):
+        frames = {}
+        for shadows in (True, False):
+            with Scene(SceneConfig(renderer=renderer, shadows=shadows, noise_sigma=0.0)) as sc:
+                sc.set_plant(plant)
+                frames[shadows] = [sc.render(cam, np.random.default_rng(0), lt).rgb for lt in (light, light.clouded(cloud))]
+        assert not np.array_equal(frames[True][0], frames[False][0]), renderer  # the sun casts shadows
+        assert np.array_equal(frames[True][1], frames[False][1]), renderer  # the cloud's hide them
+    rec = image_record(0, 0, 1, "x.jpg", cam, light)["lighting"]
+    assert "cloud" not in rec and image_record(0, 0, 1, "x.jpg", cam, light.clouded(0.7))["lighting"]["cloud"] == 0.7
+    for bad in ({"overcast": 1.5}, {"overcast": True}, {"cloud": (0.0, 0.5)}, {"cloud": (0.8, 0.5)}):
+        with pytest.raises(RecipeError, match=next(iter(bad))):
+            SceneConfig(**bad)
