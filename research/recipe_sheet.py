@@ -5,11 +5,16 @@
 
 Row per recipe: its first ``n`` plants' view 0 as ``collect`` renders them (the same seeds, photo effects
 applied, no boxes); last row: ``n`` photographs from ``--photos`` (any folder of images, searched
-recursively, in name order).
+recursively, in name order). A recipe may carry overrides after ``+``, each KEY=VALUE with a JSON value,
+as a row of its own (``docs/appearance.jpg``):
+
+    python -m research.recipe_sheet --photos datasets/field-sample --out docs/appearance.jpg \
+        --recipes 'field,field+plant.leaf_variety=1+plant.old_leaves=0.3,field+scene.overcast=1,field+plant.ripeness_spread=0.9'
 """
 from __future__ import annotations
 
 import argparse
+import json
 from pathlib import Path
 
 import cv2
@@ -23,7 +28,9 @@ def recipe_row(name: str, n: int, tile: int) -> list[np.ndarray]:
     from berrydata.scene import Scene
     from berrydata.seeds import photo_rng
 
-    recipe = load_recipe(name).override(**{"dataset.num_views": 1})
+    base, *sets = name.split("+")
+    recipe = load_recipe(base).override(**{"dataset.num_views": 1,
+                                           **{k: json.loads(v) for k, v in (x.split("=", 1) for x in sets)}})
     out = []
     with Scene(recipe.scene, leaflet_size=recipe.plant.leaflet_size) as scene:
         for pid in range(n):
@@ -35,8 +42,9 @@ def recipe_row(name: str, n: int, tile: int) -> list[np.ndarray]:
 
 def label(img: np.ndarray, text: str) -> np.ndarray:
     img = img.copy()
-    cv2.putText(img, text, (6, img.shape[0] - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 3, cv2.LINE_AA)
-    cv2.putText(img, text, (6, img.shape[0] - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1, cv2.LINE_AA)
+    size = 0.5 if len(text) <= 22 else 0.36
+    cv2.putText(img, text, (6, img.shape[0] - 8), cv2.FONT_HERSHEY_SIMPLEX, size, (0, 0, 0), 3, cv2.LINE_AA)
+    cv2.putText(img, text, (6, img.shape[0] - 8), cv2.FONT_HERSHEY_SIMPLEX, size, (255, 255, 255), 1, cv2.LINE_AA)
     return img
 
 
@@ -50,7 +58,9 @@ def main():
     a = ap.parse_args()
     rows = []
     for name in a.recipes.split(","):
-        rows.append(np.hstack([label(t, f"--recipe {name}") for t in recipe_row(name, a.n, a.tile)]))
+        sets = [x.split(".", 1)[1] for x in name.split("+")[1:]]
+        text = " ".join(sets) if sets else f"--recipe {name}"
+        rows.append(np.hstack([label(t, text) for t in recipe_row(name, a.n, a.tile)]))
     files = sorted(p for p in a.photos.rglob("*") if p.suffix.lower() in (".jpg", ".jpeg", ".png"))[: a.n]
     photos = [cv2.resize(cv2.imread(str(f)), (a.tile, a.tile), interpolation=cv2.INTER_AREA) for f in files]
     rows.append(np.hstack([label(t, "field photo") for t in photos]))
