@@ -511,7 +511,8 @@ class GLBackend:
     def _shadow_pass(self, lighting: Lighting, target, view_box) -> tuple[bytes, float, float]:
         """Draw the casters' depth from the sun: those whose box meets the region that can shadow
         ``view_box`` (``_caster_box``; all where it is None). Reused while the plant and the sun stay and
-        the map drawn holds every caster this view needs."""
+        the map drawn holds every caster this view needs; under the same sun, a view that needs one the map
+        left out redraws it with every caster (an episode redraws it once at most)."""
         import moderngl
 
         cfg = self.config
@@ -528,7 +529,10 @@ class GLBackend:
             tex.repeat_x = tex.repeat_y = False
             self._shadow = (self.ctx.framebuffer(depth_attachment=tex), tex)
         mb = _mat(m)
-        if self._shadow_key is None or self._shadow_key[0] != key or not need <= self._shadow_key[1]:
+        same = self._shadow_key is not None and self._shadow_key[0] == key
+        if same and not need <= self._shadow_key[1]:  # the same sun, another reach (an episode's moving camera):
+            need = frozenset(np.flatnonzero(self._casters).tolist())  # every caster, so one redraw at most
+        if not same or not need <= self._shadow_key[1]:
             fbo, _ = self._shadow
             fbo.use()
             fbo.clear(depth=1.0)

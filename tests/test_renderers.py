@@ -335,6 +335,15 @@ def test_gl_draws_the_tiles_a_view_reaches_and_the_image_is_that_of_every_tile()
             assert np.array_equal(a.rgb, b.rgb) and np.array_equal(a.seg, b.seg), v
             assert len(whole.backend._shadow_key[1]) == parts
             drawn.append(len(culled.backend._shadow_key[1]))
+        # an episode: the sun and the look-at point stay, the camera moves: the map is drawn once for the
+        # first view's reach and redrawn at most once (with every caster), the images still exact
+        light, maps = Lighting.sample(r.scene, np.random.default_rng(7)), []
+        for theta, phi in ((0.0, 0.1), (0.3, 0.35), (-0.3, 0.3), (0.1, 0.0)):
+            cam = r.camera.at(theta, phi)
+            a, b = culled.render(cam, np.random.default_rng(0), light), whole.render(cam, np.random.default_rng(0), light)
+            assert np.array_equal(a.rgb, b.rgb) and np.array_equal(a.seg, b.seg)
+            maps.append(culled.backend._shadow_key)
+        assert len({id(k) for k in maps}) <= 2
     assert min(drawn) < parts / 2  # most of the row is out of a view's reach
 
 
