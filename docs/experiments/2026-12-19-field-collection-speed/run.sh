@@ -14,3 +14,6 @@ python $R/pairs.py --runs 5 "$(c $NEW field)" "$(c $OLD field)" > $R/pairs_field
 # the oracle with its BatchNorms folded and unfolded, alternating call by call
 (cd $NEW && python bench/detector.py --models yolov2-tiny-s8:0.5:decoupled,yolov2-tiny:0.5 --repeats 20) > $R/bench_detector.txt
 python $R/pairs.py --runs 5 "$(c $NEW paper)" "$(c $OLD paper)" > $R/pairs_paper_new_old.txt
+# the environment (the paper's plant, one episode's sun and look-at point): no slower with the tiles
+(cd $OLD && python bench/env.py --no-ddpg --renderers gl --steps 200) | tail -9 > $R/bench_env_old.txt
+(cd $NEW && python bench/env.py --no-ddpg --renderers gl --steps 200) | tail -9 > $R/bench_env_new.txt
