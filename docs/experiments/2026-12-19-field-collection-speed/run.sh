@@ -1,7 +1,8 @@
 #!/bin/bash
 # Every command of the record, in the order run, on 2 cores (AMD EPYC, AVX2, no AVX-512, no GPU; Mesa
 # 22.3.6 llvmpipe), alone on the machine. OLD is a checkout of commit 346112a (before the changes), NEW
-# one of the commit that added this record; each runs its own bench/ and berrydata.
+# one of commit 2226bce (which added this record; the environment's lines: the commit after it); each
+# runs its own bench/ and berrydata.
 R=docs/experiments/2026-12-19-field-collection-speed
 export LP_NUM_THREADS=2
 (cd $OLD && python bench/collect.py --renderers gl --recipes paper,field --plants 12 --repeats 3) > $R/bench_collect_old.txt
