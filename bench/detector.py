@@ -46,17 +46,6 @@ CONFIGS = [("yolov2-tiny", 0.25), ("yolov2-tiny", 0.5), ("yolov2-tiny", 1.0), ("
            ("yolov2", 1.0)]
 
 
-def _median_ms(fn, repeats: int, warmup: int = 3) -> float:
-    for _ in range(warmup):
-        fn()
-    ts = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t)
-    return 1000 * statistics.median(ts)
-
-
 def _paired_median_ms(fns, repeats: int, warmup: int = 3) -> list[float]:
     """Median ms of each of ``fns``, called in turn (one call of each per round): drifts of a noisy
     machine's speed fall on all of them alike."""
@@ -70,6 +59,10 @@ def _paired_median_ms(fns, repeats: int, warmup: int = 3) -> list[float]:
             fn()
             ts[k].append(time.perf_counter() - t)
     return [1000 * statistics.median(t) for t in ts]
+
+
+def _median_ms(fn, repeats: int, warmup: int = 3) -> float:
+    return _paired_median_ms([fn], repeats, warmup)[0]
 
 
 def _onnx_figures(model, img: int, frame, frames, repeats: int) -> tuple[float, float]:

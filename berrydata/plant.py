@@ -17,7 +17,8 @@ import numpy as np
 
 from .errors import RecipeError
 
-__all__ = ["Stage", "STAGES", "CATEGORIES", "LEAF_LOOKS", "RIPENESS_RAMP", "RIPE_ABOVE", "ripeness_rgb", "PlantConfig", "Berry", "LeafStem", "Flower", "Plant", "generate_plant",
+__all__ = ["Stage", "STAGES", "CATEGORIES", "LEAF_LOOKS", "RIPENESS_RAMP", "RIPE_ABOVE", "ripeness_rgb", "PlantConfig",
+           "Berry", "LeafStem", "Flower", "Plant", "generate_plant",
            "plant_row"]
 
 #: COCO categories: ids and names. The original's darknet classes were 0 = unripe, 1 = ripe.
@@ -76,6 +77,8 @@ def ripeness_rgb(ripeness: float) -> tuple[float, float, float]:
     i = min(int(r), len(RIPENESS_RAMP) - 2)
     a, b = STAGES[STAGE_INDEX[RIPENESS_RAMP[i]]].rgb, STAGES[STAGE_INDEX[RIPENESS_RAMP[i + 1]]].rgb
     return tuple(x + (y - x) * (r - i) for x, y in zip(a, b))
+
+
 #: The leaves' looks (``LeafStem.look``): the paper's green, a plant's lighter yellow-green or darker
 #: blue-green (``PlantConfig.leaf_variety``), and an old leaf's red-brown or yellow (``old_leaves``); each
 #: the plant atlas recoloured (``mesh.leaf_look_texture``), drawn as the texture of the same name
@@ -444,7 +447,8 @@ def generate_plant(cfg: PlantConfig, rng: np.random.Generator, plant_id: int = 0
     # -- the berries' continuous ripeness, drawn last
     if cfg.ripeness_spread > 0:
         half = cfg.ripeness_spread / 2
-        berries = [dataclasses.replace(b, ripeness=round(RIPENESS_RAMP.index(STAGES[b.stage].name)
-                                                        + float(rng.uniform(-half, half)), 6)) for b in berries]
-        berries = [dataclasses.replace(b, ripeness=min(max(b.ripeness, 0.0), len(RIPENESS_RAMP) - 1.0)) for b in berries]
+        top = len(RIPENESS_RAMP) - 1.0
+        berries = [dataclasses.replace(b, ripeness=min(max(round(RIPENESS_RAMP.index(STAGES[b.stage].name)
+                                                                 + float(rng.uniform(-half, half)), 6), 0.0), top))
+                   for b in berries]
     return Plant(plant_id, tuple(berries), tuple(leaf_stems), cfg.crown_height, dropped, tuple(flowers))

@@ -425,6 +425,7 @@ class GLBackend:
         self._bodies: list[tuple] = []  # (its parts' indices, texture, buffers, gloss, tint or None)
         self._parts: list[tuple] = []  # (vao, depth vao or None) of each body's tiles, in drawing order
         self._lo = self._hi = np.zeros((0, 3))  # (P, 3): each part's bounding box
+        self._casters = np.zeros(0, bool)  # (P,): whether each part casts a shadow
         self._world_z = None  # (lowest, highest) z of the bodies
         self.cull = True  # draw only the tiles a view can see or be shadowed by (False: all; the same image)
         self._targets: dict[tuple[int, int], tuple] = {}  # (w, h) -> framebuffer and its attachments
