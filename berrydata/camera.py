@@ -33,6 +33,10 @@ __all__ = [
     "Camera",
     "hemisphere_position",
     "intrinsics",
+    "frustum_box",
+    "sun_swept_box",
+    "boxes_meet",
+    "frustum_meets",
 ]
 
 
@@ -55,6 +59,66 @@ def intrinsics(width: int, height: int, fov_deg: float, aspect: float = 1.0) -> 
 
 
 
+# -- boxes in the world: what a view can see, and what can shadow it (the gl renderer draws and the bed
+# places by them) -------------------------------------------------------------------------------
+_CUBE_EDGES = [(a, b) for a in range(8) for b in range(a + 1, 8) if bin(a ^ b).count("1") == 1]
+
+
+def frustum_box(mvp: np.ndarray, z_low: float, z_high: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """The bounding box (lo, hi) of what the frustum of ``mvp`` (world -> clip) holds between heights
+    ``z_low`` and ``z_high`` (the world's): exact for that convex solid (its corners are the frustum's
+    corners between the heights and the frustum edges' crossings of them). None: nothing in reach."""
+    corners = np.array([[x, y, z, 1.0] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) @ np.linalg.inv(mvp).T
+    c = corners[:, :3] / corners[:, 3:]
+    pts = [p for p in c if z_low <= p[2] <= z_high]
+    for a, b in _CUBE_EDGES:
+        for z in (z_low, z_high):
+            da, db = c[a, 2] - z, c[b, 2] - z
+            if da * db < 0:
+                pts.append(c[a] + (c[b] - c[a]) * (da / (da - db)))
+    if not pts:
+        return None
+    p = np.array(pts)
+    return p.min(0), p.max(0)
+
+
+def sun_swept_box(view_box, direction, z_high: float, margin: float):
+    """The box that holds every point from which a sun ray reaches ``view_box`` below ``z_high``: the
+    view's box swept towards the sun (``direction``) to that height, grown by ``margin`` (the shadow
+    map's texels). None (every caster) for a view of nothing or a sun at the horizon."""
+    if view_box is None:
+        return None
+    d = np.asarray(direction, float)
+    d = d / np.linalg.norm(d)
+    if d[2] <= 1e-3:
+        return None
+    lo, hi = view_box
+    shift = d * max(0.0, (z_high - lo[2]) / d[2])
+    return np.minimum(lo, lo + shift) - margin, np.maximum(hi, hi + shift) + margin
+
+
+def frustum_meets(mvp: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Which of the boxes ``lo``, ``hi`` (P, 3) may meet the frustum of ``mvp`` (world -> clip): (P,)
+    bool, False only for a box whose eight corners all lie outside one of the frustum's six planes (so
+    a box it clears is certainly out of view; one it keeps may graze a corner's outside)."""
+    lo, hi = np.atleast_2d(lo), np.atleast_2d(hi)
+    corners = np.stack([np.where([[x, y, z]], hi[:, None], lo[:, None])[:, 0]
+                        for x in (0, 1) for y in (0, 1) for z in (0, 1)], 1)  # (P, 8, 3)
+    c = np.concatenate([corners, np.ones(corners.shape[:2] + (1,))], 2) @ np.asarray(mvp, float).T  # clip (P, 8, 4)
+    w = c[..., 3]
+    out = np.zeros(len(lo), bool)
+    for k in range(3):
+        out |= np.all(c[..., k] < -w, axis=1) | np.all(c[..., k] > w, axis=1)
+    return ~out
+
+
+def boxes_meet(lo: np.ndarray, hi: np.ndarray, box, eps: float = 1e-4) -> np.ndarray:
+    """Which of the boxes ``lo``, ``hi`` (P, 3) meet ``box`` (lo, hi; None: every one): (P,) bool."""
+    if box is None:
+        return np.ones(len(lo), bool)
+    return np.all(lo <= box[1] + eps, axis=1) & np.all(hi >= box[0] - eps, axis=1)
+
+
 @dataclass(frozen=True)
 class CameraConfig:
     """The camera on the hemisphere.
@@ -66,8 +130,11 @@ class CameraConfig:
     range of the hemisphere's radius (a phone held 0.3-1.5 m over a row); ``target_jitter``, half-widths
     (x, y, z metres) of a uniform shift of the look-at point (so the plant is not always at the centre);
     ``aspect``, a range of the pixel aspect fy / fx, log-uniform (a photograph resized to a square
-    without keeping its shape, as many public sets are: 3:4 -> 1:1 is 0.75). Drawn from
-    ``seeds.camera_rng`` by ``view``.
+    without keeping its shape, as many public sets are: 3:4 -> 1:1 is 0.75); ``fov``, a range of the
+    horizontal field of view in degrees, uniform, in place of ``fov_deg`` (phones' main cameras and
+    robots' lenses differ: a wider lens sees more of the row, each berry smaller). Drawn from
+    ``seeds.camera_rng`` by ``view``, in that order (the field of view last: a recipe without it draws
+    what it drew before).
     """
 
     radius: float = 0.35  # metres, original implementation
@@ -79,6 +146,7 @@ class CameraConfig:
     distance: tuple[float, float] | None = None  # metres, U(range) per view; None: radius
     target_jitter: tuple[float, float, float] = (0.0, 0.0, 0.0)  # metres, half-widths of U(-w, w)
     aspect: tuple[float, float] = (1.0, 1.0)  # fy / fx, log-uniform per view
+    fov: tuple[float, float] | None = None  # degrees, U(range) per view; None: fov_deg
 
     def __post_init__(self):
         if not (self.radius > 0):
@@ -99,23 +167,29 @@ class CameraConfig:
             raise RecipeError(f"camera.target_jitter must be [x, y, z] half-widths in [0, 5] metres, got {j!r}")
         object.__setattr__(self, "target_jitter", tuple(float(x) for x in j))
         object.__setattr__(self, "aspect", recipe_range("camera", "aspect", self.aspect, 0.25, 4.0))
+        if self.fov is not None:
+            object.__setattr__(self, "fov", recipe_range("camera", "fov", self.fov, 1.0, 170.0))
 
     @property
     def varies(self) -> bool:
         """Whether views draw a distance, look-at shift or aspect (``view``) beyond their viewpoint."""
-        return self.distance is not None or any(self.target_jitter) or self.aspect != (1.0, 1.0)
+        return (self.distance is not None or any(self.target_jitter) or self.aspect != (1.0, 1.0)
+                or self.fov is not None)
 
     def view(self, theta: float, phi: float, rng: np.random.Generator | None) -> "Camera":
-        """The camera of one view at viewpoint (theta, phi): its distance, look-at point and pixel aspect
-        drawn from ``rng`` (``seeds.camera_rng``) where the recipe gives ranges; ``at`` otherwise."""
+        """The camera of one view at viewpoint (theta, phi): its distance, look-at point, pixel aspect and
+        field of view drawn from ``rng`` (``seeds.camera_rng``) where the recipe gives ranges; ``at``
+        otherwise."""
         if not self.varies:
             return self.at(theta, phi)
         radius = float(rng.uniform(*self.distance)) if self.distance is not None else self.radius
         shift = rng.uniform(-1.0, 1.0, 3) * np.array(self.target_jitter)
         lo, hi = self.aspect
         aspect = float(math.exp(rng.uniform(math.log(lo), math.log(hi))))
+        fov = float(rng.uniform(*self.fov)) if self.fov is not None else self.fov_deg  # drawn last
         fixed = dataclasses.replace(self, radius=radius, target=tuple((np.array(self.target) + shift).tolist()),
-                                    distance=None, target_jitter=(0.0, 0.0, 0.0), aspect=(1.0, 1.0))
+                                    fov_deg=fov, distance=None, target_jitter=(0.0, 0.0, 0.0), aspect=(1.0, 1.0),
+                                    fov=None)
         return Camera(theta=float(theta), phi=float(phi), config=fixed, aspect=aspect)
 
     def at(self, theta: float, phi: float) -> "Camera":
@@ -220,6 +294,11 @@ class Camera:
         """Intrinsics (3, 3) pixels."""
         w, h = self.size
         return intrinsics(w, h, self.config.fov_deg, self.aspect)
+
+    def world_to_clip(self) -> np.ndarray:
+        """The OpenGL world -> clip transform (4, 4) of this camera: projection times view, row-major."""
+        view = np.array(self.gl_view_matrix(), float).reshape(4, 4).T
+        return np.array(self.gl_projection_matrix(), float).reshape(4, 4).T @ view
 
     def to_camera(self, points: np.ndarray) -> np.ndarray:
         """World points (N, 3) -> camera-frame points (N, 3) metres."""

@@ -324,8 +324,8 @@ def _leaflet_rotation(yaw: float, pitch: float, roll: float) -> np.ndarray:
 
 def plant_static_mesh(plant: Plant, leaflet_size: float, look: int | None = None) -> trimesh.Trimesh | None:
     """Everything of the plant but the berries, merged into one mesh (world metres, plant atlas); with
-    ``look`` (``plant.LEAF_LOOKS``), only the leaf stems of that look, and for look 0 the crowns and the
-    berries' stems besides (None: no leaf of that look)."""
+    ``look`` (``plant.LEAF_LOOKS``), only the leaf stems of that look, and for look 0 the crowns, the
+    berries' stems and the runners besides (None: no leaf of that look)."""
     stems = plant.leaf_stems if look is None else [s for s in plant.leaf_stems if s.look == look]
     if look and not stems:
         return None
@@ -340,7 +340,8 @@ def plant_static_mesh(plant: Plant, leaflet_size: float, look: int | None = None
             curls.append(curl)
             rots.append(_leaflet_rotation(yaw, pitch, roll))
             origins.append(stem.path[-1])
-    for group, radius, sides in (([s.path for s in stems], 0.0018, 5), ([b.stem for b in plant.berries] if not look else [], 0.0012, 4)):
+    for group, radius, sides in (([s.path for s in stems], 0.0018, 5), ([b.stem for b in plant.berries] if not look else [], 0.0012, 4),
+                                 (list(plant.runners) if not look else [], 0.0016, 5)):
         by_len: dict[int, list] = {}
         for path in group:
             by_len.setdefault(len(path), []).append(path)

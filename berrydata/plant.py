@@ -19,7 +19,7 @@ from .errors import RecipeError
 
 __all__ = ["Stage", "STAGES", "CATEGORIES", "LEAF_LOOKS", "RIPENESS_RAMP", "RIPE_ABOVE", "ripeness_rgb", "PlantConfig",
            "Berry", "LeafStem", "Flower", "Plant", "generate_plant",
-           "plant_row"]
+           "plant_row", "plant_bounds"]
 
 #: COCO categories: ids and names. The original's darknet classes were 0 = unripe, 1 = ripe.
 CATEGORIES = ({"id": 1, "name": "unripe", "supercategory": "strawberry"},
@@ -138,11 +138,17 @@ class PlantConfig:
     # its stage's place on RIPENESS_RAMP moved by U(-spread/2, spread/2), its flesh that colour (gl only);
     # below 1, so a berry's label stays its stage's (RIPE_ABOVE). Drawn last, like the leaves' colour.
     ripeness_spread: float = 0.0
+    # -- runners (ours; none in the original): stolons from the crown that arch out and run along the bed
+    # to a daughter plant of two to four small leaves, as field rows have by midsummer (on a tabletop, over
+    # the gutter's edge and down). Drawn last, like the leaves' colour: (0, 0) draws nothing.
+    runner_count: tuple[float, float] = (0.0, 0.0)  # N(mean, std), truncated to integers >= 0
+    runner_length: tuple[float, float] = (0.15, 0.45)  # U(range) metres from the crown to the daughter plant
 
     def __post_init__(self):
         for name in ("ripe_count", "unripe_count", "green_count", "stem_length", "leaf_stems",
                      "leaf_length", "leaflet_scale", "berry_height", "leaf_pitch", "flower_count", "flower_radius",
-                     "flower_reach", "flower_height", "hang_length", "berry_gloss", "berry_elongation"):
+                     "flower_reach", "flower_height", "hang_length", "berry_gloss", "berry_elongation",
+                     "runner_count", "runner_length"):
             v = getattr(self, name)
             if not (isinstance(v, (tuple, list)) and len(v) == 2 and all(isinstance(x, (int, float)) for x in v)):
                 raise RecipeError(f"plant.{name} must be a pair of numbers, got {v!r}")
@@ -159,13 +165,13 @@ class PlantConfig:
             raise RecipeError(f"plant.berry_gloss must satisfy 0 <= low <= high <= 2, got {self.berry_gloss}")
         if self.hang_beyond is not None and not (isinstance(self.hang_beyond, (int, float)) and 0 < self.hang_beyond <= 2):
             raise RecipeError(f"plant.hang_beyond must be in (0, 2] metres (or absent), got {self.hang_beyond!r}")
-        for name in ("flower_radius", "flower_reach", "flower_height", "hang_length", "berry_elongation"):
+        for name in ("flower_radius", "flower_reach", "flower_height", "hang_length", "berry_elongation", "runner_length"):
             lo, hi = getattr(self, name)
             if not 0 < lo <= hi:
                 raise RecipeError(f"plant.{name} must satisfy 0 < low <= high metres, got {getattr(self, name)}")
         if not (isinstance(self.bud_share, (int, float)) and 0 <= self.bud_share <= 1):
             raise RecipeError(f"plant.bud_share must be in [0, 1], got {self.bud_share!r}")
-        for name in ("ripe_count", "unripe_count", "green_count", "leaf_stems", "flower_count"):
+        for name in ("ripe_count", "unripe_count", "green_count", "leaf_stems", "flower_count", "runner_count"):
             m, s = getattr(self, name)
             if m < 0 or s < 0:
                 raise RecipeError(f"plant.{name} must have mean >= 0 and std >= 0, got {getattr(self, name)}")
@@ -250,6 +256,7 @@ class Plant:
     dropped_berries: int = 0  # berries that could not be placed without overlap
     flowers: tuple[Flower, ...] = ()
     crowns: tuple[tuple[float, float], ...] = ((0.0, 0.0),)  # (x, y) metres of each crown (a row: several)
+    runners: tuple[np.ndarray, ...] = ()  # (M, 3) polylines, metres: each runner from its crown to its daughter plant
 
 
 def plant_row(plants: list[Plant], offsets: list[tuple[float, float]]) -> Plant:
@@ -258,7 +265,7 @@ def plant_row(plants: list[Plant], offsets: list[tuple[float, float]]) -> Plant:
 
     What a scene draws and annotates of one plant it draws and annotates of a row this way
     (``berrydata.bed``): every berry of every plant is a berry of the view."""
-    berries, stems, flowers, crowns, dropped = [], [], [], [], 0
+    berries, stems, flowers, crowns, runners, dropped = [], [], [], [], [], 0
     for plant, (dx, dy) in zip(plants, offsets, strict=True):
         d = np.array([dx, dy, 0.0])
         for b in plant.berries:
@@ -268,10 +275,33 @@ def plant_row(plants: list[Plant], offsets: list[tuple[float, float]]) -> Plant:
         flowers += [Flower(tuple((np.array(f.center) + d).tolist()), f.normal, f.radius, f.stalk + d, f.is_open, f.spin)
                     for f in plant.flowers]
         crowns += [(cx + dx, cy + dy) for cx, cy in plant.crowns]
+        runners += [r + d for r in plant.runners]
         dropped += plant.dropped_berries
     first = plants[0]
     return Plant(first.plant_id, tuple(berries), tuple(stems), first.crown_height, dropped, tuple(flowers),
-                 tuple(crowns))
+                 tuple(crowns), tuple(runners))
+
+
+def plant_bounds(plant: Plant, leaflet_size: float) -> tuple[np.ndarray, np.ndarray]:
+    """A box (lo, hi) (3,) metres that holds every part of ``plant`` as ``mesh`` builds it: its crowns,
+    stems, leaflets (each within 1.2 of its length of its petiole's end), berries (their bounding
+    spheres), flowers and runners, grown by 5 mm for the tubes' radii."""
+    pts = [np.array([[x, y, 0.0] for x, y in plant.crowns])]
+    spheres = [(np.array([x, y, 0.5 * plant.crown_height]), 0.022 + plant.crown_height) for x, y in plant.crowns]
+    for s in plant.leaf_stems:
+        pts.append(s.path)
+        spheres.append((s.path[-1], 1.2 * leaflet_size * max(x[3] for x in s.leaflets)))
+    for b in plant.berries:
+        pts.append(b.stem)
+        spheres.append((np.array(b.center), 1.1 * b.radius))
+    for f in plant.flowers:
+        pts.append(f.stalk)
+        spheres.append((np.array(f.center), 1.2 * f.radius))
+    pts += list(plant.runners)
+    c = np.array([c for c, _ in spheres])
+    r = np.array([r for _, r in spheres])[:, None]
+    p = np.vstack(pts)
+    return np.minimum(p.min(0), (c - r).min(0)) - 0.005, np.maximum(p.max(0), (c + r).max(0)) + 0.005
 
 
 def _count(rng: np.random.Generator, mean_std: tuple[float, float]) -> int:
@@ -440,6 +470,7 @@ def generate_plant(cfg: PlantConfig, rng: np.random.Generator, plant_id: int = 0
         berries = [dataclasses.replace(b, gloss=gloss, texture_variant=b.texture_variant + BERRY_LOOKS * bool(rng.random() < cfg.sunlit_berries))
                    for b in berries]
     # -- the leaves' colour, drawn last
+    base = 0
     if cfg.leaf_variety > 0 or cfg.old_leaves > 0:
         base = int(rng.choice(VARIETY_LOOKS)) if rng.random() < cfg.leaf_variety else 0
         looks = [int(rng.choice(OLD_LOOKS)) if rng.random() < cfg.old_leaves else base for _ in leaf_stems]
@@ -451,4 +482,47 @@ def generate_plant(cfg: PlantConfig, rng: np.random.Generator, plant_id: int = 0
         berries = [dataclasses.replace(b, ripeness=min(max(round(RIPENESS_RAMP.index(STAGES[b.stage].name)
                                                                  + float(rng.uniform(-half, half)), 6), 0.0), top))
                    for b in berries]
-    return Plant(plant_id, tuple(berries), tuple(leaf_stems), cfg.crown_height, dropped, tuple(flowers))
+    # -- runners and their daughter plants, drawn last
+    runners = []
+    for _ in range(_count(rng, cfg.runner_count)):
+        path, leaves = _runner(rng, cfg, base)
+        runners.append(path)
+        leaf_stems = [*leaf_stems, *leaves]
+    return Plant(plant_id, tuple(berries), tuple(leaf_stems), cfg.crown_height, dropped, tuple(flowers),
+                 runners=tuple(runners))
+
+
+def _runner(rng: np.random.Generator, cfg: PlantConfig, look: int) -> tuple[np.ndarray, list[LeafStem]]:
+    """One runner (a (9, 3) polyline from the crown) and its daughter plant's leaves (of ``look``): it
+    rises from the crown's side, arches 2-6 cm high, touches the bed a third of the way out and lies
+    on it to its node, bending a little on the way; beyond a tabletop's edge (``hang_beyond``) it falls
+    over the edge."""
+    yaw, length = rng.uniform(-math.pi, math.pi), rng.uniform(*cfg.runner_length)
+    bend = rng.uniform(-0.35, 0.35)
+    out = np.array([math.cos(yaw), math.sin(yaw), 0.0])
+    start = np.array([0.0, 0.0, 0.5 * cfg.crown_height]) + 0.015 * out
+    touch = start + 0.35 * length * out
+    touch[2] = 0.003
+    ctrl = 0.5 * (start + touch)
+    ctrl[2] = rng.uniform(0.02, 0.06)
+    t = np.linspace(0.0, 1.0, 4)[1:, None]
+    turn = np.array([math.cos(yaw + bend), math.sin(yaw + bend), 0.0])
+    lie = touch + t * 0.65 * length * (0.5 * (out + turn))  # along the bed, turning by ``bend``
+    lie[:, 2] = 0.003
+    path = np.vstack([_bezier(start, ctrl, touch, 6), lie])
+    if cfg.hang_beyond is not None:  # over the gutter's edge: down at twice the distance past it
+        past = np.abs(path[:, 1]) - cfg.hang_beyond
+        path[:, 2] = np.where(past > 0, path[:, 2] - 2.0 * past, path[:, 2])
+    node = path[-1]
+    leaves = []
+    for _ in range(int(rng.integers(2, 5))):
+        lyaw, elev, plen = rng.uniform(-math.pi, math.pi), rng.uniform(0.6, 1.2), rng.uniform(0.02, 0.05)
+        d = np.array([math.cos(lyaw) * math.cos(elev), math.sin(lyaw) * math.cos(elev), math.sin(elev)])
+        ctrl = node + 0.55 * plen * d + np.array([0.0, 0.0, 0.12 * plen])
+        stem = _bezier(node, ctrl, node + plen * d, 6)
+        tangent = stem[-1] - stem[-2]
+        head = math.atan2(tangent[1], tangent[0])
+        leaflets = tuple((head + off + rng.normal(0.0, cfg.leaflet_yaw_noise), rng.uniform(-0.35, 0.25),
+                          rng.uniform(-0.3, 0.3), rng.uniform(0.18, 0.32)) for off in (-math.pi / 2, 0.0, math.pi / 2))
+        leaves.append(LeafStem(stem, leaflets, tuple(float(rng.uniform(0.1, 0.5)) for _ in leaflets), look))
+    return path, leaves

@@ -106,6 +106,11 @@ class Recipe:
     photo: PhotoConfig = field(default_factory=PhotoConfig)
     bed: BedConfig = field(default_factory=BedConfig)
 
+    def __post_init__(self):
+        if self.bed.beds and self.bed.bed_pitch[0] < self.scene.bed_width + 0.2:
+            raise RecipeError(f"bed.bed_pitch must be at least scene.bed_width + 0.2 metres (the beds' sloping "
+                              f"sides), got {list(self.bed.bed_pitch)} with bed_width {self.scene.bed_width}")
+
     def to_dict(self) -> dict:
         """Plain JSON/TOML-ready dict (tuples as lists, splits as a table)."""
         out = {}

@@ -24,17 +24,28 @@ from .coco import annotation_record, image_name, image_record
 from .output import PlantResult, store_plant
 from .plant import Plant, generate_plant
 from .recipe import Recipe
+from .scene import Lighting
 from .photo import apply_photo, sample_photo
 from .seeds import camera_rng, photo_rng, plant_rng, view_rng
 
 __all__ = ["plant_world", "view_camera", "render_views", "render_plant", "PlantRenderer"]
 
 
-def plant_world(recipe: Recipe, plant_id: int) -> tuple[Plant, BedLook]:
-    """Plant ``plant_id`` of the recipe with its row around it (one ``Plant``) and its bed's look."""
+def plant_world(recipe: Recipe, plant_id: int, cull: bool = True) -> tuple[Plant, BedLook]:
+    """Plant ``plant_id`` of the recipe with its row (and the other beds' rows) around it, as one
+    ``Plant``, and its bed's look. With ``cull``, only the neighbours that one of the plant's views
+    (``view_camera`` and the sun ``scene.Scene.render`` draws for it) can see or be shadowed by
+    (``bed.sample_bed``): the same images as with every neighbour, for what building those costs."""
     ds = recipe.dataset
     plant = generate_plant(recipe.plant, plant_rng(ds.seed, plant_id), plant_id)
-    return sample_bed(recipe.bed, recipe.plant, ds.seed, plant)
+    views = None
+    if cull and not recipe.bed.is_paper:
+        views = []
+        for view_id in range(ds.num_views):
+            rng = view_rng(ds.seed, plant_id, view_id)  # the draws of render_views, in its order
+            cam = view_camera(recipe, plant_id, view_id, rng)
+            views.append((cam, Lighting.sample(recipe.scene, rng).direction))
+    return sample_bed(recipe.bed, recipe.plant, ds.seed, plant, views, -recipe.scene.bed_height)
 
 
 def view_camera(recipe: Recipe, plant_id: int, view_id: int, rng) -> Camera:

@@ -46,7 +46,7 @@ import sys
 
 import numpy as np
 
-from .camera import Camera
+from .camera import Camera, boxes_meet, frustum_box, sun_swept_box
 from .errors import RendererError
 from .scene import Body, Lighting, SceneConfig, scene_textures
 
@@ -317,7 +317,6 @@ def _mat(m: np.ndarray) -> bytes:
 
 TILE_ABOVE = 0.6  # metres: a body wider than this is drawn in tiles of TILE metres of its triangles' centres
 TILE = 0.25
-_CUBE_EDGES = [(a, b) for a in range(8) for b in range(a + 1, 8) if bin(a ^ b).count("1") == 1]
 
 
 def _tiles(vertices: np.ndarray, faces: np.ndarray) -> tuple[list[np.ndarray], np.ndarray, np.ndarray]:
@@ -337,46 +336,6 @@ def _tiles(vertices: np.ndarray, faces: np.ndarray) -> tuple[list[np.ndarray], n
     starts = np.concatenate([[0], np.flatnonzero(np.any(key[1:] != key[:-1], axis=1)) + 1])
     return (np.split(faces[order], starts[1:]), np.minimum.reduceat(lo[order], starts),
             np.maximum.reduceat(hi[order], starts))
-
-
-def _view_box(mvp: np.ndarray, z_low: float, z_high: float) -> tuple[np.ndarray, np.ndarray] | None:
-    """The bounding box (lo, hi) of what the frustum of ``mvp`` (world -> clip) holds between heights
-    ``z_low`` and ``z_high`` (the world's): exact for that convex solid (its corners are the frustum's
-    corners between the heights and the frustum edges' crossings of them). None: nothing in reach."""
-    corners = np.array([[x, y, z, 1.0] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) @ np.linalg.inv(mvp).T
-    c = corners[:, :3] / corners[:, 3:]
-    pts = [p for p in c if z_low <= p[2] <= z_high]
-    for a, b in _CUBE_EDGES:
-        for z in (z_low, z_high):
-            da, db = c[a, 2] - z, c[b, 2] - z
-            if da * db < 0:
-                pts.append(c[a] + (c[b] - c[a]) * (da / (da - db)))
-    if not pts:
-        return None
-    p = np.array(pts)
-    return p.min(0), p.max(0)
-
-
-def _caster_box(view_box, direction, z_high: float, margin: float):
-    """The box that holds every point from which a sun ray reaches ``view_box`` below ``z_high``: the
-    view's box swept towards the sun (``direction``) to that height, grown by ``margin`` (the shadow
-    map's texels). None (every caster) for a view of nothing or a sun at the horizon."""
-    if view_box is None:
-        return None
-    d = np.asarray(direction, float)
-    d = d / np.linalg.norm(d)
-    if d[2] <= 1e-3:
-        return None
-    lo, hi = view_box
-    shift = d * max(0.0, (z_high - lo[2]) / d[2])
-    return np.minimum(lo, lo + shift) - margin, np.maximum(hi, hi + shift) + margin
-
-
-def _reaches(lo: np.ndarray, hi: np.ndarray, box, eps: float = 1e-4) -> np.ndarray:
-    """Which of the boxes ``lo``, ``hi`` (P, 3) meet ``box`` (lo, hi; None: every one): (P,) bool."""
-    if box is None:
-        return np.ones(len(lo), bool)
-    return np.all(lo <= box[1] + eps, axis=1) & np.all(hi >= box[0] - eps, axis=1)
 
 
 def light_matrix(direction, target, extent: float, z_low: float, z_high: float) -> tuple[np.ndarray, float, float]:
@@ -448,12 +407,14 @@ class GLBackend:
                 b.release()
         self._bodies, self._parts = [], []
 
-    def set_bodies(self, bodies: list[Body]) -> list[int]:
+    def set_bodies(self, bodies: list[Body], top: float | None = None) -> list[int]:
         """Replace the world's bodies (buffers of the previous ones are released); returns their ids.
+        ``top``: the height the sun's depth map spans up to (None: its highest caster's; a row built for
+        its views alone gives the top of every plant it left out too, so that its shadows are theirs).
 
         A body wider than ``TILE_ABOVE`` metres (a row of plants, a long bed) is drawn in tiles of its
         triangles (``_tiles``), each with its bounding box, so that a view draws only the tiles its
-        frustum can reach (``_view_box``) and the sun's map only those that can shadow what it sees."""
+        frustum can reach (``camera.frustum_box``) and the sun's map only those that can shadow what it sees."""
         self._release_bodies()
         self._shadow_key = None
         self._generation += 1
@@ -484,7 +445,7 @@ class GLBackend:
         self._lo = np.concatenate(los) if los else np.zeros((0, 3))
         self._hi = np.concatenate(his) if his else np.zeros((0, 3))
         self._casters = np.array([d is not None for _, d in self._parts], bool)
-        self._z_high = z_high if math.isfinite(z_high) else 0.5
+        self._z_high = float(top) if top is not None else z_high if math.isfinite(z_high) else 0.5
         finite = np.isfinite(self._lo[:, 2])
         self._world_z = (float(self._lo[finite, 2].min()), float(self._hi[finite, 2].max())) if finite.any() else None
         return list(range(len(bodies)))
@@ -511,7 +472,7 @@ class GLBackend:
 
     def _shadow_pass(self, lighting: Lighting, target, view_box) -> tuple[bytes, float, float]:
         """Draw the casters' depth from the sun: those whose box meets the region that can shadow
-        ``view_box`` (``_caster_box``; all where it is None). Reused while the plant and the sun stay and
+        ``view_box`` (``camera.sun_swept_box``; all where it is None). Reused while the plant and the sun stay and
         the map drawn holds every caster this view needs; under the same sun, a view that needs one the map
         left out redraws it with every caster (an episode redraws it once at most)."""
         import moderngl
@@ -520,9 +481,9 @@ class GLBackend:
         m, depth_range, side = light_matrix(lighting.direction, target, cfg.shadow_extent, -cfg.bed_height - 0.01,
                                             self._z_high + 0.01)
         key = (self._generation, tuple(lighting.direction), tuple(target))
-        box = None if view_box is None else _caster_box(view_box, lighting.direction, self._world_z[1],
+        box = None if view_box is None else sun_swept_box(view_box, lighting.direction, self._world_z[1],
                                                         4.0 * side / cfg.shadow_map_size)
-        need = frozenset(np.flatnonzero(self._casters & _reaches(self._lo, self._hi, box)).tolist())
+        need = frozenset(np.flatnonzero(self._casters & boxes_meet(self._lo, self._hi, box)).tolist())
         if self._shadow is None:
             tex = self.ctx.depth_texture((cfg.shadow_map_size, cfg.shadow_map_size))
             tex.compare_func = "<="
@@ -555,7 +516,7 @@ class GLBackend:
         shadows = cfg.shadows and bool(self._bodies)
         view = np.array(camera.gl_view_matrix(), float).reshape(4, 4).T
         proj = np.array(camera.gl_projection_matrix(), float).reshape(4, 4).T
-        view_box = None if self._world_z is None or not self.cull else _view_box(proj @ view, *self._world_z)
+        view_box = None if self._world_z is None or not self.cull else frustum_box(proj @ view, *self._world_z)
         if shadows:
             light_mvp, depth_range, texel = self._shadow_pass(lighting, camera.config.target, view_box)  # texel: metres
             prog["bias_const"].value = 1.0 * texel / depth_range
@@ -575,7 +536,7 @@ class GLBackend:
         prog["cloud"].value = float(lighting.cloud)
         prog["shadows"].value = int(shadows)
         prog["eye"].value = tuple(float(x) for x in camera.position)
-        seen = _reaches(self._lo, self._hi, view_box)  # a tile out of the frustum draws no pixel
+        seen = boxes_meet(self._lo, self._hi, view_box)  # a tile out of the frustum draws no pixel
         for i, (parts, texture, _, gloss, tint) in enumerate(self._bodies):
             if not seen[parts.start:parts.stop].any():
                 continue

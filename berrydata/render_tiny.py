@@ -87,8 +87,9 @@ class TinyBackend:
                              specularColor=[0.2, 0.2, 0.2], physicsClientId=c)
         return body
 
-    def set_bodies(self, bodies: list[Body]) -> list[int]:
-        """Remove every body, add these (in order); returns their pybullet body ids."""
+    def set_bodies(self, bodies: list[Body], top: float | None = None) -> list[int]:
+        """Remove every body, add these (in order); returns their pybullet body ids. (``top``, the gl
+        backend's shadow map's reach, does not act here: TinyRenderer fits its own.)"""
         c = self.client
         if self._textures is None:
             # textures live as long as the client: loaded once, never with resetSimulation

@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import mesh as meshes
-from .bed import BedLook, bed_top_mesh
+from .bed import BedLook, beds_mesh
 from .camera import Camera
 from .errors import RecipeError, RendererError, recipe_range
 from .flowers import flower_texture, flowers_mesh
@@ -251,11 +251,7 @@ def scene_bodies(plant: Plant, leaflet_size: float, config: SceneConfig, look: B
     for x, y in plant.crowns:
         m = hole if (x, y) == (0.0, 0.0) else meshes.transformed(hole, np.eye(3), (x, y, 0.0))
         bodies.append(Body(m, "dirt", caster=False, ground=True))
-    if look.wrinkles > 0:  # the folded top, and the box's sloping sides
-        bed = meshes.merge([bed_top_mesh(8.0, config.bed_width, plant.crowns, look),
-                            meshes.box_mesh(8.0, config.bed_width, 0.0, -config.bed_height, 0.1, with_top=False)])
-    else:
-        bed = meshes.box_mesh(8.0, config.bed_width, 0.0, -config.bed_height, 0.1)
+    bed = beds_mesh(look, config.bed_width, config.bed_height, plant.crowns)  # and the beds beside it
     bodies.append(Body(bed, look.mulch, gloss=look.gloss, ground=True))
     bodies.append(Body(meshes.quad_mesh(8.0, 8.0, -config.bed_height, uv_repeat=10.0), look.ground, caster=False,
                        ground=True))
@@ -344,7 +340,7 @@ class Scene:
         """Replace the world's plant (a row of them: ``bed.sample_bed``): every body is removed and the
         world is rebuilt around it, on a bed of ``look`` (None: the paper's)."""
         bodies = scene_bodies(plant, self.leaflet_size, self.config, look)
-        ids = self.backend.set_bodies(bodies)
+        ids = self.backend.set_bodies(bodies, top=None if look is None else look.top)
         self.plant, self.look = plant, look or BedLook()
         self.berry_of_body = {i: b.berry_id for i, b in zip(ids, bodies) if b.berry_id is not None}
         self.berry_meshes = {b.berry_id: b.mesh for b in bodies if b.berry_id is not None}

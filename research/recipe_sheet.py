@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 from pathlib import Path
 
 import cv2
@@ -57,7 +58,7 @@ def main():
     ap.add_argument("--tile", type=int, default=240)
     a = ap.parse_args()
     rows = []
-    for name in a.recipes.split(","):
+    for name in re.split(r",(?![^\[]*\])", a.recipes):  # commas outside [lists]
         sets = [x.split(".", 1)[1] for x in name.split("+")[1:]]
         text = " ".join(sets) if sets else f"--recipe {name}"
         rows.append(np.hstack([label(t, text) for t in recipe_row(name, a.n, a.tile)]))

@@ -304,3 +304,105 @@ def test_a_continuous_ripeness_colours_each_berry_between_the_stages_and_keeps_i
     assert unripe.sum() > 20
     g = lambda im: float(im[unripe][:, 1].astype(int).mean())  # noqa: E731 - green falls as they redden
     assert g(r1.rgb) < g(r0.rgb) - 30
+
+
+BEDS = {"bed.neighbours": 2, "bed.spacing": [0.3, 0.35], "bed.jitter": 0.02, "bed.beds": 1,
+        "bed.bed_pitch": [1.1, 1.3], "bed.wrinkles": [0.01, 0.02]}
+
+
+def test_other_beds_are_drawn_after_the_row_and_planted_like_it():
+    """``bed.beds`` lays beds beside the plant's, ``bed_pitch`` apart, each with a row of plants as its own
+    (drawn after the row: the row and its look are what they were); the bed's record names them."""
+    r = Recipe().override(**ROW)
+    more = r.override(**{"bed.beds": 2, "bed.bed_pitch": [1.0, 1.2]})
+    row, look = plant_world(r, 3, cull=False)
+    rows, looks = plant_world(more, 3, cull=False)
+    assert rows.crowns[:len(row.crowns)] == row.crowns and (look.mulch, look.wrinkles) == (looks.mulch, looks.wrinkles)
+    ys = sorted(looks.beds)
+    assert len(ys) == 4 and 1.0 <= ys[2] <= 1.2 and 2.0 <= ys[3] <= 2.4 and -1.2 <= ys[1] <= -1.0
+    for y in ys:  # each bed its row of 2 * neighbours + 1 plants
+        on = [c for c in rows.crowns if abs(c[1] - y) < 0.1]
+        assert len(on) == 5 and all(abs(c[1] - y) <= 0.02 + 1e-9 for c in on)
+    assert len(rows.crowns) == 25 and looks.to_json()["beds"] == [round(y, 4) for y in looks.beds]
+    assert "beds" not in look.to_json()
+    with pytest.raises(RecipeError, match="bed.beds"):
+        Recipe().override(**{"bed.beds": 3})
+    with pytest.raises(RecipeError, match="bed_pitch"):
+        Recipe().override(**{"bed.beds": 1, "bed.bed_pitch": [0.6, 1.0], "scene.bed_width": 0.5})
+
+
+def test_a_world_built_for_its_views_renders_what_every_plant_renders():
+    """With ``cull`` (collect's), only the neighbours that a plant's views can see or be shadowed by are
+    built: fewer plants, the same images bit for bit (gl, shadows on, low suns)."""
+    from berrydata.bed import seen_or_shadowed
+    from berrydata.scene import Scene
+
+    r = Recipe().override(**{**BEDS, "scene.renderer": "gl", "camera.image_size": 128, "dataset.num_views": 3,
+                             "camera.distance": [0.3, 0.6], "camera.fov_deg": 60.0, "workspace.phi_max": 0.3,
+                             "scene.light_elevation_deg": [35.0, 70.0], "plant.runner_count": [1.0, 0.0]})
+    fewer = 0
+    with Scene(r.scene, leaflet_size=r.plant.leaflet_size) as sc:
+        for pid in range(3):
+            images = {}
+            for cull in (True, False):
+                plant, look = plant_world(r, pid, cull=cull)
+                if cull:
+                    fewer += len(plant.crowns) < 15
+                sc.set_plant(plant, look)
+                images[cull] = [sc.render(view_camera(r, pid, v, rng), rng).rgb
+                                for v in range(3) for rng in [view_rng(r.dataset.seed, pid, v)]]
+            assert all(np.array_equal(a, b) for a, b in zip(images[True], images[False])), pid
+    assert fewer >= 1
+    cam = CameraConfig().at(0.0, 0.0)  # from 0.35 m above the origin: a box 2 m away is not seen...
+    lo, hi = np.array([[2.0, -0.1, 0.0], [-0.1, -0.1, 0.0]]), np.array([[2.2, 0.1, 0.3], [0.1, 0.1, 0.3]])
+    assert seen_or_shadowed([cam], [(0.0, 0.0, 1.0)], lo, hi, -0.1).tolist() == [False, True]
+    # ...but its shadow is, under a sun low on the far side
+    assert seen_or_shadowed([cam], [(0.96, 0.0, 0.28)], lo, hi, -0.1).tolist() == [True, True]
+
+
+def test_runners_are_drawn_last_lie_on_the_bed_and_end_in_a_daughter_plant():
+    from berrydata.mesh import berry_world_mesh, plant_static_mesh
+    from berrydata.plant import plant_bounds
+
+    base, cfg = PlantConfig(), PlantConfig(runner_count=(3.0, 0.0), runner_length=(0.2, 0.4))
+    for pid in range(4):
+        a, p = generate_plant(base, plant_rng(0, pid), pid), generate_plant(cfg, plant_rng(0, pid), pid)
+        assert a.runners == () and len(p.runners) == 3
+        assert [x.center for x in a.berries] == [x.center for x in p.berries]
+        n = len(a.leaf_stems)
+        assert all(np.array_equal(x.path, y.path) for x, y in zip(a.leaf_stems, p.leaf_stems[:n]))
+        assert 6 <= len(p.leaf_stems) - n <= 12  # two to four small leaves at each runner's end
+        for path in p.runners:
+            reach = np.hypot(*path[-1, :2])
+            assert 0.2 * 0.6 <= reach <= 0.4 + 0.015 and np.hypot(*path[0, :2]) < 0.02
+            assert path[:, 2].max() <= 0.06 and path[-4:, 2].max() <= 0.0031  # arches, then lies on the bed
+        daughters = p.leaf_stems[n:]
+        assert all(any(np.allclose(d.path[0], r[-1]) for r in p.runners) for d in daughters)
+        assert all(max(lf[3] for lf in d.leaflets) < 0.35 for d in daughters)
+        # the bounds hold every vertex built
+        lo, hi = plant_bounds(p, cfg.leaflet_size)
+        v = np.vstack([plant_static_mesh(p, cfg.leaflet_size).vertices] + [berry_world_mesh(b).vertices for b in p.berries])
+        assert (v >= lo).all() and (v <= hi).all()
+        row = plant_row([p, p], [(0.0, 0.0), (0.5, 0.1)])
+        assert len(row.runners) == 6 and np.allclose(row.runners[3], p.runners[0] + (0.5, 0.1, 0.0))
+    tab = PlantConfig(runner_count=(6.0, 0.0), runner_length=(0.3, 0.45), hang_beyond=0.1)
+    falls = [r for pid in range(3) for r in generate_plant(tab, plant_rng(0, pid), pid).runners if abs(r[-1, 1]) > 0.15]
+    assert falls and all(r[-1, 2] < -0.05 for r in falls)  # over a tabletop's edge and down
+    with pytest.raises(RecipeError, match="runner_count"):
+        PlantConfig(runner_count=(-1.0, 0.0))
+
+
+def test_a_field_of_view_range_draws_each_views_lens_last():
+    fixed = CameraConfig(distance=(0.5, 1.0), aspect=(0.8, 1.2))
+    wide = CameraConfig(distance=(0.5, 1.0), aspect=(0.8, 1.2), fov=(45.0, 80.0))
+    assert CameraConfig(fov=(60.0, 70.0)).varies
+    fovs = []
+    for seed in range(20):
+        a, b = fixed.view(0.1, 0.2, np.random.default_rng(seed)), wide.view(0.1, 0.2, np.random.default_rng(seed))
+        assert (a.config.radius, a.config.target, a.aspect) == (b.config.radius, b.config.target, b.aspect)
+        assert 45.0 <= b.config.fov_deg <= 80.0 and b.config.fov is None
+        assert math.isclose(b.K[0, 0], 208 / math.tan(math.radians(b.config.fov_deg) / 2))
+        fovs.append(b.config.fov_deg)
+    assert max(fovs) - min(fovs) > 15
+    with pytest.raises(RecipeError, match="fov"):
+        CameraConfig(fov=(80.0, 45.0))
