@@ -19,7 +19,7 @@ This module is the single home of berry's geometry. Conventions:
 
 from __future__ import annotations
 
-import dataclasses
+import copy
 import math
 from dataclasses import dataclass, field
 
@@ -187,9 +187,11 @@ class CameraConfig:
         lo, hi = self.aspect
         aspect = float(math.exp(rng.uniform(math.log(lo), math.log(hi))))
         fov = float(rng.uniform(*self.fov)) if self.fov is not None else self.fov_deg  # drawn last
-        fixed = dataclasses.replace(self, radius=radius, target=tuple((np.array(self.target) + shift).tolist()),
-                                    fov_deg=fov, distance=None, target_jitter=(0.0, 0.0, 0.0), aspect=(1.0, 1.0),
-                                    fov=None)
+        fixed = copy.copy(self)  # the drawn values set on a copy (dataclasses.replace would check them all again)
+        for name, value in (("radius", radius), ("target", tuple((np.array(self.target) + shift).tolist())),
+                            ("fov_deg", fov), ("distance", None), ("target_jitter", (0.0, 0.0, 0.0)),
+                            ("aspect", (1.0, 1.0)), ("fov", None)):
+            object.__setattr__(fixed, name, value)
         return Camera(theta=float(theta), phi=float(phi), config=fixed, aspect=aspect)
 
     def at(self, theta: float, phi: float) -> "Camera":

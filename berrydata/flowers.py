@@ -8,12 +8,13 @@ v >= 0.5 (yellow with darker stamens), buds and stalks in u >= 0.5, v < 0.5 (gre
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
 import trimesh
 
-from .mesh import _mesh, _noise, merge, tubes_mesh
+from .mesh import _mesh, _noise, tubes_mesh
 from .plant import Flower
 
 __all__ = ["FLOWER_REGIONS", "flowers_mesh", "flower_texture"]
@@ -38,8 +39,9 @@ def _frame(normal) -> np.ndarray:
     return np.stack([x, np.cross(n, x), n], 1)
 
 
-def _fan(points2d: np.ndarray, centre2d, lift: np.ndarray, R: np.ndarray, origin, region: str) -> trimesh.Trimesh:
-    """A double-sided triangle fan in the flower's plane: ``points2d`` (K, 2) rim, ``lift`` (K,) heights."""
+def _fan(points2d: np.ndarray, centre2d, lift: np.ndarray, R: np.ndarray, origin, region: str):
+    """A double-sided triangle fan in the flower's plane: ``points2d`` (K, 2) rim, ``lift`` (K,) heights;
+    (vertices, faces, uv) arrays."""
     k = len(points2d)
     local = np.vstack([[*centre2d, 0.0], np.column_stack([points2d, lift])])
     verts = local @ R.T + np.asarray(origin)
@@ -50,13 +52,17 @@ def _fan(points2d: np.ndarray, centre2d, lift: np.ndarray, R: np.ndarray, origin
     span = np.ptp(points2d, axis=0).max() or 1.0
     uv2 = (local[:, :2] - local[:, :2].min(0)) / span
     uv = _uv(region, uv2[:, 0], uv2[:, 1])
-    return _mesh(np.vstack([verts, verts]), faces, np.vstack([uv, uv]))
+    return np.vstack([verts, verts]), faces, np.vstack([uv, uv])
 
 
-def _open_flower(f: Flower) -> list[trimesh.Trimesh]:
+_PETAL_T = np.linspace(0, 2 * math.pi, 10, endpoint=False)
+_CENTRE_T = np.linspace(0, 2 * math.pi, 8, endpoint=False)
+
+
+def _open_flower(f: Flower) -> list[tuple]:
     R, r = _frame(f.normal), f.radius
     parts = []
-    t = np.linspace(0, 2 * math.pi, 10, endpoint=False)
+    t = _PETAL_T
     for k in range(5):  # five petals: ellipses round the centre, cupped a little upwards
         a = f.spin + 2 * math.pi * k / 5
         c, s = math.cos(a), math.sin(a)
@@ -64,19 +70,36 @@ def _open_flower(f: Flower) -> list[trimesh.Trimesh]:
         px, py = 0.52 * r * c + ex * c - ey * s, 0.52 * r * s + ex * s + ey * c
         lift = 0.18 * r * (np.hypot(px, py) / r) ** 2
         parts.append(_fan(np.column_stack([px, py]), (0.52 * r * c, 0.52 * r * s), lift, R, f.center, "petal"))
-    t = np.linspace(0, 2 * math.pi, 8, endpoint=False)
+    t = _CENTRE_T
     centre = np.column_stack([0.28 * r * np.cos(t), 0.28 * r * np.sin(t)])
     parts.append(_fan(centre, (0.0, 0.0), np.full(8, 0.08 * r), R, np.asarray(f.center) + 0.0012 * R[:, 2], "centre"))
     return parts
 
 
-def _bud(f: Flower) -> trimesh.Trimesh:
-    s = trimesh.creation.icosphere(subdivisions=1, radius=f.radius)
-    v = s.vertices * np.array([1.0, 1.0, 1.3])  # a little taller than wide, along its normal
+@functools.lru_cache(maxsize=1)
+def _subdivided_icosahedron():
+    ico = trimesh.creation.icosahedron().subdivide()
+    v, faces = np.array(ico.vertices), np.array(ico.faces)
+    v.setflags(write=False)
+    faces.setflags(write=False)
+    return v, faces
+
+
+def _sphere(radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """``trimesh.creation.icosphere(subdivisions=1, radius=radius)``'s vertices and faces, the same
+    numbers, without building the icosahedron each time."""
+    v, faces = _subdivided_icosahedron()
+    scalar = np.sqrt(np.dot(v ** 2, [1, 1, 1]))
+    return v + (v / scalar.reshape((-1, 1))) * (float(radius) - scalar).reshape((-1, 1)), faces
+
+
+def _bud(f: Flower) -> tuple:
+    sphere, faces = _sphere(f.radius)
+    v = sphere * np.array([1.0, 1.0, 1.3])  # a little taller than wide, along its normal
     R = _frame(f.normal)
     uvz = (v[:, 2] / (1.3 * f.radius) + 1) / 2
     ang = (np.arctan2(v[:, 1], v[:, 0]) / (2 * math.pi)) % 1.0
-    return _mesh(v @ R.T + np.asarray(f.center), s.faces, _uv("green", ang, uvz))
+    return v @ R.T + np.asarray(f.center), faces, _uv("green", ang, uvz)
 
 
 def flowers_mesh(flowers) -> trimesh.Trimesh | None:
@@ -86,9 +109,11 @@ def flowers_mesh(flowers) -> trimesh.Trimesh | None:
     parts = []
     for f in flowers:
         parts += _open_flower(f) if f.is_open else [_bud(f)]
-    stalks = np.stack([f.stalk for f in flowers])
-    parts.append(tubes_mesh(stalks, STALK_RADIUS, 4, region=FLOWER_REGIONS["green"]))
-    return merge(parts)
+    stalks = tubes_mesh(np.stack([f.stalk for f in flowers]), STALK_RADIUS, 4, region=FLOWER_REGIONS["green"])
+    parts.append((stalks.vertices, stalks.faces, stalks.visual.uv))
+    offsets = np.cumsum([0] + [len(v) for v, _, _ in parts[:-1]])
+    return _mesh(np.concatenate([v for v, _, _ in parts]), np.concatenate([fc + o for (_, fc, _), o in zip(parts, offsets)]),
+                 np.concatenate([uv for _, _, uv in parts]))
 
 
 def flower_texture(rng: np.random.Generator, size: int = 64) -> np.ndarray:

@@ -71,6 +71,36 @@ def _mesh(vertices, faces, uv) -> trimesh.Trimesh:
     return m
 
 
+def vertex_normals(m: trimesh.Trimesh) -> np.ndarray:
+    """``m.vertex_normals`` as trimesh computes it (each face's unit normal weighted by the angle of its
+    corner at the vertex, summed per vertex, unitized: ``trimesh.geometry.weighted_vertex_normals``), the
+    same numbers (tested), summed by ``np.bincount`` instead of through a sparse matrix and caches:
+    ~2x faster on a plant's meshes."""
+    V, F = np.asarray(m.vertices, np.float64), np.asarray(m.faces)
+    if len(F) == 0:
+        return m.vertex_normals
+    tri = V[F]
+    vec = tri[:, 1:] - tri[:, :2]  # trimesh.triangles.cross: (b - a) x (c - b)
+    a, b = vec[:, 0], vec[:, 1]
+    crosses = np.stack([a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
+                        a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]], 1)
+    unit, valid = trimesh.util.unitize(crosses, check_valid=True)
+    normals = unit if valid.all() else np.zeros((len(F), 3))
+    if not valid.all():
+        normals[valid] = unit
+    angles = trimesh.triangles.angles(tri)
+    ok = trimesh.util.diagonal_dot(normals, normals) > 0.5
+    if not ok.all():
+        F, normals, angles = F[ok], normals[ok], angles[ok]
+    if not angles.all():
+        weight = np.bincount(F.ravel(), weights=angles.ravel(), minlength=len(V))
+        angles = np.where(weight[F] > 0.0, angles, 1.0)
+    terms = normals[:, None, :] * angles[:, :, None]  # (F, 3 corners, 3)
+    idx = F.ravel()
+    summed = np.stack([np.bincount(idx, weights=terms[:, :, k].ravel(), minlength=len(V)) for k in range(3)], 1)
+    return trimesh.util.unitize(summed)
+
+
 def _region_uv(region, u, v):
     u0, v0, u1, v1 = PLANT_REGIONS[region] if isinstance(region, str) else region
     # keep half a texel-ish margin away from the quadrant borders
@@ -110,7 +140,31 @@ def berry_mesh(radius: float, elongation: float = 1.2, shoulder: float = 0.32, n
     radius ``radius`` metres exactly: the berry's annotated sphere is this sphere.
     ``elongation`` is length / width, ``shoulder`` in (0, 1) where along the axis it is widest.
     """
+    return _mesh(*_berry_arrays(radius, elongation, shoulder, n_around, n_along, n_sepals))
+
+
+@functools.lru_cache(maxsize=8)
+def _berry_grid(n_around: int, n_along: int):
+    """What every berry's flesh shares: ring parameters s, angles, uv and the quads' faces (read-only)."""
     s = np.linspace(0.0, 1.0, n_along + 1)
+    ang = np.linspace(0.0, 2 * math.pi, n_around + 1)  # duplicated seam for the texture
+    vv = BERRY_FLESH_V[1] - (BERRY_FLESH_V[1] - BERRY_FLESH_V[0]) * s
+    uvs = np.stack([np.tile(ang / (2 * math.pi), n_along + 1), np.repeat(vv, n_around + 1)], 1)
+    w = n_around + 1
+    i, k = np.meshgrid(np.arange(n_along), np.arange(n_around), indexing="ij")
+    a0, a1 = i * w + k, i * w + k + 1
+    b0, b1 = a0 + w, a1 + w
+    # outward-facing, counter-clockwise seen from outside
+    faces = np.stack([np.stack([a0, b0, b1], -1), np.stack([a0, b1, a1], -1)], 2).reshape(-1, 3)
+    out = (s, ang, np.cos(ang)[None, :], np.sin(ang)[None, :], uvs, faces)
+    for a in out:
+        a.setflags(write=False)
+    return out
+
+
+def _berry_arrays(radius, elongation, shoulder, n_around, n_along, n_sepals):
+    """``berry_mesh``'s vertices (V, 3), faces (F, 3) and uv (V, 2), as plain arrays."""
+    s, ang, cos_a, sin_a, uvs, faces = _berry_grid(n_around, n_along)
     # rounded shoulders (a quarter ellipse) down to ``shoulder``, then a convex taper to the tip
     top = np.sqrt(np.clip(1.0 - (1.0 - s / shoulder) ** 2, 0.0, 1.0))
     bottom = 1.0 - np.clip((s - shoulder) / (1.0 - shoulder), 0.0, 1.0) ** 1.7
@@ -120,23 +174,12 @@ def berry_mesh(radius: float, elongation: float = 1.2, shoulder: float = 0.32, n
     length = elongation * width
     rho = 0.5 * width * prof  # radius of each ring
     z = 0.5 * length - length * s  # top at +L/2, tip at -L/2
-    ang = np.linspace(0.0, 2 * math.pi, n_around + 1)  # duplicated seam for the texture
     # rings along the axis (poles included as degenerate rings), vertices ring-major
-    verts = np.stack([(rho[:, None] * np.cos(ang)[None, :]).ravel(), (rho[:, None] * np.sin(ang)[None, :]).ravel(),
-                      np.repeat(z, n_around + 1)], 1)
-    vv = BERRY_FLESH_V[1] - (BERRY_FLESH_V[1] - BERRY_FLESH_V[0]) * s
-    uvs = np.stack([np.tile(ang / (2 * math.pi), n_along + 1), np.repeat(vv, n_around + 1)], 1)
-    w = n_around + 1
-    i, k = np.meshgrid(np.arange(n_along), np.arange(n_around), indexing="ij")
-    a0, a1 = i * w + k, i * w + k + 1
-    b0, b1 = a0 + w, a1 + w
-    # outward-facing, counter-clockwise seen from outside
-    faces = np.stack([np.stack([a0, b0, b1], -1), np.stack([a0, b1, a1], -1)], 2).reshape(-1, 3)
+    verts = np.stack([(rho[:, None] * cos_a).ravel(), (rho[:, None] * sin_a).ravel(), np.repeat(z, n_around + 1)], 1)
     # drop degenerate triangles at the poles
     tri = verts[faces]
     area = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
-    faces = faces[area > 1e-12]
-    flesh = _mesh(verts, faces, uvs)
+    flesh_f = faces[area > 1e-12]
     # Calyx: a star of thin sepals from a small cap over the top, lying on the shoulders, both sides.
     sep_v, sep_f, sep_uv = [], [], []
     cap_r = 0.14 * width
@@ -171,29 +214,46 @@ def berry_mesh(radius: float, elongation: float = 1.2, shoulder: float = 0.32, n
         sep_uv.append([0.5 + 0.1 * math.cos(t), 0.5 * (cv0 + cv1)])
     for k in range(8):
         sep_f.append([o, o + 1 + k, o + 1 + (k + 1) % 8])
-    calyx = _mesh(sep_v, sep_f, sep_uv)
-    # the back side with vertices of its own, so that each side gets its own normals
-    calyx_back = _mesh(sep_v, np.asarray(sep_f)[:, ::-1], sep_uv)
-    m = merge([flesh, calyx, calyx_back])
-    # bounding sphere on the axis: minimise the maximum distance over the centre height
-    V = np.array(m.vertices)  # a plain array: trimesh's tracked arrays cost 10x on these small sums
+    # the flesh, the calyx and its back side with vertices of its own (each side its own normals)
+    sv, sf, suv = np.asarray(sep_v, float), np.asarray(sep_f, np.int64), np.asarray(sep_uv, float)
+    n0, n1 = len(verts), len(verts) + len(sv)
+    V = np.concatenate([verts, sv, sv])
+    F = np.concatenate([flesh_f, sf + n0, sf[:, ::-1] + n1])
+    uv = np.concatenate([uvs, suv, suv])
+    V = V - np.array([0.0, 0.0, _sphere_centre(V)])
+    V *= radius / np.sqrt((V ** 2).sum(1)).max()
+    return V, F, uv
+
+
+def _sphere_centre(V: np.ndarray) -> float:
+    """The height on the z axis that minimises the largest distance to the vertices ``V`` (N, 3): the
+    bounding sphere's centre of a berry, by a ternary search of 60 steps."""
     rr = V[:, 0] ** 2 + V[:, 1] ** 2
     lo, hi = V[:, 2].min(), V[:, 2].max()
+    # The search below sees only the vertices that can be the farthest from a centre in [lo, hi], and finds
+    # what it finds over all of them, bit for bit: at one height only the one farthest from the axis (the
+    # sum's rounding is monotonic), and of those none that another beats by more than 1e-9 at both ends
+    # (the squared distances differ by a line in the centre's height; rounding errs by ~1e-16)
+    zs, first = np.unique(V[:, 2], return_inverse=True)
+    far = np.full(len(zs), -np.inf)
+    np.maximum.at(far, first, rr)
+    ends = far[:, None] + (zs[:, None] - np.array([lo, hi])[None]) ** 2  # (K, 2)
+    beaten = ((ends[None, :, 0] > ends[:, None, 0] + 1e-9) & (ends[None, :, 1] > ends[:, None, 1] + 1e-9)).any(1)
+    cand = list(zip(zs[~beaten].tolist(), far[~beaten].tolist()))
+    lo, hi = float(lo), float(hi)
     for _ in range(60):  # the farthest-vertex distance is convex in the centre height: ternary search
         m1, m2 = lo + (hi - lo) / 3, hi - (hi - lo) / 3
-        if (rr + (V[:, 2] - m1) ** 2).max() < (rr + (V[:, 2] - m2) ** 2).max():
+        if max(f + (z - m1) * (z - m1) for z, f in cand) < max(f + (z - m2) * (z - m2) for z, f in cand):
             hi = m2
         else:
             lo = m1
-    V = V - np.array([0.0, 0.0, 0.5 * (lo + hi)])
-    V *= radius / np.sqrt((V ** 2).sum(1)).max()
-    return _mesh(V, m.faces, m.visual.uv)
+    return 0.5 * (lo + hi)
 
 
 def berry_world_mesh(berry: Berry, n_around: int = 16, n_along: int = 12) -> trimesh.Trimesh:
     """The berry's mesh in world coordinates (metres)."""
-    m = berry_mesh(berry.radius, berry.shape[0], berry.shape[1], n_around, n_along)
-    return transformed(m, quat_to_matrix(berry.orientation), berry.center)
+    V, F, uv = _berry_arrays(berry.radius, berry.shape[0], berry.shape[1], n_around, n_along, 8)
+    return _mesh(V @ np.asarray(quat_to_matrix(berry.orientation)).T + np.asarray(berry.center), F, uv)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -47,6 +47,7 @@ import sys
 import numpy as np
 
 from .camera import Camera, boxes_meet, frustum_box, sun_swept_box
+from .mesh import vertex_normals
 from .errors import RendererError
 from .scene import Body, Lighting, SceneConfig, scene_textures
 
@@ -424,7 +425,7 @@ class GLBackend:
         for b in bodies:
             m = b.mesh
             verts = np.asarray(m.vertices, np.float64)
-            v = np.hstack([verts, m.vertex_normals, m.visual.uv]).astype(np.float32)
+            v = np.hstack([verts, vertex_normals(m), m.visual.uv]).astype(np.float32)
             vbo = ctx.buffer(v.tobytes())
             bufs, first = [vbo], len(self._parts)
             tiles, lo, hi = _tiles(verts, np.asarray(m.faces))

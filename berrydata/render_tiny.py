@@ -20,6 +20,7 @@ import cv2
 import numpy as np
 
 from .camera import Camera
+from .mesh import vertex_normals
 from .scene import Body, Lighting, SceneConfig, scene_textures
 
 __all__ = ["TinyBackend", "TINY_PIXEL_OFFSET"]
@@ -79,7 +80,7 @@ class TinyBackend:
             vertices=mesh.vertices.tolist(),
             indices=mesh.faces.ravel().tolist(),
             uvs=mesh.visual.uv.tolist(),
-            normals=mesh.vertex_normals.tolist(),
+            normals=vertex_normals(mesh).tolist(),
             physicsClientId=c,
         )
         body = pb.createMultiBody(baseMass=0, baseVisualShapeIndex=vs, basePosition=[0.0, 0.0, 0.0], physicsClientId=c)

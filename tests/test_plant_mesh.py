@@ -77,3 +77,48 @@ def test_plant_static_mesh_budget():
     m = mesh.plant_static_mesh(p, 0.11)
     assert len(m.faces) < 25000
     assert np.isfinite(m.vertices).all()
+
+
+def test_the_fast_paths_give_the_numbers_of_the_slow_ones():
+    """Building a world is faster than it was and builds the same numbers: the vertex normals are
+    trimesh's (angle-weighted), a berry's sphere centre is the ternary search's over every vertex, a
+    bud is trimesh's icosphere."""
+    import trimesh
+
+    from berrydata.flowers import _sphere
+    from berrydata.recipe import load_recipe
+    from berrydata.render import plant_world
+    from berrydata.scene import scene_bodies
+
+    r = load_recipe("field")
+    plant, look = plant_world(r, 0)
+    for b in scene_bodies(plant, r.plant.leaflet_size, r.scene, look):
+        assert np.array_equal(mesh.vertex_normals(b.mesh), b.mesh.vertex_normals), b.texture
+    tri = trimesh.Trimesh([[0, 0, 0], [1, 0, 0], [2, 0, 0], [0, 1, 0]], [[0, 1, 2], [0, 1, 3]], process=False)
+    assert np.array_equal(mesh.vertex_normals(tri), tri.vertex_normals)  # a degenerate face left out alike
+
+    def every_vertex(V):  # the search as it was: every vertex at every step
+        rr = V[:, 0] ** 2 + V[:, 1] ** 2
+        lo, hi = V[:, 2].min(), V[:, 2].max()
+        for _ in range(60):
+            m1, m2 = lo + (hi - lo) / 3, hi - (hi - lo) / 3
+            if (rr + (V[:, 2] - m1) ** 2).max() < (rr + (V[:, 2] - m2) ** 2).max():
+                hi = m2
+            else:
+                lo = m1
+        return 0.5 * (lo + hi)
+
+    rng = np.random.default_rng(0)
+    for _ in range(150):
+        e, s = rng.uniform(1.0, 1.7), rng.uniform(0.2, 0.45)
+        m = mesh.berry_mesh(0.02, e, s)
+        V, _, _ = mesh._berry_arrays(1.0, e, s, 16, 12, 8)  # a berry's vertices, shifted up a little
+        V = V + np.array([0.0, 0.0, rng.uniform(0.0, 0.3)])
+        assert mesh._sphere_centre(V) == every_vertex(V)
+        assert abs(np.linalg.norm(m.vertices, axis=1).max() - 0.02) < 1e-12
+    cloud = rng.normal(size=(300, 3))  # any cloud of points, not only a berry's
+    assert mesh._sphere_centre(cloud) == every_vertex(cloud)
+    for radius in (0.004, 0.0061, 0.008):
+        ico = trimesh.creation.icosphere(subdivisions=1, radius=radius)
+        v, f = _sphere(radius)
+        assert np.array_equal(v, ico.vertices) and np.array_equal(f, ico.faces)
