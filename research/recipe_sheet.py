@@ -8,8 +8,10 @@ applied, no boxes); last row: ``n`` photographs from ``--photos`` (any folder of
 recursively, in name order). A recipe may carry overrides after ``+``, each KEY=VALUE with a JSON value,
 as a row of its own (``docs/appearance.jpg``):
 
-    python -m research.recipe_sheet --photos datasets/field-sample --out docs/appearance.jpg \
-        --recipes 'field,field+plant.leaf_variety=1+plant.old_leaves=0.3,field+scene.overcast=1,field+plant.ripeness_spread=0.9'
+    python -m research.recipe_sheet --photos datasets/field-sample --out docs/appearance.jpg --tile 200 \
+        --recipes 'field,field+plant.leaf_variety=1+plant.old_leaves=0.3,field+scene.overcast=1,field+plant.ripeness_spread=0.9,field+plant.runner_count=[3,1]+plant.leaf_stems=[16,3],field+bed.beds=1+camera.distance=[1.2,1.5]+camera.fov=[70,75]'
+
+Commas inside a list value ([3,1]) do not separate recipes.
 """
 from __future__ import annotations
 
