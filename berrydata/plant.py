@@ -10,6 +10,7 @@ Units: metres and radians. Orientations are unit quaternions (x, y, z, w) as pyb
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 
@@ -337,9 +338,18 @@ def _cross(a, b) -> np.ndarray:
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
-def _bezier(p0, p1, p2, n: int) -> np.ndarray:
+@functools.lru_cache(maxsize=16)
+def _bezier_weights(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     t = np.linspace(0.0, 1.0, n)[:, None]
-    return (1 - t) ** 2 * p0 + 2 * (1 - t) * t * p1 + t ** 2 * p2
+    w = ((1 - t) ** 2, 2 * (1 - t) * t, t ** 2)
+    for a in w:
+        a.setflags(write=False)
+    return w
+
+
+def _bezier(p0, p1, p2, n: int) -> np.ndarray:
+    a, b, c = _bezier_weights(n)  # the same weights for every curve of n points
+    return a * p0 + b * p1 + c * p2
 
 
 def _berry_pose(rng, yaw: float, radius: float, dist: float, cfg: PlantConfig):
