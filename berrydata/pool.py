@@ -36,7 +36,7 @@ PLANTS_PER_PROCESS = 50  # ~450 MB of pybullet's leak per process at most, one p
 def start_context(start: str = "auto") -> mp.context.BaseContext:
     """The multiprocessing context: "auto" is fork unless this process holds a GL context, then spawn."""
     if start == "auto":
-        gl = sys.modules.get("berrydata.render_gl")
+        gl = sys.modules.get("berrydata.gl_context")
         start = "spawn" if gl is not None and gl.holds_context() else "fork"
     if start not in ("fork", "spawn", "forkserver"):
         raise ValueError(f"start must be auto, fork, spawn or forkserver, got {start!r}")

@@ -377,3 +377,20 @@ def test_an_overcast_sky_fills_in_fades_the_sun_and_its_shadows_and_is_drawn_las
     for bad in ({"overcast": 1.5}, {"overcast": True}, {"cloud": (0.0, 0.5)}, {"cloud": (0.8, 0.5)}):
         with pytest.raises(RecipeError, match=next(iter(bad))):
             SceneConfig(**bad)
+
+
+def test_the_probe_child_imports_the_context_alone():
+    """The renderer's probe runs in a child process that imports ``berrydata.gl_context`` only: no
+    meshes, no scene, no pybullet (which cost the child ~1.5 s before its context)."""
+    import subprocess
+    import sys
+
+    code = ("import sys, berrydata.gl_context\n"
+            "heavy = [m for m in ('trimesh', 'pybullet', 'berrydata.scene', 'berrydata.mesh', 'scipy') if m in sys.modules]\n"
+            "print(heavy)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
+    from berrydata import render_gl
+    from berrydata.gl_context import gl_context, probe
+
+    assert render_gl.gl_context is gl_context and render_gl.probe is probe  # still importable from render_gl
