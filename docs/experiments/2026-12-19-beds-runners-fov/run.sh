@@ -19,3 +19,7 @@ python $R/pairs.py --runs 5 "$(c $NEW2 field)" "$(c $NEW2 paper)" > $R/pairs_fie
 python $R/pairs.py --runs 5 "$(c $NEW2 field)" "$(c $NEW field)" > $R/pairs_field_fast_new.txt
 (cd $NEW2 && python $PWD/$R/sizes.py --rounds 3 paper field tabletop) > $R/sizes.txt
 (cd $NEW2 && PYTHONPATH=$NEW2 python $PWD/$R/per_view.py field paper tabletop paper) > $R/per_view.txt
+# the start-up: NEW3 a checkout of commit d173329 (the probe's child imports the context alone), OLD3 of e43439f (before it)
+d() { echo "cd $1 && python -m berrydata collect --out /tmp/start-$(basename $1) --overwrite $2"; }
+python $R/pairs.py --runs 5 "$(d $NEW3 '--plants 1 --views 1')" "$(d $OLD3 '--plants 1 --views 1')" > $R/pairs_start_1x1.txt
+python $R/pairs.py --runs 5 "$(d $NEW3 '')" "$(d $OLD3 '')" > $R/pairs_start_demo.txt
