@@ -95,6 +95,10 @@ class TrainConfig:
                             min=0, max=1)
     close_mosaic: int = setting(0, "With --mosaic: no mosaics in the last N epochs (YOLOv8's close_mosaic; 0: mosaics "
                                 "in every epoch).", min=0)
+    scale_jitter: float = setting(0.25, "Each training image rescaled about its centre by U(1 - j, 1 + j) (YOLOv2's "
+                                  "jitter, 0.25; 0: no rescale).", min=0, max=0.9)
+    close_scale: int = setting(0, "No rescale in the last N epochs (as --close-mosaic; 0: --scale-jitter in every "
+                               "epoch).", min=0)
     ema: float = setting(0.999, "Decay of an exponential moving average of the weights, validated and saved "
                          "(0: none).", min=0, max=1, max_open=True)
     positive_iou: float = setting(0.35, "Anchors of shape IoU >= this with a box learn it besides the best one "
@@ -156,4 +160,4 @@ class TrainConfig:
 
 # what a resumed run must share with the run it continues (the rest: where it runs, its epochs, its data)
 COMPARED_ON_RESUME = ("model", "width", "head", "assign", "img", "batch", "lr", "optimizer", "weight_decay", "warmup_epochs", "anchors",
-                      "augment", "multiscale", "mosaic", "close_mosaic", "ema", "positive_iou", "box_loss", "obj_loss", "cells", "seed")
+                      "augment", "multiscale", "mosaic", "close_mosaic", "scale_jitter", "close_scale", "ema", "positive_iou", "box_loss", "obj_loss", "cells", "seed")

@@ -51,6 +51,13 @@ def mosaic_share(cfg: TrainConfig, epoch: int) -> float:
     return cfg.mosaic if epoch < cfg.epochs - cfg.close_mosaic else 0.0
 
 
+def epoch_augment(cfg: TrainConfig, epoch: int) -> Augment:
+    """The augmentation of epoch ``epoch`` (0-based): its share of mosaics (``mosaic_share``) and its
+    rescale range, 1 -+ ``cfg.scale_jitter``, or none (1, 1) in the last ``cfg.close_scale`` epochs."""
+    j = cfg.scale_jitter if epoch < cfg.epochs - cfg.close_scale else 0.0
+    return Augment(mosaic=mosaic_share(cfg, epoch), scale=(1.0 - j, 1.0 + j))
+
+
 def _resize_batch(x: torch.Tensor, t: Targets, size: int) -> tuple[torch.Tensor, Targets]:
     s = size / x.shape[-1]
     return F.interpolate(x, size=(size, size), mode="bilinear", align_corners=False), \
@@ -134,7 +141,7 @@ def _train(cfg: TrainConfig, d: Dist, progress: bool, log) -> dict:
     # -- data
     tr_ann, tr_root = resolve_split(cfg.data, cfg.train_split)
     va_ann, va_root = resolve_split(cfg.data, cfg.val_split)
-    train_ds = CocoDetection(tr_ann, tr_root, cfg.img, Augment(mosaic=cfg.mosaic) if cfg.augment else None, cfg.seed)
+    train_ds = CocoDetection(tr_ann, tr_root, cfg.img, epoch_augment(cfg, 0) if cfg.augment else None, cfg.seed)
     val_ds = CocoDetection(va_ann, va_root, cfg.img)
     if len(train_ds) == 0:
         raise DetError(f"the {cfg.train_split!r} split of {cfg.data} has no images")
@@ -233,7 +240,7 @@ def _train(cfg: TrainConfig, d: Dist, progress: bool, log) -> dict:
     for epoch in range(start_epoch, cfg.epochs):
         train_ds.set_epoch(epoch)
         if cfg.augment:
-            train_ds.augment = Augment(mosaic=mosaic_share(cfg, epoch))
+            train_ds.augment = epoch_augment(cfg, epoch)
         sampler.set_epoch(epoch)  # permutation seed: seed * 1000 + epoch
         loader = torch.utils.data.DataLoader(train_ds, batch_size=cfg.batch // d.world, sampler=sampler,
                                              num_workers=cfg.workers, collate_fn=collate, drop_last=False,

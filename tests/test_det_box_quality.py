@@ -100,6 +100,29 @@ def test_close_mosaic_turns_mosaics_off_for_the_last_epochs():
     assert [mosaic_share(TrainConfig(data="d", out="o", epochs=3, mosaic=0.5), e) for e in range(3)] == [0.5] * 3
 
 
+def test_the_scale_jitter_is_a_setting_with_its_schedule():
+    """--scale-jitter j rescales each training image by U(1 - j, 1 + j) (the default 0.25: the rescale
+    every earlier run had, the same Augment); --close-scale N turns it off for the last N epochs."""
+    from berrydet.train import epoch_augment
+
+    assert epoch_augment(TrainConfig(data="d", out="o"), 0) == Augment()
+    cfg = TrainConfig(data="d", out="o", epochs=4, scale_jitter=0.5, close_scale=1, mosaic=0.25, close_mosaic=2)
+    assert [epoch_augment(cfg, e).scale for e in range(4)] == [(0.5, 1.5)] * 3 + [(1.0, 1.0)]
+    assert [epoch_augment(cfg, e).mosaic for e in range(4)] == [0.25, 0.25, 0.0, 0.0]
+    img = np.full((64, 64, 3), 100, np.uint8)
+    t = np.array([[16.0, 16.0, 48.0, 40.0, 1.0, 0.0]], np.float32)
+    sides = []
+    for seed in range(40):  # no translation or flip: a box's width is 32 times the drawn scale
+        aug = Augment(scale=(0.5, 1.5), translate=0.0, flip=0.0, min_visible=0.0)
+        _, moved = _augment(img, t, aug, np.random.default_rng(seed))
+        sides.append(float(moved[0, 2] - moved[0, 0]) / 32)
+    assert 0.5 <= min(sides) < 0.7 and 1.3 < max(sides) <= 1.5
+    _, still = _augment(img, t, Augment(scale=(1.0, 1.0), translate=0.0, flip=0.0), np.random.default_rng(0))
+    assert np.allclose(still[0, :4], t[0, :4])
+    with pytest.raises(DetError, match="scale_jitter|scale-jitter"):
+        TrainConfig(data="d", out="o", scale_jitter=1.0)
+
+
 @pytest.mark.parametrize("size", [(96, 96), (128, 64)])
 def test_the_stride_8_model_predicts_on_8_px_cells(size):
     m = YOLO("yolov2-tiny-s8", 2, width=0.25).eval()
