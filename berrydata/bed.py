@@ -99,6 +99,19 @@ class BedLook:
                 "gloss": round(self.gloss, 4), **({"beds": [round(y, 4) for y in self.beds]} if self.beds else {})}
 
 
+def _row_places(cfg: BedConfig, rng: np.random.Generator, x0: float, y: float) -> list[tuple[float, float]]:
+    """The (x, y) of ``cfg.neighbours`` plants on each side of a crown at (x0, y) along its row (x), first
+    the +x side, then the -x side: a spacing drawn per gap, each shifted by up to ``jitter``."""
+    places = []
+    for side in (1, -1):
+        x = x0
+        for _ in range(cfg.neighbours):
+            x += side * rng.uniform(*cfg.spacing)
+            j = rng.uniform(-cfg.jitter, cfg.jitter, 2)
+            places.append((x + float(j[0]), y + float(j[1])))
+    return places
+
+
 def sample_bed(cfg: BedConfig, plant_cfg: PlantConfig, seed: int, plant: Plant, views=None,
                ground: float = 0.0) -> tuple[Plant, BedLook]:
     """The row around ``plant`` (plant i of the dataset of ``seed``), the other beds' rows, and its bed's look.
@@ -114,13 +127,7 @@ def sample_bed(cfg: BedConfig, plant_cfg: PlantConfig, seed: int, plant: Plant, 
     rng = bed_rng(seed, plant.plant_id)
     look = BedLook(MULCHES[cfg.mulch[int(rng.integers(len(cfg.mulch)))]], cfg.ground[int(rng.integers(len(cfg.ground)))],
                    float(rng.uniform(*cfg.wrinkles)), float(rng.uniform(*cfg.gloss)), int(rng.integers(2 ** 31)), 0.03)
-    places = []  # (x, y) of each neighbour, numbered from 1 in drawing order
-    for side in (1, -1):
-        x = 0.0
-        for _ in range(cfg.neighbours):
-            x += side * rng.uniform(*cfg.spacing)
-            j = rng.uniform(-cfg.jitter, cfg.jitter, 2)
-            places.append((x + float(j[0]), float(j[1])))
+    places = _row_places(cfg, rng, 0.0, 0.0)  # (x, y) of each neighbour, numbered from 1 in drawing order
     if cfg.beds:  # drawn after the row: a recipe without other beds draws what it drew before
         beds = []
         for side in (1, -1):
@@ -131,12 +138,7 @@ def sample_bed(cfg: BedConfig, plant_cfg: PlantConfig, seed: int, plant: Plant, 
                 x0 = rng.uniform(-0.5, 0.5) * cfg.spacing[1]  # the other row's plants are not abreast of these
                 j = rng.uniform(-cfg.jitter, cfg.jitter, 2)
                 places.append((x0 + float(j[0]), y + float(j[1])))
-                for s in (1, -1):
-                    x = x0
-                    for _ in range(cfg.neighbours):
-                        x += s * rng.uniform(*cfg.spacing)
-                        j = rng.uniform(-cfg.jitter, cfg.jitter, 2)
-                        places.append((x + float(j[0]), y + float(j[1])))
+                places += _row_places(cfg, rng, x0, y)
         look = replace(look, beds=tuple(beds))
     models = [generate_plant(plant_cfg, neighbour_rng(seed, plant.plant_id, k), plant.plant_id)
               for k in range(1, len(places) + 1)]
