@@ -46,6 +46,7 @@ __all__ = [
     "hue_fraction",
     "annotate_view",
     "encode_rle",
+    "encode_rle_window",
 ]
 
 #: HSV ranges per stage: (hue_low_deg, hue_high_deg, sat_low, sat_high, value_low), hue as
@@ -272,16 +273,27 @@ def rasterize_triangles(tri: np.ndarray, window) -> np.ndarray:
     return out
 
 
-def silhouette_mask(vertices_world: np.ndarray, faces: np.ndarray, camera: Camera, window) -> np.ndarray:
+def silhouette_mask(vertices_world: np.ndarray, faces: np.ndarray, camera: Camera, window,
+                    closed: bool = False) -> np.ndarray:
     """The unoccluded silhouette of a mesh inside ``window``: (r1-r0, c1-c0) bool.
 
     Every triangle is projected and rasterised with the pixel-centre rule (``rasterize_triangles``):
     the union of a closed mesh's projected triangles is its silhouette, whatever their winding.
     Vertices (V, 3) world metres, faces (F, 3); triangles reaching behind the near plane are skipped.
+
+    ``closed``: the mesh is a closed surface, or sheets with a face of each winding (a berry: its flesh
+    and its calyx drawn from both sides). Then a ray through the silhouette enters it through a face of
+    one image winding and leaves through one of the other, so the faces of one winding (and the
+    edge-on ones) alone have the same union: half the triangles, the same mask (tested). Not where a
+    face reaches behind the near plane.
     """
     uv, z = camera.project(vertices_world)
     ok = (z[faces] > camera.config.near).all(1)
-    return rasterize_triangles(uv[faces[ok]], window)
+    tri = uv[faces[ok]]
+    if closed and ok.all():
+        d1, d2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+        tri = tri[d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0] >= 0.0]
+    return rasterize_triangles(tri, window)
 
 
 def _hsv_in_range(hsv: np.ndarray, rng_: tuple[float, float, float, float, float]) -> np.ndarray:
@@ -309,6 +321,28 @@ def encode_rle(mask: np.ndarray) -> dict:
     rle = mask_utils.encode(np.asfortranarray(mask.astype(np.uint8)))
     rle["counts"] = rle["counts"].decode("ascii")
     return rle
+
+
+def encode_rle_window(part: np.ndarray, window, width: int, height: int) -> dict:
+    """``encode_rle`` of a (height, width) mask that is ``part`` inside ``window`` (c0, r0, c1, r1) and
+    empty elsewhere, from the window's pixels alone (the same dict, tested; a berry's window is ~1 % of
+    the image). COCO's runs go down the columns, starting with the empty run."""
+    c0, r0, _, _ = window
+    xs, ys = np.nonzero(part.T)  # down each column of the window, column after column
+    flat = (c0 + xs.astype(np.int64)) * height + (r0 + ys)
+    total = width * height
+    if len(flat) == 0:
+        counts = [total]
+    else:
+        breaks = np.flatnonzero(np.diff(flat) > 1)
+        starts = np.concatenate([flat[:1], flat[breaks + 1]])
+        ends = np.concatenate([flat[breaks], flat[-1:]]) + 1  # one past each run of set pixels
+        gaps = starts - np.concatenate([[0], ends[:-1]])
+        counts = np.stack([gaps, ends - starts], 1).ravel().tolist()
+        if ends[-1] < total:
+            counts.append(int(total - ends[-1]))
+    rle = mask_utils.frPyObjects({"counts": counts, "size": [height, width]}, height, width)
+    return {"size": [int(v) for v in rle["size"]], "counts": rle["counts"].decode("ascii")}
 
 
 class BerryVisibility(NamedTuple):
@@ -358,7 +392,7 @@ def _measure_berries(berries: list[Berry], camera: Camera, berry_mask: np.ndarra
         if n_vis < min_pixels:
             continue
         m = berry_meshes[berry.berry_id]
-        n_sil = int(silhouette_mask(m.vertices, m.faces, camera, window).sum())
+        n_sil = int(silhouette_mask(m.vertices, m.faces, camera, window, closed=True).sum())  # a berry: closed
         ys, xs = np.nonzero(vis)
         vbox = (float(c0 + xs.min()), float(r0 + ys.min()), float(c0 + xs.max() + 1), float(r0 + ys.max() + 1)) if n_vis else None
         out.append(_Measured(
@@ -408,8 +442,6 @@ def annotate_view(plant: Plant, camera: Camera, rgb: np.ndarray, berry_mask: np.
         disc = sphere_disc_mask(m.center_cam, m.berry.radius, K, m.window)
         stage = STAGES[m.berry.stage]
         hue_frac = hue_fraction(hsv, disc, m.window, stage.name)
-        full = np.zeros((H, W), bool)
-        full[r0:r1, c0:c1] = m.visible
         keep = m.visible_pixels > 0 and (m.visible_fraction >= config.min_visible if config.filter == "visible"
                                          else hue_frac >= config.min_hue)
         out.append(BerryAnnotation(
@@ -422,7 +454,7 @@ def annotate_view(plant: Plant, camera: Camera, rgb: np.ndarray, berry_mask: np.
             hue_fraction=float(hue_frac),
             visible_pixels=m.visible_pixels,
             silhouette_pixels=m.silhouette_pixels,
-            segmentation=encode_rle(full),
+            segmentation=encode_rle_window(m.visible, m.window, W, H),
             keep=bool(keep),
         ))
     return out

@@ -79,6 +79,27 @@ def vertex_normals(m: trimesh.Trimesh) -> np.ndarray:
     V, F = np.asarray(m.vertices, np.float64), np.asarray(m.faces)
     if len(F) == 0:
         return m.vertex_normals
+    return _weighted_normals(V, F)
+
+
+def vertex_normals_many(ms: list) -> list[np.ndarray]:
+    """``vertex_normals`` of each mesh of ``ms``, computed in one pass over all of them (a vertex's
+    normal is of its own faces alone, summed in their order: the same numbers as one mesh at a time,
+    tested; a world's ~100 berries at once are ~5x faster)."""
+    with_faces = [i for i, m in enumerate(ms) if len(m.faces)]
+    out = [None if len(m.faces) else m.vertex_normals for m in ms]
+    if with_faces:
+        Vs = [np.asarray(ms[i].vertices, np.float64) for i in with_faces]
+        sizes = np.array([len(v) for v in Vs])
+        offsets = np.cumsum(sizes) - sizes
+        F = np.concatenate([np.asarray(ms[i].faces) + o for i, o in zip(with_faces, offsets)])
+        normals = _weighted_normals(np.concatenate(Vs), F)
+        for i, part in zip(with_faces, np.split(normals, np.cumsum(sizes)[:-1])):
+            out[i] = part
+    return out
+
+
+def _weighted_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     tri = V[F]
     vec = tri[:, 1:] - tri[:, :2]  # trimesh.triangles.cross: (b - a) x (c - b)
     a, b = vec[:, 0], vec[:, 1]

@@ -139,6 +139,8 @@ def apply_photo(rgb: np.ndarray, p: dict) -> np.ndarray:
         k = cv2.warpAffine(k, rot, (n, n))
         img = cv2.filter2D(img, -1, k / max(float(k.sum()), 1e-6), borderType=cv2.BORDER_REFLECT)
     if p["sensor_noise"] > 0:
-        noise = np.random.default_rng(p["noise_seed"]).normal(0.0, p["sensor_noise"], img.shape).astype(np.float32)
-        img = img + noise
-    return (np.clip(img, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
+        img += np.random.default_rng(p["noise_seed"]).normal(0.0, p["sensor_noise"], img.shape).astype(np.float32)
+    np.clip(img, 0.0, 1.0, out=img)  # in place (img is this function's own): the same float32 values
+    img *= 255.0
+    img += 0.5
+    return img.astype(np.uint8)

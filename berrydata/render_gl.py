@@ -44,7 +44,7 @@ import numpy as np
 from .camera import Camera, boxes_meet, frustum_box, sun_swept_box
 from .errors import RendererError
 from .gl_context import context_info, egl_devices, gl_context, holds_context, probe  # the context, importable here too
-from .mesh import vertex_normals
+from .mesh import vertex_normals_many
 from .scene import Body, Lighting, SceneConfig, scene_textures
 
 __all__ = ["GLBackend", "gl_context", "egl_devices", "probe", "holds_context", "context_info", "light_matrix"]
@@ -178,10 +178,11 @@ def _tiles(vertices: np.ndarray, faces: np.ndarray) -> tuple[list[np.ndarray], n
     part's bounding box: (parts, lo (P, 3), hi (P, 3))."""
     if len(faces) == 0:
         return [faces], np.full((1, 3), np.inf), np.full((1, 3), -np.inf)
+    if float((vertices[:, :2].max(0) - vertices[:, :2].min(0)).max()) <= TILE_ABOVE:
+        corners = vertices[faces.ravel()]  # the box of the faces' corners (a vertex of no face is left out)
+        return [faces], corners.min(0, keepdims=True), corners.max(0, keepdims=True)
     a, b, c = (vertices[faces[:, k]] for k in range(3))  # each face's corners (elementwise: 5x a reduce's speed)
     lo, hi = np.minimum(np.minimum(a, b), c), np.maximum(np.maximum(a, b), c)
-    if float((vertices[:, :2].max(0) - vertices[:, :2].min(0)).max()) <= TILE_ABOVE:
-        return [faces], lo.min(0, keepdims=True), hi.max(0, keepdims=True)
     cell = np.floor((a[:, :2] + b[:, :2] + c[:, :2]) / (3 * TILE)).astype(np.int64)
     cell -= cell.min(0)
     order = np.argsort(cell[:, 0] * (int(cell[:, 1].max()) + 1) + cell[:, 1], kind="stable")
@@ -274,10 +275,10 @@ class GLBackend:
         ctx, prog, dprog = self.ctx, self._shared["program"], self._shared["depth_program"]
         z_high = -math.inf
         los, his = [], []
-        for b in bodies:
+        for b, normals in zip(bodies, vertex_normals_many([b.mesh for b in bodies])):
             m = b.mesh
             verts = np.asarray(m.vertices, np.float64)
-            v = np.hstack([verts, vertex_normals(m), m.visual.uv]).astype(np.float32)
+            v = np.hstack([verts, normals, m.visual.uv]).astype(np.float32)
             vbo = ctx.buffer(v.tobytes())
             bufs, first = [vbo], len(self._parts)
             tiles, lo, hi = _tiles(verts, np.asarray(m.faces))

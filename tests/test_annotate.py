@@ -66,6 +66,47 @@ def test_rasterize_triangles_uses_pixel_centres():
         assert (got == want).all()
 
 
+
+
+def test_rle_of_a_window_equals_the_rle_of_the_whole_mask():
+    from berrydata.annotate import encode_rle, encode_rle_window
+
+    rng = np.random.default_rng(0)
+    for _ in range(500):
+        h, w = (int(x) for x in rng.integers(1, 30, 2))
+        c0, c1 = sorted(int(x) for x in rng.integers(0, w + 1, 2))
+        r0, r1 = sorted(int(x) for x in rng.integers(0, h + 1, 2))
+        part = rng.random((r1 - r0, c1 - c0)) < rng.choice([0.0, 0.3, 0.9, 1.0])  # empty, sparse, dense, full
+        full = np.zeros((h, w), bool)
+        full[r0:r1, c0:c1] = part
+        assert encode_rle_window(part, (c0, r0, c1, r1), w, h) == encode_rle(full)
+
+def test_closed_silhouette_of_one_winding_equals_every_face():
+    """A berry's silhouette from the faces of one image winding (``closed=True``) is the mask of all
+    its faces, pixel for pixel: berries of every stage, shape and size, seen from far, close and from
+    every side (pixel centres on shared edges included)."""
+    from berrydata.mesh import berry_world_mesh
+
+    rng = np.random.default_rng(3)
+    cfg = PlantConfig(berry_elongation=(1.0, 1.6), scale_noise=0.1)
+    berries = [b for pid in range(2) for b in generate_plant(cfg, plant_rng(0, pid), pid).berries]
+    compared = 0
+    for i, b in enumerate(berries):
+        m = berry_world_mesh(b)
+        for k in range(3):
+            dist = rng.uniform(1.5, 3.0) * b.radius if k == 0 else rng.uniform(0.15, 0.6)  # one close view
+            target = tuple(float(x) for x in np.asarray(b.center) + rng.uniform(-1, 1, 3) * b.radius)
+            cam = replace(CameraConfig(), radius=float(dist), target=target).at(
+                rng.uniform(-math.pi, math.pi), rng.uniform(0.0, 2.5))  # from above, the side and below
+            uv, _ = cam.project(np.asarray(m.vertices))
+            lo, hi = np.floor(uv.min(0)).astype(int) - 2, np.ceil(uv.max(0)).astype(int) + 2
+            window = (int(lo[0]), int(lo[1]), int(hi[0]), int(hi[1]))
+            every = annotate.silhouette_mask(m.vertices, m.faces, cam, window)
+            half = annotate.silhouette_mask(m.vertices, m.faces, cam, window, closed=True)
+            assert np.array_equal(every, half), (i, k)
+            compared += int(every.sum() > 20)
+    assert compared > 40
+
 def _sphere_views(n, rng):
     """Spheres all over the image, near its edges, and close to the camera."""
     cfg = CameraConfig()
