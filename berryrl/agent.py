@@ -77,6 +77,13 @@ class Agent:
         j = torch.from_numpy(np.asarray(obs["joints"], np.float32)[None]).to(self.device)
         return self.actor(img, j)[0].cpu().numpy().astype(np.float64)
 
+    @torch.no_grad()
+    def act_many(self, observations: list) -> np.ndarray:
+        """Deterministic actions (N, 2) for N observations, in one forward pass."""
+        img = to_tensor_images(np.stack([o["image"] for o in observations]), self.device)
+        j = torch.from_numpy(np.stack([np.asarray(o["joints"], np.float32) for o in observations])).to(self.device)
+        return self.actor(img, j).cpu().numpy().astype(np.float64)
+
     # -- learning ------------------------------------------------------------------------------
     def _tensors(self, b: dict):
         d = self.device

@@ -18,6 +18,7 @@ from dataclasses import dataclass, fields, replace
 from berrydata.options import check_settings, setting
 
 from .errors import RLError
+from .protocol import MIN_VALIDATION_PLANTS
 
 __all__ = ["DDPGConfig", "PRESETS", "PRESET_ENV", "DEFAULT_PRESET", "preset", "TrainConfig", "DDPG_OVERRIDES"]
 
@@ -162,8 +163,9 @@ class TrainConfig:
                           "machine: cores - 1.", min=1)
     max_minutes: float | None = setting(None, "Stop cleanly after this much wall time.", min=0, shown="none")
     checkpoint_every: int = setting(5000, "Steps between checkpoints.", min=1)
-    validate_episodes: int = setting(5, "Validation plants run at each checkpoint; the best by mean return is "
-                                     "kept as best.pt (0: off).", min=0)
+    validate_episodes: int = setting(MIN_VALIDATION_PLANTS, "Validation plants run at each checkpoint; the best "
+                                     "by mean return is kept as best.pt (0: off). The protocol chooses on at least "
+                                     "30 (docs/berryrl.md).", min=0)
     keep_checkpoints: bool = setting(False, "Also keep every checkpoint as checkpoints/agent-STEP.pt.")
     device: str | None = setting(None, "torch device of the learner.", shown="cuda when present, else cpu")
     oracle_device: str | None = setting(None, "torch device of the detector oracle in the actors.",

@@ -63,13 +63,18 @@ __all__ = ["DDPGConfig", "PRESETS", "preset", "Agent", "train", "validate", "run
 # ---------------------------------------------------------------------------------------------------
 # the training loop
 # ---------------------------------------------------------------------------------------------------
+VALIDATION_ENVS = 8  # environments a validation steps together (one batched actor and oracle call a step)
+
+
 def validate(env, agent: Agent, episodes: int, seed: int = 0) -> dict:
     """The deterministic actor on validation plants VALID_PLANT_BASE + k (never trained on, never used
-    by the final evaluation): mean return, mean steps to the first reward, share without one."""
-    from .env import VALID_PLANT_BASE, rollout
+    by the final evaluation), episode k reset with seed + k: mean return, mean steps to the first
+    reward, share without one. ``env``: an environment, or several stepped together (``env.rollouts``)."""
+    from .env import VALID_PLANT_BASE, rollouts
 
-    eps = [rollout(env, lambda obs, info: agent.act(obs), seed + k, VALID_PLANT_BASE + k, trajectory=False)
-           for k in range(episodes)]
+    envs = list(env) if isinstance(env, (list, tuple)) else [env]
+    eps = rollouts(envs, agent.act_many, [seed + k for k in range(episodes)],
+                   [VALID_PLANT_BASE + k for k in range(episodes)])
     got = [e.first_reward for e in eps if e.first_reward > 0]
     return {"mean_return": float(np.mean([e.ret for e in eps])),
             "mean_steps_to_reward": float(np.mean(got)) if got else float("nan"),
@@ -99,8 +104,9 @@ def train(make_env: Callable, cfg: DDPGConfig, steps: int, out, seed: int = defa
     config.json; with ``validate_episodes`` > 0 each checkpoint is also run on that many validation
     plants and the best by mean return is kept as best.pt. ``keep_checkpoints`` also keeps every
     checkpoint as checkpoints/agent-<step>.pt (for a later choice, e.g. ``research.select_snapshot``).
-    Validation runs in ``make_validation_env()`` (default ``make_env``; the CLI gives it the paper's
-    100-step episodes when training episodes are shorter). ``demos`` (``berryrl.demos.Demonstration``
+    Validation runs in up to ``VALIDATION_ENVS`` environments of ``make_validation_env()`` (default
+    ``make_env``; the CLI gives it the paper's 100-step episodes when training episodes are shorter),
+    stepped together on every core (the actor processes wait meanwhile). ``demos`` (``berryrl.demos.Demonstration``
     list) fill the fixed demonstration replay that ``cfg.demo_share`` of every batch is drawn from.
 
     Its defaults are ``berryrl.config.TrainConfig``'s (``run`` trains one of those).
@@ -148,7 +154,7 @@ def train(make_env: Callable, cfg: DDPGConfig, steps: int, out, seed: int = defa
     t0 = time.perf_counter()
     step, episode, last_ckpt, validated = step0, episode0, step0, None
     base_updates = agent.updates
-    venv = None
+    venvs: list = []
     bar = None
     if progress:
         from tqdm import tqdm
@@ -169,12 +175,17 @@ def train(make_env: Callable, cfg: DDPGConfig, steps: int, out, seed: int = defa
             agent.update(b)
 
     def checkpoint():
-        nonlocal validated, venv, last_ckpt
+        nonlocal validated, venvs, last_ckpt
         extra = {"steps": step, "episodes": episode}
         if validate_episodes > 0 and step > warmup and validated != step:
             validated = step
-            venv = venv or (make_validation_env or make_env)()
-            v = validate(venv, agent, validate_episodes, seed)
+            venvs = venvs or [(make_validation_env or make_env)() for _ in range(min(validate_episodes, VALIDATION_ENVS))]
+            learner_threads = torch.get_num_threads()
+            torch.set_num_threads(threads)  # the actors wait for the learner meanwhile: every core
+            try:
+                v = validate(venvs, agent, validate_episodes, seed)
+            finally:
+                torch.set_num_threads(learner_threads)
             if log.validation(step, v):
                 save_agent(out / "best.pt", agent, env_options or {}, {**extra, "validation": v, "log": log.state_dict()})
         extra["log"] = log.state_dict()
@@ -228,8 +239,8 @@ def train(make_env: Callable, cfg: DDPGConfig, steps: int, out, seed: int = defa
         torch.set_num_threads(threads)
         for env in envs:
             env.close()
-        if venv is not None:
-            venv.close()
+        for env in venvs:
+            env.close()
         log.close()
     wall = time.perf_counter() - t0
     return {"steps": step, "episodes": episode, "updates": agent.updates, "wall_s": wall,

@@ -69,7 +69,7 @@ from .oracles import (MIN_PICK_PIXELS, RIPE, DetectorOracle, Oracle, TruthOracle
                       empty_verdict, make_oracle)
 
 __all__ = ["EnvConfig", "PAPER_EPISODE_STEPS", "evaluation_options", "option_dict", "ViewpointEnv", "Verdict", "Oracle",
-           "TruthOracle", "DetectorOracle", "make_oracle", "step_many",
+           "TruthOracle", "DetectorOracle", "make_oracle", "step_many", "rollouts",
            "EVAL_PLANT_BASE", "TEST_PLANT_BASE", "VALID_PLANT_BASE", "RIPE", "box_features", "rollout", "encode_joints", "wrap_angle"]
 
 PAPER_EPISODE_STEPS = 100  # the paper's episode; evaluation runs it whatever length an agent was trained on
@@ -186,6 +186,40 @@ def rollout(env, act, seed: int | None, plant_id: int, until_first_reward: bool 
         ep.step(r, term, info)
         if term or trunc or (until_first_reward and ep.first_reward > 0):
             return ep
+
+
+def rollouts(envs: list, act_many, seeds, plant_ids, trajectory: bool = False) -> list[Episode]:
+    """``rollout`` on each plant of ``plant_ids`` (episode k reset with ``seeds[k]``), the environments
+    ``envs`` stepped together: ``act_many(observations) -> (N, 2)`` acts for every running episode at
+    once and ``step_many`` gives their frames to the oracle in one call; an environment whose episode
+    ends takes the next plant. Returns the episodes in plant order, each the episode ``rollout`` runs on
+    its own (with one environment, step for step; with several, up to the last bits of a batched
+    network's arithmetic)."""
+    out: list = [None] * len(plant_ids)
+    todo = list(range(len(plant_ids)))[::-1]
+    running: dict = {}  # environment index -> [episode index, Episode, observation]
+
+    def start(j: int) -> None:
+        k = todo.pop()
+        obs, info = envs[j].reset(seed=seeds[k], options={"plant_id": int(plant_ids[k])})
+        running[j] = [k, Episode(trajectory=[] if trajectory else None).start(info), obs]
+
+    for j in range(min(len(envs), len(plant_ids))):
+        start(j)
+    while running:
+        js = sorted(running)
+        actions = act_many([running[j][2] for j in js])
+        for j, (obs, r, term, trunc, info) in zip(js, step_many([envs[j] for j in js], list(actions))):
+            k, ep, _ = running[j]
+            ep.step(r, term, info)
+            if term or trunc:
+                out[k] = ep
+                del running[j]
+                if todo:
+                    start(j)
+            else:
+                running[j][2] = obs
+    return out
 
 
 class ViewpointEnv(gym.Env):

@@ -14,7 +14,7 @@ from click.testing import CliRunner
 
 from berryrl import ddpg
 from berryrl.cli import main
-from berryrl.env import DetectorOracle, ViewpointEnv, step_many
+from berryrl.env import DetectorOracle, ViewpointEnv, rollout, step_many
 from berryrl.replay import Replay
 
 SMALL = dict(image_size=24, render_size=48, max_steps=8)
@@ -66,6 +66,30 @@ def test_step_many_is_step_for_each_environment():
     for e in (a, b, c, d):
         e.close()
 
+
+
+def test_rollouts_together_are_each_plants_own_rollout():
+    """Environments stepped together (validation's way) run each plant's episode as one environment
+    alone does, whatever environment it lands in; short and long episodes mixed."""
+    from berryrl.env import rollouts
+
+    def act_many(observations):  # a deterministic policy of the pose and the frame
+        j = np.stack([o["joints"] for o in observations])
+        m = np.array([o["image"].mean() for o in observations])
+        return np.stack([0.7 * np.sin(m / 3 + 7 * j[:, 0]), 0.5 * np.cos(m / 5 + 5 * j[:, 1])], 1)
+
+    plants, seeds = [11, 12, 13, 14, 15], [3, 4, 5, 6, 7]
+    alone = ViewpointEnv("truth", **SMALL)
+    want = [rollout(alone, lambda obs, info: act_many([obs])[0], s, p, trajectory=True) for s, p in zip(seeds, plants)]
+    alone.close()
+    envs = [ViewpointEnv("truth", **SMALL) for _ in range(2)]
+    got = rollouts(envs, act_many, seeds, plants, trajectory=True)
+    for e in envs:
+        e.close()
+    assert [g.plant_id for g in got] == plants
+    assert [(g.ret, g.length, g.first_reward, g.terminated, g.trajectory) for g in got] == \
+        [(w.ret, w.length, w.first_reward, w.terminated, w.trajectory) for w in want]
+    assert len({w.length for w in want}) > 1  # episodes of several lengths
 
 @pytest.fixture(scope="module")
 def detector_ckpt(tmp_path_factory):
