@@ -236,9 +236,10 @@ class GLBackend:
             msg = " ".join(str(e).split()) or type(e).__name__
             raise RendererError(f"the OpenGL context cannot run berrydata's shaders: {msg}; use --renderer tiny") from None
         self._bodies: list[tuple] = []  # (its parts' indices, texture, buffers, gloss, tint or None)
-        self._parts: list[tuple] = []  # (vao, depth vao or None) of each body's tiles, in drawing order
+        self._parts: list[tuple] = []  # (vao, whether it casts a shadow) of each body's tiles, in drawing order
         self._lo = self._hi = np.zeros((0, 3))  # (P, 3): each part's bounding box
         self._casters = np.zeros(0, bool)  # (P,): whether each part casts a shadow
+        self._depth = None  # (vao, buffers, (P, 2) first index and count of each caster part) of the sun's pass
         self._world_z = None  # (lowest, highest) z of the bodies
         self.cull = True  # draw only the tiles a view can see or be shadowed by (False: all; the same image)
         self._targets: dict[tuple[int, int], tuple] = {}  # (w, h) -> framebuffer and its attachments
@@ -252,13 +253,16 @@ class GLBackend:
 
     # -- bodies -------------------------------------------------------------------------------------
     def _release_bodies(self):
-        for vao, dvao in self._parts:
+        for vao, _ in self._parts:
             vao.release()
-            if dvao is not None:
-                dvao.release()
         for _, _, bufs, *_ in self._bodies:
             for b in bufs:
                 b.release()
+        if self._depth is not None:
+            self._depth[0].release()
+            for b in self._depth[1]:
+                b.release()
+            self._depth = None
         self._bodies, self._parts = [], []
 
     def set_bodies(self, bodies: list[Body], top: float | None = None) -> list[int]:
@@ -275,6 +279,9 @@ class GLBackend:
         ctx, prog, dprog = self.ctx, self._shared["program"], self._shared["depth_program"]
         z_high = -math.inf
         los, his = [], []
+        # the sun's pass draws every caster from one buffer of positions and one of indices, a run of
+        # consecutive parts in one call: the same triangles in the same order as a call a part
+        d_pos, d_idx, d_ranges, d_base, d_first = [], [], [], 0, 0
         for b, normals in zip(bodies, vertex_normals_many([b.mesh for b in bodies])):
             m = b.mesh
             verts = np.asarray(m.vertices, np.float64)
@@ -286,19 +293,29 @@ class GLBackend:
                 ibo = ctx.buffer(np.ascontiguousarray(faces, dtype=np.int32).tobytes())
                 vao = ctx.vertex_array(prog, [(vbo, "3f 3f 2f", "in_pos", "in_normal", "in_uv")], index_buffer=ibo,
                                        index_element_size=4)
-                dvao = ctx.vertex_array(dprog, [(vbo, "3f 20x", "in_pos")], index_buffer=ibo,
-                                        index_element_size=4) if b.caster else None
-                self._parts.append((vao, dvao))
+                self._parts.append((vao, b.caster))
                 bufs.append(ibo)
+                if b.caster:
+                    d_idx.append(np.asarray(faces, np.int64).ravel() + d_base)
+                d_ranges.append((d_first, faces.size if b.caster else 0))
+                d_first += faces.size if b.caster else 0
+            if b.caster:
+                d_pos.append(v[:, :3])
+                d_base += len(v)
             los.append(lo)
             his.append(hi)
             if b.caster and not b.ground:  # the bed is long: the map's depth range is fitted to the plant
                 z_high = max(z_high, float(m.vertices[:, 2].max()))
             tint = None if tuple(b.tint) == (1.0, 1.0, 1.0) else tuple(float(x) for x in b.tint)
             self._bodies.append((range(first, len(self._parts)), b.texture, bufs, float(b.gloss), tint))
+        if d_idx:
+            pos = ctx.buffer(np.ascontiguousarray(np.concatenate(d_pos)).tobytes())
+            idx = ctx.buffer(np.concatenate(d_idx).astype(np.int32).tobytes())
+            self._depth = (ctx.vertex_array(dprog, [(pos, "3f", "in_pos")], index_buffer=idx, index_element_size=4),
+                           [pos, idx], np.array(d_ranges, np.int64).reshape(-1, 2))
         self._lo = np.concatenate(los) if los else np.zeros((0, 3))
         self._hi = np.concatenate(his) if his else np.zeros((0, 3))
-        self._casters = np.array([d is not None for _, d in self._parts], bool)
+        self._casters = np.array([c for _, c in self._parts], bool)
         self._z_high = float(top) if top is not None else z_high if math.isfinite(z_high) else 0.5
         finite = np.isfinite(self._lo[:, 2])
         self._world_z = (float(self._lo[finite, 2].min()), float(self._hi[finite, 2].max())) if finite.any() else None
@@ -355,8 +372,18 @@ class GLBackend:
             self.ctx.disable(moderngl.CULL_FACE)
             self.ctx.enable(moderngl.DEPTH_TEST)
             self._shared["depth_program"]["light_mvp"].write(mb)
+            vao, _, ranges = self._depth if need else (None, None, None)
+            run = None  # [first, count] of the run of consecutive parts being gathered
             for k in sorted(need):
-                self._parts[k][1].render(moderngl.TRIANGLES)
+                first, count = (int(x) for x in ranges[k])
+                if run is not None and first == run[0] + run[1]:
+                    run[1] += count
+                    continue
+                if run is not None:
+                    vao.render(moderngl.TRIANGLES, vertices=run[1], first=run[0])
+                run = [first, count]
+            if run is not None:
+                vao.render(moderngl.TRIANGLES, vertices=run[1], first=run[0])
             self._shadow_key = (key, need)
         return mb, depth_range, side / cfg.shadow_map_size
 
