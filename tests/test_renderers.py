@@ -117,8 +117,9 @@ def test_gl_releases_and_reproduces_across_plants():
 
         scene.set_plant(a)
         first = scene.render(cam, np.random.default_rng(0), light)
-        a_objects = [o for part in scene.backend._parts for o in part if o is not None]
+        a_objects = [vao for vao, _ in scene.backend._parts]
         a_objects += [o for _, _, bufs, *_ in scene.backend._bodies for o in bufs]
+        a_objects += [scene.backend._depth[0], *scene.backend._depth[1]]  # the sun's pass: its vao and buffers
         scene.set_plant(b)
         other = scene.render(cam, np.random.default_rng(0), light)
         assert all(isinstance(o.mglo, moderngl.InvalidObject) for o in a_objects)  # A's buffers are released
