@@ -85,7 +85,8 @@ def vertex_normals(m: trimesh.Trimesh) -> np.ndarray:
 def vertex_normals_many(ms: list) -> list[np.ndarray]:
     """``vertex_normals`` of each mesh of ``ms``, computed in one pass over all of them (a vertex's
     normal is of its own faces alone, summed in their order: the same numbers as one mesh at a time,
-    tested; a world's ~100 berries at once are ~5x faster)."""
+    tested; one numpy pass instead of one a body: a field world's normals cost about the same either way,
+    their big bodies dominate, docs/experiments/2026-12-20-same-data-faster.md)."""
     with_faces = [i for i, m in enumerate(ms) if len(m.faces)]
     out = [None if len(m.faces) else m.vertex_normals for m in ms]
     if with_faces:
