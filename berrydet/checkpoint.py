@@ -2,7 +2,7 @@
 
 A checkpoint is a dict of plain values and tensors::
 
-    format "berrydet-1", model, width, xy_scale (absent: 1), head (absent: "coupled"), img_size, anchors (A, 2) grid cells, class_names,
+    format "berrydet-1", model, width, xy_scale (absent: 1), head (absent: "coupled"), box_bins (absent: 0), img_size, anchors (A, 2) grid cells, class_names,
     category_ids, state_dict, and for resuming: epoch, optimizer, best_map, history, seed, args
 """
 
@@ -17,7 +17,7 @@ from berrydata.atomic import atomic_open
 from .errors import DetError
 from .model import YOLO
 
-__all__ = ["FORMAT", "save_checkpoint", "load_checkpoint", "model_from_checkpoint", "init_weights", "head_of"]
+__all__ = ["FORMAT", "save_checkpoint", "load_checkpoint", "model_from_checkpoint", "init_weights", "head_of", "bins_of"]
 
 FORMAT = "berrydet-1"
 REQUIRED = ("model", "width", "img_size", "anchors", "class_names", "category_ids", "state_dict")
@@ -26,7 +26,7 @@ REQUIRED = ("model", "width", "img_size", "anchors", "class_names", "category_id
 def save_checkpoint(path: str | Path, model: YOLO, img_size: int, class_names, category_ids, **extra) -> None:
     """Write atomically (``berrydata.atomic.atomic_open``: a unique temporary file, fsync, rename)."""
     ckpt = {"format": FORMAT, "model": model.name, "width": model.width, "xy_scale": model.xy_scale,
-            "head": model.head_kind, "img_size": int(img_size),
+            "head": model.head_kind, "box_bins": model.box_bins, "img_size": int(img_size),
             "anchors": model.anchors.detach().cpu().tolist(), "class_names": list(class_names),
             "category_ids": [int(c) for c in category_ids],
             "state_dict": {k: v.detach().cpu() for k, v in model.state_dict().items()}, **extra}
@@ -53,10 +53,15 @@ def head_of(ckpt: dict) -> str:
     return ckpt.get("head", "coupled")
 
 
+def bins_of(ckpt: dict) -> int:
+    """A checkpoint's ``box_bins`` (written before the distribution box target: 0, YOLOv2's tx ty tw th)."""
+    return int(ckpt.get("box_bins", 0))
+
+
 def model_from_checkpoint(ckpt: dict) -> YOLO:
     try:
         model = YOLO(ckpt["model"], len(ckpt["class_names"]), ckpt["anchors"], ckpt["width"], ckpt.get("xy_scale", 1.0),
-                     head_of(ckpt))
+                     head_of(ckpt), bins_of(ckpt))
         model.load_state_dict(ckpt["state_dict"])
     except (ValueError, RuntimeError, KeyError, TypeError) as e:
         raise DetError(f"checkpoint does not fit its model: {e}") from None
@@ -76,8 +81,11 @@ def init_weights(model: YOLO, ckpt: dict, class_names: list[str]) -> list[str]:
     kept = [n for n in class_names if n in ckpt["class_names"]]
     if head_of(ckpt) != model.head_kind:
         raise DetError(f"the checkpoint has a {head_of(ckpt)} head, the model a {model.head_kind} one")
+    if bins_of(ckpt) != model.box_bins:
+        raise DetError(f"the checkpoint has --box-bins {bins_of(ckpt)}, the model {model.box_bins}")
     # the outputs with per-anchor class channels, and how many box channels come before them in each anchor's
-    per_class = {"head.weight": 5, "head.bias": 5} if model.head_kind == "coupled" else \
+    n_box = model.box_ch + 1
+    per_class = {"head.weight": n_box, "head.bias": n_box} if model.head_kind == "coupled" else \
         {"head.cls_out.weight": 0, "head.cls_out.bias": 0}
     for key, value in own.items():
         if key in per_class:

@@ -60,7 +60,8 @@ CONFIGS: dict[str, dict] = {
     "berry-s16": {"model": "yolov2-tiny-s16", "epochs": 6, "head": "coupled"},
     # the paper's detector settings (tiny YOLOv2 at 416 px, YOLOv2's loss and assignment), every departure off
     "yolov2": {"model": "yolov2-tiny", "width": 1.0, "epochs": 30, "mosaic": 0.0, "ema": 0.0, "positive_iou": 0.0,
-               "box_loss": "mse", "obj_loss": "mse", "cells": 1, "head": "coupled", "assign": "shape", "close_mosaic": 0},
+               "box_loss": "mse", "obj_loss": "mse", "cells": 1, "head": "coupled", "assign": "shape", "close_mosaic": 0,
+               "box_bins": 0},
 }
 
 
@@ -109,6 +110,9 @@ class TrainConfig:
                           choices=ASSIGNERS)
     box_loss: str = setting("ciou", "mse: YOLOv2's on tx ty tw th; ciou: 1 - complete IoU of the decoded box.",
                             choices=BOX_LOSSES)
+    box_bins: int = setting(0, "Each side of a box a distribution over this many distances (grid cells from the "
+                            "cell's centre), learnt with the distribution focal loss beside --box-loss ciou (GFL's, "
+                            "YOLOv8's reg_max 16); 0: YOLOv2's tx ty tw th.", min=0, max=64)
     obj_loss: str = setting("mse", "Objectness loss to its targets (the IoU of a responsible prediction, 0 elsewhere): "
                             "mse, YOLOv2's on sigmoid(to); bce, binary cross-entropy on its logit; qfl, the quality focal loss "
                             "(that cross-entropy times |target - sigmoid(to)|^2, GFL's).",
@@ -136,6 +140,11 @@ class TrainConfig:
         check_settings(self, DetError)
         if self.img % 32:
             raise DetError(f"--img must be a multiple of 32 in [64, 1024], got {self.img}")
+        if self.box_bins == 1:
+            raise DetError("--box-bins must be 0 (YOLOv2's tx ty tw th) or at least 2, got 1")
+        if self.box_bins and self.box_loss != "ciou":
+            raise DetError(f"--box-bins {self.box_bins} needs --box-loss ciou (a distribution has no tx ty tw th "
+                           f"for {self.box_loss})")
         if self.refit_anchors and not self.init:
             raise DetError("--refit-anchors needs --init CKPT")
 
@@ -160,4 +169,4 @@ class TrainConfig:
 
 # what a resumed run must share with the run it continues (the rest: where it runs, its epochs, its data)
 COMPARED_ON_RESUME = ("model", "width", "head", "assign", "img", "batch", "lr", "optimizer", "weight_decay", "warmup_epochs", "anchors",
-                      "augment", "multiscale", "mosaic", "close_mosaic", "scale_jitter", "close_scale", "ema", "positive_iou", "box_loss", "obj_loss", "cells", "seed")
+                      "augment", "multiscale", "mosaic", "close_mosaic", "scale_jitter", "close_scale", "ema", "positive_iou", "box_loss", "obj_loss", "cells", "seed", "box_bins")

@@ -72,7 +72,7 @@ class Detector:
         (B, N, C), objectness x class probability."""
         with torch.autocast(self.device.type, dtype=self.autocast, enabled=self.autocast is not None):
             raw = self.model(x)
-        return scores(raw.float(), self.model.anchors, self.model.stride, self.model.xy_scale)
+        return scores(raw.float(), self.model.anchors, self.model.stride, self.model.xy_scale, self.model.box_bins)
 
     def _batch(self, images):
         if isinstance(images, np.ndarray) and images.ndim == 3:

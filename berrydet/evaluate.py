@@ -40,7 +40,7 @@ def predict_dataset(model, dataset, device="cpu", batch_size: int = 8, conf_thre
         forward, device = model.forward, model.device
     else:
         model.eval()
-        forward = lambda x: scores(model(x), model.anchors, model.stride, model.xy_scale)  # noqa: E731
+        forward = lambda x: scores(model(x), model.anchors, model.stride, model.xy_scale, model.box_bins)  # noqa: E731
     loader = torch.utils.data.DataLoader(dataset, batch_size=batch_size, shuffle=False, collate_fn=collate,
                                          generator=torch.Generator())  # its own: the global RNG is left alone
     out = []

@@ -6,7 +6,7 @@
 The graph takes letterboxed images ``images`` (B, 3, S, S) float32 in [0, 1] (``berrydet.data.letterbox``,
 done in Python by ``Detector``) and gives three outputs, the decode inside the graph:
 
-* ``raw`` (B, A, S/32, S/32, 5 + C): the head, as ``YOLO.forward`` gives it;
+* ``raw`` (B, A, S/s, S/s, k + 1 + C): the head, as ``YOLO.forward`` gives it;
 * ``boxes`` (B, N, 4): xyxy in input pixels, ``berrydet.model.decode``;
 * ``scores`` (B, N, C): objectness x class probability.
 
@@ -51,7 +51,7 @@ class _Graph(nn.Module):
 
     def forward(self, images):
         raw = self.model(images)
-        return (raw, *scores(raw, self.model.anchors, self.model.stride, self.model.xy_scale))
+        return (raw, *scores(raw, self.model.anchors, self.model.stride, self.model.xy_scale, self.model.box_bins))
 
 
 def export_onnx(ckpt: str | Path, out: str | Path, img_size: int | None = None, dynamic_batch: bool = False,
@@ -63,7 +63,7 @@ def export_onnx(ckpt: str | Path, out: str | Path, img_size: int | None = None, 
     size = int(img_size or c["img_size"])
     if size < INPUT_MULTIPLE or size % INPUT_MULTIPLE:
         raise DetError(f"--img must be a positive multiple of {INPUT_MULTIPLE}, got {size}")
-    meta = {"format": ONNX_FORMAT, "berrydet": __version__, "model": c["model"], "width": c["width"], "head": model.head_kind,
+    meta = {"format": ONNX_FORMAT, "berrydet": __version__, "model": c["model"], "width": c["width"], "head": model.head_kind, "box_bins": model.box_bins,
             "img_size": size, "stride": model.stride, "anchors": c["anchors"], "class_names": c["class_names"],
             "category_ids": c["category_ids"], "dynamic_batch": bool(dynamic_batch), "outputs": list(OUTPUTS),
             "input": "images (B, 3, S, S) float32 RGB in [0, 1], letterboxed", "nms": "outside the graph"}

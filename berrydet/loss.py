@@ -28,7 +28,13 @@ half a cell beyond their own (``model.cell_offset`` at ``xy_scale`` 2); ``assign
 box's anchors by the predictions (``task_aligned``): in its cell(s), the anchor of the best shape IoU and
 the ``task_topk`` - 1 others of the highest alignment metric s * u^6 (TOOD's, Feng et al. 2021: s the
 predicted confidence of the box's class, u the IoU of the predicted box with it), instead of a fixed
-shape-IoU threshold (``positive_iou`` is then unused).
+shape-IoU threshold (``positive_iou`` is then unused). With a model of ``box_bins`` n > 0 (``model.decode``:
+each side a distribution over 0 .. n - 1 grid cells from the cell's centre) the box term is the CIoU loss
+of the decoded box plus ``dfl_scale`` times the distribution focal loss of each responsible prediction
+(GFL's, Li et al. 2020; YOLOv8's weight, 1.5 against its box loss's 7.5), averaged over the four sides,
+at the same per-box scale, in ``coord``: on each side the cross-entropy to the two bins around the target
+distance, weighted by nearness (``dfl``); the prior-matching term is not applied (the distributions start
+at the anchors' sizes, ``YOLO._init_head``).
 
 All sizes are clamped before exp/log; a non-finite loss raises ``FloatingPointError``.
 """
@@ -44,9 +50,9 @@ from torchvision.ops import complete_box_iou_loss
 
 from .boxes import box_iou, paired_iou, shape_iou
 from .config import CELLS_XY_SCALE, CONFIGS
-from .model import TW_CLAMP, cell_offset, decode
+from .model import TW_CLAMP, box_channels, cell_offset, decode, dfl_offset
 
-__all__ = ["LossConfig", "Targets", "Assigned", "region_loss", "build_targets"]
+__all__ = ["LossConfig", "Targets", "Assigned", "region_loss", "build_targets", "dfl", "dfl_targets"]
 
 
 @dataclass(frozen=True)
@@ -65,6 +71,7 @@ class LossConfig:
     cells: int = CONFIGS["yolov2"]["cells"]  # 1: the centre's cell; 3: and its two nearest neighbours
     assign: str = CONFIGS["yolov2"]["assign"]  # "shape" (by shape IoU) or "task" (task_aligned)
     task_topk: int = 3  # with assign "task": anchors a box (the best by shape, and the most aligned others)
+    dfl_scale: float = 0.2  # with a model of box_bins > 0: the distribution focal loss's weight beside CIoU's
 
 
 @dataclass
@@ -154,15 +161,15 @@ def build_targets(targets: Targets, anchors: torch.Tensor, grid: tuple[int, int]
         classes=classes, wh_norm=torch.stack([bw / w, bh / h], 1), boxes=boxes, gt=gt, best=best)
 
 
-def task_aligned(t: Assigned, raw: torch.Tensor, boxes: torch.Tensor, topk: int) -> torch.Tensor:
+def task_aligned(t: Assigned, raw: torch.Tensor, boxes: torch.Tensor, topk: int, box_bins: int = 0) -> torch.Tensor:
     """Which candidate rows of ``t`` (every anchor of a box's cells, ``build_targets(every_anchor=True)``)
     learn their box: the best by shape IoU, and per box the ``topk`` - 1 other rows of the highest
     alignment s * u^6 (TOOD's metric, alpha 1, beta 6), s the predicted confidence of the box's class
     (objectness x class probability) and u the IoU of the predicted box ``boxes`` (B, A, h, w, 4) with it.
     Returns a (M,) bool mask; the metric is computed without gradient."""
     with torch.no_grad():
-        pred = raw[t.index]
-        s = torch.sigmoid(pred[:, 4]) * torch.softmax(pred[:, 5:], -1).gather(1, t.classes[:, None])[:, 0]
+        pred, k = raw[t.index], box_channels(box_bins)
+        s = torch.sigmoid(pred[:, k]) * torch.softmax(pred[:, k + 1:], -1).gather(1, t.classes[:, None])[:, 0]
         u = paired_iou(boxes[t.index], t.boxes)
         metric = torch.where(t.best, torch.inf, s * u ** 6)  # the best by shape first in its box's ranking
         order = torch.argsort(metric, descending=True, stable=True)
@@ -178,21 +185,46 @@ def _select(t: Assigned, keep: torch.Tensor) -> Assigned:
     return Assigned(*(v[keep] for v in t))
 
 
+def dfl_targets(t: Assigned, stride: int, bins: int, xy_scale: float = 1.0) -> torch.Tensor:
+    """(M, 4) the distances left, top, right, bottom (grid cells) from each responsible cell's centre to its
+    box's sides plus ``model.dfl_offset``, in [0, bins - 1 - 0.01] (a side beyond the last bin: at it)."""
+    cx, cy = t.col.to(t.boxes) + 0.5, t.row.to(t.boxes) + 0.5
+    b = t.boxes / stride
+    d = torch.stack([cx - b[:, 0], cy - b[:, 1], b[:, 2] - cx, b[:, 3] - cy], 1) + dfl_offset(xy_scale)
+    return d.clamp(0, bins - 1 - 0.01)
+
+
+def dfl(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """The distribution focal loss (GFL's): logits (M, 4 n) of four sides' distributions over 0 .. n - 1,
+    targets (M, 4) in [0, n - 1) -> (M,) the mean over the sides of the cross-entropy to the bin below
+    the target weighted by its nearness plus that to the bin above weighted by its."""
+    m, n = len(target), logits.shape[-1] // 4
+    lo = target.floor().long()
+    w_hi = target - lo
+    lg = logits.reshape(m * 4, n)
+    ce = lambda k: F.cross_entropy(lg, k.reshape(-1), reduction="none").view(m, 4)  # noqa: E731
+    return ((1 - w_hi) * ce(lo) + w_hi * ce(lo + 1)).mean(1)
+
+
 def region_loss(raw: torch.Tensor, targets: Targets, anchors: torch.Tensor, seen: int = 10**9,
                 cfg: LossConfig = LossConfig(), stride: int = 32,
-                xy_scale: float = 1.0) -> tuple[torch.Tensor, dict[str, float]]:
+                xy_scale: float = 1.0, box_bins: int = 0) -> tuple[torch.Tensor, dict[str, float]]:
     """The loss of a batch (summed, divided by the batch size) and its terms as floats.
 
-    raw: (B, A, h, w, 5 + C) from ``YOLO.forward``; targets in input pixels; ``xy_scale`` the model's
-    (``cfg.cells`` 3 needs 2: a neighbour cell's centre offsets reach (-0.5, 1.5)).
+    raw: (B, A, h, w, k + 1 + C) from ``YOLO.forward``; targets in input pixels; ``xy_scale`` and
+    ``box_bins`` the model's (``cfg.cells`` 3 needs xy_scale 2: a neighbour cell's centre offsets reach
+    (-0.5, 1.5); ``box_bins`` > 0 needs ``cfg.box_loss`` "ciou").
     """
     if xy_scale < CELLS_XY_SCALE[cfg.cells]:
         raise ValueError(f"cells={cfg.cells} needs a model of xy_scale >= {CELLS_XY_SCALE[cfg.cells]:g} (its centre "
                          f"offsets reach the neighbour), got {xy_scale}")
+    if box_bins and cfg.box_loss != "ciou":
+        raise ValueError(f"box_bins={box_bins} needs box_loss 'ciou', got {cfg.box_loss!r}")
     B, A, h, w, _ = raw.shape
+    k = box_channels(box_bins)
     device = raw.device
     anchors = anchors.to(device)
-    boxes, obj, _ = decode(raw, anchors, stride, xy_scale)  # (B, N, 4), (B, N)
+    boxes, obj, _ = decode(raw, anchors, stride, xy_scale, box_bins)  # (B, N, 4), (B, N)
     obj = obj.view(B, A, h, w)
     # -- no-object mask: everything, less predictions overlapping any box (crowd included) by > ignore_iou
     noobj = torch.ones(B, A, h, w, dtype=torch.bool, device=device)
@@ -204,7 +236,7 @@ def region_loss(raw: torch.Tensor, targets: Targets, anchors: torch.Tensor, seen
                 noobj[b] &= best <= cfg.ignore_iou
     if cfg.assign == "task":
         t = build_targets(targets, anchors, (h, w), stride, cells=cfg.cells, every_anchor=True)
-        t = _select(t, task_aligned(t, raw, boxes.view(B, A, h, w, 4), cfg.task_topk))
+        t = _select(t, task_aligned(t, raw, boxes.view(B, A, h, w, 4), cfg.task_topk, box_bins))
     else:
         t = build_targets(targets, anchors, (h, w), stride, cfg.positive_iou, cfg.cells)
     noobj[t.index] = False
@@ -214,13 +246,15 @@ def region_loss(raw: torch.Tensor, targets: Targets, anchors: torch.Tensor, seen
     scale = cfg.coord_scale * (2.0 - t.wh_norm[:, 0] * t.wh_norm[:, 1])
     if cfg.box_loss == "ciou":
         coord = (scale * complete_box_iou_loss(pb, t.boxes, reduction="none")).sum() if len(pb) else raw.sum() * 0
+        if box_bins and len(pb):
+            coord = coord + cfg.dfl_scale * (scale * dfl(pred[:, :k], dfl_targets(t, stride, box_bins, xy_scale))).sum()
     else:
         coord = (scale * ((cell_offset(pred[:, 0], xy_scale) - t.tx) ** 2 + (cell_offset(pred[:, 1], xy_scale) - t.ty) ** 2
                           + (pred[:, 2] - t.tw) ** 2 + (pred[:, 3] - t.th) ** 2)).sum()
     with torch.no_grad():
         iou = paired_iou(pb.detach(), t.boxes)
     if cfg.obj_loss in ("bce", "qfl"):
-        logit, y = raw[..., 4], iou.clamp(0, 1)
+        logit, y = raw[..., k], iou.clamp(0, 1)
         pos = F.binary_cross_entropy_with_logits(logit[t.index], y, reduction="none")
         neg = F.binary_cross_entropy_with_logits(logit[noobj], torch.zeros_like(logit[noobj]), reduction="none")
         if cfg.obj_loss == "qfl":  # the focal weight |y - p|^2 (the targets detached, p with its gradient: GFL's)
@@ -229,9 +263,9 @@ def region_loss(raw: torch.Tensor, targets: Targets, anchors: torch.Tensor, seen
     else:
         objl = cfg.object_scale * ((obj[t.index] - iou) ** 2).sum()
         noobjl = cfg.noobject_scale * (obj[noobj] ** 2).sum()
-    clsl = cfg.class_scale * F.cross_entropy(pred[:, 5:], t.classes, reduction="sum") if len(pred) else raw.sum() * 0
+    clsl = cfg.class_scale * F.cross_entropy(pred[:, k + 1:], t.classes, reduction="sum") if len(pred) else raw.sum() * 0
     loss = coord + objl + noobjl + clsl
-    if seen < cfg.warmup_images:
+    if seen < cfg.warmup_images and not box_bins:
         prior = cfg.prior_scale * ((torch.sigmoid(raw[..., 0]) - 0.5) ** 2 + (torch.sigmoid(raw[..., 1]) - 0.5) ** 2
                                    + raw[..., 2] ** 2 + raw[..., 3] ** 2).sum()
         loss = loss + prior

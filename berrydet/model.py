@@ -12,6 +12,14 @@ to, class logits...``. ``decode`` turns that into boxes ``(B, N, 4)`` xyxy in in
 * size: anchor_w * exp(tw) * stride, anchor_h * exp(th) * stride (anchors in grid cells);
 * confidence of class c = sigmoid(to) * softmax(logits)_c.
 
+With ``box_bins`` n > 0 (departure, ``--box-bins``: the distribution box target of GFL, Li et al. 2020, as
+YOLOv8's ``reg_max``) each anchor's four box channels are 4 n logits instead: for each side (left, top,
+right, bottom) a distribution over the distances 0, 1, ..., n - 1 grid cells from the cell's centre,
+less an offset ``xy_scale`` - 1/2 (every box whose centre lies where the cell's predictions reach is
+representable), its expectation the distance (``dfl_distances``); the layout per anchor is then
+``4 n box logits, to, class logits...`` (``box_channels``). The anchors still choose which predictions
+learn a box; each distribution starts on the two bins around its anchor's half size (``YOLO._init_head``).
+
 ``postprocess`` keeps (box, class) pairs above a confidence and runs class-wise NMS
 (``torchvision.ops.batched_nms``, IoU 0.4 as the original implementation).
 """
@@ -30,7 +38,7 @@ from torchvision.ops import batched_nms
 from .config import HEADS, MODEL_NAMES
 
 __all__ = ["MODELS", "VOC_ANCHORS", "YOLO", "build_model", "fused_for_inference", "split_head", "cell_offset", "decode", "scores", "postprocess",
-           "postprocess_scores", "Detections"]
+           "postprocess_scores", "Detections", "box_channels", "dfl_offset", "dfl_distances"]
 
 #: The VOC anchors (grid cells at stride 32) the original used unfitted; berrydet fits its own by k-means.
 VOC_ANCHORS = ((1.08, 1.19), (3.42, 4.41), (6.63, 11.38), (9.42, 5.11), (16.62, 10.52))
@@ -160,16 +168,38 @@ MODELS = dict(zip(MODEL_NAMES, (TinyBackbone, Darknet19Backbone, TinyS16Backbone
 INPUT_MULTIPLE = 32  # every backbone pools to stride 32: inputs are multiples of 32 whatever the output stride
 
 
+def box_channels(bins: int = 0) -> int:
+    """An anchor's box channels before its objectness: tx ty tw th (YOLOv2's, ``bins`` 0), or four
+    distributions of ``bins`` logits each (``--box-bins``)."""
+    return 4 * bins if bins else 4
+
+
+def dfl_offset(xy_scale: float = 1.0) -> float:
+    """How far (grid cells) a side's distance may fall below 0 with ``box_bins``: a box centred anywhere a
+    cell's predictions reach (``cell_offset``: up to (xy_scale - 1) / 2 beyond the cell) may end before
+    the cell's centre."""
+    return float(xy_scale) - 0.5
+
+
+def dfl_distances(logits: torch.Tensor, xy_scale: float = 1.0) -> torch.Tensor:
+    """(..., 4 n) distribution logits -> (..., 4) distances left, top, right, bottom from the cell's
+    centre in grid cells: the expectation of each side's softmax over 0 .. n - 1, less ``dfl_offset``."""
+    n = logits.shape[-1] // 4
+    p = torch.softmax(logits.reshape(*logits.shape[:-1], 4, n), -1)
+    return p @ torch.arange(n, dtype=p.dtype, device=p.device) - dfl_offset(xy_scale)
+
+
 class DecoupledHead(nn.Module):
     """A decoupled head (departure; YOLOX's, Ge et al. 2021, one 3x3 conv a branch at this size): a box
-    branch (3x3 conv, then 1x1 to each anchor's tx ty tw th and objectness) and a class branch (3x3 conv,
+    branch (3x3 conv, then 1x1 to each anchor's box channels and objectness) and a class branch (3x3 conv,
     then 1x1 to each anchor's class logits), instead of YOLOv2's one 1x1 conv for all of them. Gives the
-    same layout as that conv: (B, A (5 + C), h, w), each anchor's 5 box channels before its C classes."""
+    same layout as that conv: (B, A (k + 1 + C), h, w), each anchor's k box channels (``box_channels``)
+    and objectness before its C classes."""
 
-    def __init__(self, cin: int, num_anchors: int, num_classes: int):
+    def __init__(self, cin: int, num_anchors: int, num_classes: int, box_bins: int = 0):
         super().__init__()
-        self.num_anchors, self.num_classes = num_anchors, num_classes
-        self.box_branch, self.box_out = ConvBN(cin, cin), nn.Conv2d(cin, num_anchors * 5, 1)
+        self.num_anchors, self.num_classes, self.box_ch = num_anchors, num_classes, box_channels(box_bins) + 1
+        self.box_branch, self.box_out = ConvBN(cin, cin), nn.Conv2d(cin, num_anchors * self.box_ch, 1)
         self.cls_branch, self.cls_out = ConvBN(cin, cin), nn.Conv2d(cin, num_anchors * num_classes, 1)
 
     def outputs(self) -> tuple[nn.Conv2d, nn.Conv2d]:
@@ -177,7 +207,7 @@ class DecoupledHead(nn.Module):
 
     def forward(self, f: torch.Tensor) -> torch.Tensor:
         b, _, h, w = f.shape
-        box = self.box_out(self.box_branch(f)).reshape(b, self.num_anchors, 5, h, w)
+        box = self.box_out(self.box_branch(f)).reshape(b, self.num_anchors, self.box_ch, h, w)
         cls = self.cls_out(self.cls_branch(f)).reshape(b, self.num_anchors, self.num_classes, h, w)
         return torch.cat([box, cls], 2).reshape(b, -1, h, w)
 
@@ -186,14 +216,18 @@ class YOLO(nn.Module):
     """A YOLOv2-family detector: backbone + 1x1 head of A * (5 + C) channels at the backbone's stride
     (``stride``: 32, 16 for ``yolov2-tiny-s16``, 8 for ``-s8``), or with ``head="decoupled"`` a
     ``DecoupledHead`` of the same layout; anchors in grid cells of that stride; ``xy_scale`` how far
-    from its cell a prediction's centre reaches (``decode``)."""
+    from its cell a prediction's centre reaches (``decode``); ``box_bins`` > 0: each side of a box a
+    distribution of that many distances (A * (4 box_bins + 1 + C) channels, ``dfl_distances``)."""
 
     def __init__(self, name: str = "yolov2-tiny", num_classes: int = 2, anchors=VOC_ANCHORS, width: float = 1.0,
-                 xy_scale: float = 1.0, head: str = "coupled"):
+                 xy_scale: float = 1.0, head: str = "coupled", box_bins: int = 0):
         super().__init__()
         if head not in HEADS:
             raise ValueError(f"unknown head {head!r} (known: {', '.join(HEADS)})")
         self.head_kind = head
+        if box_bins < 0 or box_bins == 1:
+            raise ValueError(f"box_bins must be 0 (tx ty tw th) or at least 2, got {box_bins}")
+        self.box_bins = int(box_bins)
         if xy_scale < 1:
             raise ValueError(f"xy_scale must be >= 1, got {xy_scale}")
         self.xy_scale = float(xy_scale)  # centre offsets xy_scale * sigmoid - (xy_scale - 1) / 2 (``decode``)
@@ -206,13 +240,19 @@ class YOLO(nn.Module):
         self.backbone = MODELS[name](width)
         self.stride = int(self.backbone.stride)
         c = self.backbone.out_channels
-        self.head = nn.Conv2d(c, self.num_anchors * (5 + self.num_classes), 1) if head == "coupled" \
-            else DecoupledHead(c, self.num_anchors, self.num_classes)
+        k = box_channels(self.box_bins)
+        self.head = nn.Conv2d(c, self.num_anchors * (k + 1 + self.num_classes), 1) if head == "coupled" \
+            else DecoupledHead(c, self.num_anchors, self.num_classes, self.box_bins)
         self._init_head()
 
     @property
     def num_anchors(self) -> int:
         return int(self.anchors.shape[0])
+
+    @property
+    def box_ch(self) -> int:
+        """An anchor's box channels, where its objectness channel is (``box_channels``)."""
+        return box_channels(self.box_bins)
 
     def _init_head(self):
         outs = (self.head,) if self.head_kind == "coupled" else self.head.outputs()
@@ -221,18 +261,25 @@ class YOLO(nn.Module):
             nn.init.zeros_(conv.bias)
         with torch.no_grad():  # start with objectness ~0.01 everywhere (a common prior, not darknet's)
             b = outs[0].bias.view(self.num_anchors, -1)
-            b[:, 4] = -math.log(99.0)
+            b[:, self.box_ch] = -math.log(99.0)
+            if self.box_bins:  # each side's distribution at its anchor's half size: DFL's two bins around it
+                n = self.box_bins
+                y = (self.anchors[:, [0, 1, 0, 1]] / 2 + dfl_offset(self.xy_scale)).clamp(0, n - 1 - 0.01)  # (A, 4)
+                lo = y.floor()
+                p = torch.full((*y.shape, n), 1e-4).scatter_(-1, lo.long()[..., None], (lo + 1 - y)[..., None])
+                p.scatter_(-1, lo.long()[..., None] + 1, (y - lo)[..., None])
+                b[:, :4 * n] = p.clamp(min=1e-4).log().reshape(self.num_anchors, -1)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """Images (B, 3, H, W) in [0, 1], H and W divisible by 32 -> raw head (B, A, H/s, W/s, 5 + C)."""
+        """Images (B, 3, H, W) in [0, 1], H and W divisible by 32 -> raw head (B, A, H/s, W/s, k + 1 + C), k = ``box_ch``."""
         if x.shape[-1] % INPUT_MULTIPLE or x.shape[-2] % INPUT_MULTIPLE:
             raise ValueError(f"input size must be divisible by {INPUT_MULTIPLE}, got {tuple(x.shape[-2:])}")
         return split_head(self.head(self.backbone(x)), self.num_anchors)
 
 
 def build_model(name: str, num_classes: int, anchors, width: float = 1.0, xy_scale: float = 1.0,
-                head: str = "coupled") -> YOLO:
-    return YOLO(name, num_classes, anchors, width, xy_scale, head)
+                head: str = "coupled", box_bins: int = 0) -> YOLO:
+    return YOLO(name, num_classes, anchors, width, xy_scale, head, box_bins)
 
 
 def fused_for_inference(model: nn.Module) -> nn.Module:
@@ -250,7 +297,7 @@ def fused_for_inference(model: nn.Module) -> nn.Module:
 
 
 def split_head(out: torch.Tensor, num_anchors: int) -> torch.Tensor:
-    """(B, A (5 + C), h, w) -> (B, A, h, w, 5 + C)."""
+    """(B, A (k + 1 + C), h, w) -> (B, A, h, w, k + 1 + C)."""
     b, ch, h, w = out.shape
     return out.view(b, num_anchors, ch // num_anchors, h, w).permute(0, 1, 3, 4, 2).contiguous()
 
@@ -264,26 +311,33 @@ def cell_offset(t: torch.Tensor, xy_scale: float = 1.0) -> torch.Tensor:
     return s if xy_scale == 1 else xy_scale * s - (xy_scale - 1) / 2
 
 
-def decode(raw: torch.Tensor, anchors: torch.Tensor, stride: int = 32, xy_scale: float = 1.0):
-    """Raw head (B, A, h, w, 5 + C) -> boxes (B, N, 4) xyxy pixels, objectness (B, N), class probs (B, N, C)."""
+def decode(raw: torch.Tensor, anchors: torch.Tensor, stride: int = 32, xy_scale: float = 1.0, box_bins: int = 0):
+    """Raw head (B, A, h, w, k + 1 + C) -> boxes (B, N, 4) xyxy pixels, objectness (B, N), class probs
+    (B, N, C); k = ``box_channels(box_bins)``, the model's."""
     b, a, h, w, _ = raw.shape
+    k = box_channels(box_bins)
     gy, gx = torch.meshgrid(torch.arange(h, device=raw.device), torch.arange(w, device=raw.device), indexing="ij")
-    cx = (cell_offset(raw[..., 0], xy_scale) + gx) * stride
-    cy = (cell_offset(raw[..., 1], xy_scale) + gy) * stride
-    aw = anchors[:, 0].view(1, a, 1, 1).to(raw)
-    ah = anchors[:, 1].view(1, a, 1, 1).to(raw)
-    bw = aw * torch.exp(raw[..., 2].clamp(-TW_CLAMP, TW_CLAMP)) * stride
-    bh = ah * torch.exp(raw[..., 3].clamp(-TW_CLAMP, TW_CLAMP)) * stride
-    boxes = torch.stack([cx - bw / 2, cy - bh / 2, cx + bw / 2, cy + bh / 2], -1).view(b, -1, 4)
-    obj = torch.sigmoid(raw[..., 4]).view(b, -1)
-    cls = torch.softmax(raw[..., 5:], -1).view(b, obj.shape[1], -1)
+    if box_bins:
+        d = dfl_distances(raw[..., :k], xy_scale)
+        cx, cy = gx + 0.5, gy + 0.5
+        boxes = torch.stack([cx - d[..., 0], cy - d[..., 1], cx + d[..., 2], cy + d[..., 3]], -1).mul(stride).view(b, -1, 4)
+    else:
+        cx = (cell_offset(raw[..., 0], xy_scale) + gx) * stride
+        cy = (cell_offset(raw[..., 1], xy_scale) + gy) * stride
+        aw = anchors[:, 0].view(1, a, 1, 1).to(raw)
+        ah = anchors[:, 1].view(1, a, 1, 1).to(raw)
+        bw = aw * torch.exp(raw[..., 2].clamp(-TW_CLAMP, TW_CLAMP)) * stride
+        bh = ah * torch.exp(raw[..., 3].clamp(-TW_CLAMP, TW_CLAMP)) * stride
+        boxes = torch.stack([cx - bw / 2, cy - bh / 2, cx + bw / 2, cy + bh / 2], -1).view(b, -1, 4)
+    obj = torch.sigmoid(raw[..., k]).view(b, -1)
+    cls = torch.softmax(raw[..., k + 1:], -1).view(b, obj.shape[1], -1)
     return boxes, obj, cls
 
 
 def scores(raw: torch.Tensor, anchors: torch.Tensor, stride: int = 32,
-           xy_scale: float = 1.0) -> tuple[torch.Tensor, torch.Tensor]:
+           xy_scale: float = 1.0, box_bins: int = 0) -> tuple[torch.Tensor, torch.Tensor]:
     """Raw head -> boxes (B, N, 4) xyxy pixels and confidences (B, N, C) = objectness x class probability."""
-    boxes, obj, cls = decode(raw, anchors, stride, xy_scale)
+    boxes, obj, cls = decode(raw, anchors, stride, xy_scale, box_bins)
     return boxes, obj.unsqueeze(-1) * cls
 
 

@@ -25,7 +25,7 @@ import torch.nn.functional as F
 from berrydata.atomic import atomic_open, atomic_write_json
 
 from .anchors import kmeans_anchors, mean_best_iou
-from .checkpoint import head_of, init_weights, load_checkpoint, save_checkpoint
+from .checkpoint import bins_of, head_of, init_weights, load_checkpoint, save_checkpoint
 from .config import CELLS_XY_SCALE, NUM_ANCHORS, TrainConfig, cells_of
 from .data import Augment, CocoDetection, collate, resolve_split
 from .device import autocast_dtype, pick_device
@@ -170,6 +170,9 @@ def _train(cfg: TrainConfig, d: Dist, progress: bool, log) -> dict:
         if head_of(init) != cfg.head:
             raise DetError(f"--init {cfg.init} has a {head_of(init)} head, this run a {cfg.head} one: "
                            f"give its --head")
+        if bins_of(init) != cfg.box_bins:
+            raise DetError(f"--init {cfg.init} was trained with --box-bins {bins_of(init)}, this run with "
+                           f"--box-bins {cfg.box_bins}: give its --box-bins")
         if cells_of(init.get("xy_scale", 1.0)) != cfg.cells:
             raise DetError(f"--init {cfg.init} was trained with --cells {cells_of(init.get('xy_scale', 1.0))}, "
                            f"this run with --cells {cfg.cells}: give its --cells")
@@ -187,7 +190,7 @@ def _train(cfg: TrainConfig, d: Dist, progress: bool, log) -> dict:
         log(f"anchors (k-means, grid cells of {stride} px): {np.round(anchors, 2).tolist()}; mean best IoU "
             f"{mean_best_iou(wh, anchors * stride):.3f} (VOC anchors: {mean_best_iou(wh, voc * stride):.3f})"
             if enough else f"fewer than {NUM_ANCHORS} boxes: VOC anchors")
-    model = YOLO(cfg.model, len(train_ds.class_names), anchors.tolist(), cfg.width, xy_scale, cfg.head)
+    model = YOLO(cfg.model, len(train_ds.class_names), anchors.tolist(), cfg.width, xy_scale, cfg.head, cfg.box_bins)
     if init is not None:
         kept = init_weights(model, init, train_ds.class_names)
         log(f"weights of {cfg.init}; classes by name: " + (", ".join(kept) if kept else "none in common (a new head)"))
@@ -260,7 +263,7 @@ def _train(cfg: TrainConfig, d: Dist, progress: bool, log) -> dict:
                 raw = net(x)
             try:
                 loss, terms = region_loss(raw.float(), tg, model.anchors, seen=step * cfg.batch, cfg=loss_cfg,
-                                          stride=model.stride, xy_scale=model.xy_scale)
+                                          stride=model.stride, xy_scale=model.xy_scale, box_bins=model.box_bins)
             except FloatingPointError as e:
                 raise DetError(f"epoch {epoch + 1}, batch {k + 1}: {e}") from None
             opt.zero_grad(set_to_none=True)
