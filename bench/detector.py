@@ -2,6 +2,7 @@
 same oracle exported to ONNX and run by onnxruntime.
 
     python bench/detector.py [--img 416] [--repeats 20] [--models yolov2-tiny:0.5,yolov2-tiny-s8:0.5:decoupled] [--no-onnx]
+    python bench/detector.py --models yolov2-tiny-s8:0.5:decoupled,yolov2-tiny-s8:0.5:decoupled:16   # and --box-bins 16
 
 For each model and width shipped (yolov2-tiny at widths 0.25, 0.5, 1.0; yolov2 at 0.5, 1.0), on this
 machine's CPU (or CUDA when present), prints one table of medians measured in this run:
@@ -38,7 +39,7 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 from berrydet.detector import Detector  # noqa: E402
-from berrydet.loss import Targets, region_loss  # noqa: E402
+from berrydet.loss import LossConfig, Targets, region_loss  # noqa: E402
 from berrydet.model import YOLO  # noqa: E402
 from berrydet.device import autocast_dtype, pick_device  # noqa: E402
 
@@ -85,12 +86,13 @@ def main():
     ap.add_argument("--img", type=int, default=416)
     ap.add_argument("--repeats", type=int, default=20)
     ap.add_argument("--device", default=None)
-    ap.add_argument("--models", default=None, help="name:width[:head],... (default: every shipped configuration, "
-                    "coupled heads)")
+    ap.add_argument("--models", default=None, help="name:width[:head[:box_bins]],... (default: every shipped "
+                    "configuration, coupled heads, tx ty tw th boxes)")
     ap.add_argument("--no-onnx", action="store_true", help="leave onnxruntime out")
     args = ap.parse_args()
-    configs = [(n, w, "coupled") for n, w in CONFIGS] if not args.models else \
-        [(m.split(":")[0], float(m.split(":")[1]), (m.split(":") + ["coupled"])[2]) for m in args.models.split(",")]
+    configs = [(n, w, "coupled", 0) for n, w in CONFIGS] if not args.models else \
+        [(f[0], float(f[1]), f[2], int(f[3])) for f in (m.split(":") + ["coupled", "0"][len(m.split(":")) - 2:]
+                                                        for m in args.models.split(","))]
     device = pick_device(args.device)
     with_onnx = not args.no_onnx and importlib.util.find_spec("onnxruntime") is not None
     half = autocast_dtype(device, "auto")  # what berrydet train's --precision auto runs at (None: fp32 only)
@@ -98,9 +100,9 @@ def main():
     frame = rng.integers(0, 255, (args.img, args.img, 3), dtype=np.uint8)
     frames = [rng.integers(0, 255, (args.img, args.img, 3), dtype=np.uint8) for _ in range(16)]
     rows = []
-    for name, width, kind in configs:
+    for name, width, kind, bins in configs:
         torch.manual_seed(0)
-        model = YOLO(name, 2, width=width, head=kind)
+        model = YOLO(name, 2, width=width, head=kind, box_bins=bins)
         det = Detector(model, args.img, ["unripe", "ripe"], device=device)
         params = sum(p.numel() for p in model.parameters()) / 1e6
         unfolded = Detector(model, args.img, ["unripe", "ripe"], device=device)
@@ -114,7 +116,7 @@ def main():
             oracle_h = _median_ms(lambda: det_h.max_confidence([frame]), args.repeats)
             batch_h = _median_ms(lambda: det_h.max_confidence(frames), max(3, args.repeats // 4), warmup=1)
         # training step
-        train_model = YOLO(name, 2, width=width, head=kind).to(device, memory_format=torch.channels_last).train()
+        train_model = YOLO(name, 2, width=width, head=kind, box_bins=bins).to(device, memory_format=torch.channels_last).train()
         opt = torch.optim.AdamW(train_model.parameters(), 1e-3)
         x = torch.rand(16, 3, args.img, args.img, device=device)
         xy = torch.rand(96, 2) * (args.img - 40)
@@ -124,19 +126,21 @@ def main():
         def step(half=None):
             with torch.autocast(device.type, dtype=half, enabled=half is not None):
                 raw = train_model(x.contiguous(memory_format=torch.channels_last))
-            loss, _ = region_loss(raw.float(), t, train_model.anchors, stride=train_model.stride)
+            loss, _ = region_loss(raw.float(), t, train_model.anchors, cfg=LossConfig(box_loss="ciou" if bins else "mse"),
+                                  stride=train_model.stride, box_bins=bins)
             opt.zero_grad()
             loss.backward()
             opt.step()
 
         train_ms = _median_ms(step, max(3, args.repeats // 5), warmup=1)
-        row = [f"{name} x{width}" + (f" {kind}" if kind != "coupled" else ""), f"{params:.2f}", f"{oracle:.1f}",
+        row = [f"{name} x{width}" + (f" {kind}" if kind != "coupled" else "") + (f" box-bins {bins}" if bins else ""), f"{params:.2f}", f"{oracle:.1f}",
                f"{oracle_bn:.1f}", f"{oracle_bn / oracle:.2f}", f"{detect:.1f}", f"{16000 / batch:.1f}", f"{16000 / train_ms:.1f}"]
         if half is not None:
             row.append(f"{16000 / _median_ms(lambda: step(half), max(3, args.repeats // 5), warmup=1):.1f}")
             row += [f"{oracle_h:.1f}", f"{16000 / batch_h:.1f}"]
         if with_onnx:
-            o_ms, o_fps = _onnx_figures(YOLO(name, 2, width=width, head=kind), args.img, frame, frames, args.repeats)
+            o_ms, o_fps = _onnx_figures(YOLO(name, 2, width=width, head=kind, box_bins=bins), args.img, frame, frames,
+                                        args.repeats)
             row += [f"{o_ms:.1f}", f"{oracle / o_ms:.2f}", f"{o_fps:.1f}", f"{o_fps * batch / 16000:.2f}"]
         rows.append(row)
     print(f"berrydet benchmark: {args.img} px, device {device}, torch {torch.__version__}, "
