@@ -50,7 +50,7 @@ from torchvision.ops import complete_box_iou_loss
 
 from .boxes import box_iou, paired_iou, shape_iou
 from .config import CELLS_XY_SCALE, CONFIGS
-from .model import TW_CLAMP, box_channels, cell_offset, decode, dfl_offset
+from .model import TW_CLAMP, box_channels, cell_offset, decode, dfl_boxes, dfl_offset
 
 __all__ = ["LossConfig", "Targets", "Assigned", "region_loss", "build_targets", "dfl", "dfl_targets"]
 
@@ -224,7 +224,12 @@ def region_loss(raw: torch.Tensor, targets: Targets, anchors: torch.Tensor, seen
     k = box_channels(box_bins)
     device = raw.device
     anchors = anchors.to(device)
-    boxes, obj, _ = decode(raw, anchors, stride, xy_scale, box_bins)  # (B, N, 4), (B, N)
+    if box_bins:  # every cell's box without its gradient (the responsible ones' are decoded again, below)
+        with torch.no_grad():
+            boxes = decode(raw.detach(), anchors, stride, xy_scale, box_bins)[0]
+        obj = torch.sigmoid(raw[..., k])
+    else:
+        boxes, obj, _ = decode(raw, anchors, stride, xy_scale, box_bins)  # (B, N, 4), (B, N)
     obj = obj.view(B, A, h, w)
     # -- no-object mask: everything, less predictions overlapping any box (crowd included) by > ignore_iou
     noobj = torch.ones(B, A, h, w, dtype=torch.bool, device=device)
@@ -242,7 +247,8 @@ def region_loss(raw: torch.Tensor, targets: Targets, anchors: torch.Tensor, seen
     noobj[t.index] = False
     terms = {}
     pred = raw[t.index]  # (M, 5 + C)
-    pb = boxes.view(B, A, h, w, 4)[t.index]  # the responsible predictions' decoded boxes (with their gradient)
+    # the responsible predictions' decoded boxes, with their gradient
+    pb = dfl_boxes(pred[:, :k], t.col, t.row, stride, xy_scale) if box_bins else boxes.view(B, A, h, w, 4)[t.index]
     scale = cfg.coord_scale * (2.0 - t.wh_norm[:, 0] * t.wh_norm[:, 1])
     if cfg.box_loss == "ciou":
         coord = (scale * complete_box_iou_loss(pb, t.boxes, reduction="none")).sum() if len(pb) else raw.sum() * 0

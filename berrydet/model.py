@@ -38,7 +38,7 @@ from torchvision.ops import batched_nms
 from .config import HEADS, MODEL_NAMES
 
 __all__ = ["MODELS", "VOC_ANCHORS", "YOLO", "build_model", "fused_for_inference", "split_head", "cell_offset", "decode", "scores", "postprocess",
-           "postprocess_scores", "Detections", "box_channels", "dfl_offset", "dfl_distances"]
+           "postprocess_scores", "Detections", "box_channels", "dfl_offset", "dfl_distances", "dfl_boxes"]
 
 #: The VOC anchors (grid cells at stride 32) the original used unfitted; berrydet fits its own by k-means.
 VOC_ANCHORS = ((1.08, 1.19), (3.42, 4.41), (6.63, 11.38), (9.42, 5.11), (16.62, 10.52))
@@ -189,6 +189,15 @@ def dfl_distances(logits: torch.Tensor, xy_scale: float = 1.0) -> torch.Tensor:
     return p @ torch.arange(n, dtype=p.dtype, device=p.device) - dfl_offset(xy_scale)
 
 
+def dfl_boxes(logits: torch.Tensor, col: torch.Tensor, row: torch.Tensor, stride: int = 32,
+              xy_scale: float = 1.0) -> torch.Tensor:
+    """(..., 4 n) distribution logits of the cells at (``col``, ``row``) (broadcast with them) -> (..., 4)
+    boxes xyxy in input pixels: each side ``dfl_distances`` from the cell's centre."""
+    d = dfl_distances(logits, xy_scale)
+    cx, cy = col + 0.5, row + 0.5
+    return torch.stack([cx - d[..., 0], cy - d[..., 1], cx + d[..., 2], cy + d[..., 3]], -1).mul(stride)
+
+
 class DecoupledHead(nn.Module):
     """A decoupled head (departure; YOLOX's, Ge et al. 2021, one 3x3 conv a branch at this size): a box
     branch (3x3 conv, then 1x1 to each anchor's box channels and objectness) and a class branch (3x3 conv,
@@ -318,9 +327,7 @@ def decode(raw: torch.Tensor, anchors: torch.Tensor, stride: int = 32, xy_scale:
     k = box_channels(box_bins)
     gy, gx = torch.meshgrid(torch.arange(h, device=raw.device), torch.arange(w, device=raw.device), indexing="ij")
     if box_bins:
-        d = dfl_distances(raw[..., :k], xy_scale)
-        cx, cy = gx + 0.5, gy + 0.5
-        boxes = torch.stack([cx - d[..., 0], cy - d[..., 1], cx + d[..., 2], cy + d[..., 3]], -1).mul(stride).view(b, -1, 4)
+        boxes = dfl_boxes(raw[..., :k], gx, gy, stride, xy_scale).view(b, -1, 4)
     else:
         cx = (cell_offset(raw[..., 0], xy_scale) + gx) * stride
         cy = (cell_offset(raw[..., 1], xy_scale) + gy) * stride
