@@ -21,7 +21,7 @@ from .checkpoint import load_checkpoint, model_from_checkpoint
 from .data import letterbox, unletterbox
 from .device import autocast_dtype, pick_device
 from .errors import DetError
-from .model import INPUT_MULTIPLE, Detections, fused_for_inference, postprocess_scores, scores
+from .model import INPUT_MULTIPLE, Detections, confidences, fused_for_inference, postprocess_scores, scores
 from .onnxfile import OUTPUTS, open_session, providers, read_metadata, track
 
 __all__ = ["Detector", "OnnxDetector"]
@@ -97,6 +97,13 @@ class Detector:
         return [Detections(unletterbox(d.boxes, s, pad).cpu(), d.scores.cpu(), d.classes.cpu())
                 for d, (s, pad) in zip(dets, metas)]
 
+    def confidences(self, x: torch.Tensor) -> torch.Tensor:
+        """Letterboxed inputs -> confidences (B, N, C), ``forward``'s second output without decoding the
+        boxes (``model.confidences``)."""
+        with torch.autocast(self.device.type, dtype=self.autocast, enabled=self.autocast is not None):
+            raw = self.model(x)
+        return confidences(raw.float(), self.model.box_bins)
+
     @torch.no_grad()
     def max_confidence(self, images, category: str = "ripe") -> np.ndarray:
         """Per image, the highest objectness x class probability of ``category`` over all cells: (N,) float.
@@ -106,7 +113,7 @@ class Detector:
             raise DetError(f"unknown category {category!r} (known: {', '.join(self.class_names)})")
         c = self.class_names.index(category)
         x, _ = self._batch(images)
-        return self.forward(x)[1][..., c].max(1).values.cpu().numpy().astype(np.float64)
+        return self.confidences(x)[..., c].max(1).values.cpu().numpy().astype(np.float64)
 
 
 class OnnxDetector(Detector):
@@ -155,3 +162,6 @@ class OnnxDetector(Detector):
     def forward(self, x: torch.Tensor):
         o = self.run(x)
         return torch.from_numpy(o["boxes"]), torch.from_numpy(o["scores"])
+
+    def confidences(self, x: torch.Tensor) -> torch.Tensor:
+        return self.forward(x)[1]

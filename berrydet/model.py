@@ -38,7 +38,7 @@ from torchvision.ops import batched_nms
 from .config import HEADS, MODEL_NAMES
 
 __all__ = ["MODELS", "VOC_ANCHORS", "YOLO", "build_model", "fused_for_inference", "split_head", "cell_offset", "decode", "scores", "postprocess",
-           "postprocess_scores", "Detections", "box_channels", "dfl_offset", "dfl_distances", "dfl_boxes"]
+           "postprocess_scores", "Detections", "box_channels", "dfl_offset", "dfl_distances", "dfl_boxes", "confidences"]
 
 #: The VOC anchors (grid cells at stride 32) the original used unfitted; berrydet fits its own by k-means.
 VOC_ANCHORS = ((1.08, 1.19), (3.42, 4.41), (6.63, 11.38), (9.42, 5.11), (16.62, 10.52))
@@ -339,6 +339,14 @@ def decode(raw: torch.Tensor, anchors: torch.Tensor, stride: int = 32, xy_scale:
     obj = torch.sigmoid(raw[..., k]).view(b, -1)
     cls = torch.softmax(raw[..., k + 1:], -1).view(b, obj.shape[1], -1)
     return boxes, obj, cls
+
+
+def confidences(raw: torch.Tensor, box_bins: int = 0) -> torch.Tensor:
+    """Raw head -> confidences (B, N, C) = objectness x class probability, the boxes left undecoded
+    (what the reward oracle needs: ``scores``' second output, the same arithmetic)."""
+    b, k = raw.shape[0], box_channels(box_bins)
+    obj = torch.sigmoid(raw[..., k]).view(b, -1)
+    return obj.unsqueeze(-1) * torch.softmax(raw[..., k + 1:], -1).view(b, obj.shape[1], -1)
 
 
 def scores(raw: torch.Tensor, anchors: torch.Tensor, stride: int = 32,

@@ -101,6 +101,8 @@ def test_box_bins_train_through_checkpoint_init_onnx_and_the_cli(tiny_dataset, t
     assert det.model.box_bins == 8
     frame = np.random.default_rng(0).integers(0, 255, (64, 64, 3), dtype=np.uint8)
     assert 0.0 <= det.max_confidence([frame])[0] <= 1.0
+    x, _ = det._batch([frame])  # the oracle's maximum, boxes left undecoded, is the decoded scores' maximum
+    assert torch.equal(det.confidences(x), det.forward(x)[1])
     # fine-tuning to one class: each anchor's 4 x 8 box logits and objectness kept, the class mapped by name
     fresh = YOLO(ck["model"], 1, ck["anchors"], ck["width"], box_bins=8)
     assert init_weights(fresh, ck, [ck["class_names"][1]]) == [ck["class_names"][1]]
