@@ -2,7 +2,7 @@
 same oracle exported to ONNX and run by onnxruntime.
 
     python bench/detector.py [--img 416] [--repeats 20] [--models yolov2-tiny:0.5,yolov2-tiny-s8:0.5:decoupled] [--no-onnx]
-    python bench/detector.py --models yolov2-tiny-s8:0.5:decoupled,yolov2-tiny-s8:0.5:decoupled:16   # and --box-bins 16
+    python bench/detector.py --models yolov2-tiny-s8:0.5:decoupled,yolov2-tiny-s8:0.5:decoupled:16 --loss berry   # --box-bins 16
 
 For each model and width shipped (yolov2-tiny at widths 0.25, 0.5, 1.0; yolov2 at 0.5, 1.0), on this
 machine's CPU (or CUDA when present), prints one table of medians measured in this run:
@@ -15,7 +15,9 @@ machine's CPU (or CUDA when present), prints one table of medians measured in th
   batch figures with the network under it (``Detector(precision="auto")``; the decode in fp32);
 * training images/s: forward, region loss, backward and an optimiser step on batches of 16 random
   frames with 6 boxes each (data loading excluded; ``bench/train.py`` times the whole loop), channels-last,
-  in fp32 and, where ``--precision auto`` would use it (a CPU with native bf16, or CUDA), autocast;
+  in fp32 and, where ``--precision auto`` would use it (a CPU with native bf16, or CUDA), autocast; the loss
+  YOLOv2's (``--loss yolov2``, the default; a model with box_bins gets CIoU, which it needs) or the default
+  config's (``--loss berry``: CIoU, positives at shape IoU 0.35);
 * with onnxruntime installed (``pip install 'berry[onnx]'``), the same model exported (``berrydet
   export``, batch 1 and ``--dynamic-batch``) and loaded with ``Detector.load("x.onnx")``: oracle
   ms/frame, batch-16 frames/s, and the ratio of torch's time to onnxruntime's (> 1: onnxruntime faster).
@@ -89,6 +91,8 @@ def main():
     ap.add_argument("--models", default=None, help="name:width[:head[:box_bins]],... (default: every shipped "
                     "configuration, coupled heads, tx ty tw th boxes)")
     ap.add_argument("--no-onnx", action="store_true", help="leave onnxruntime out")
+    ap.add_argument("--loss", choices=("yolov2", "berry"), default="yolov2",
+                    help="the training step's loss: YOLOv2's, or the default config's (CIoU, positives at 0.35)")
     args = ap.parse_args()
     configs = [(n, w, "coupled", 0) for n, w in CONFIGS] if not args.models else \
         [(f[0], float(f[1]), f[2], int(f[3])) for f in (m.split(":") + ["coupled", "0"][len(m.split(":")) - 2:]
@@ -118,6 +122,8 @@ def main():
         # training step
         train_model = YOLO(name, 2, width=width, head=kind, box_bins=bins).to(device, memory_format=torch.channels_last).train()
         opt = torch.optim.AdamW(train_model.parameters(), 1e-3)
+        loss_cfg = LossConfig(box_loss="ciou", positive_iou=0.35) if args.loss == "berry" else \
+            LossConfig(box_loss="ciou" if bins else "mse")
         x = torch.rand(16, 3, args.img, args.img, device=device)
         xy = torch.rand(96, 2) * (args.img - 40)
         t = Targets(torch.cat([xy, xy + 20 + torch.rand(96, 2) * 20], 1), torch.randint(0, 2, (96,)),
@@ -126,8 +132,8 @@ def main():
         def step(half=None):
             with torch.autocast(device.type, dtype=half, enabled=half is not None):
                 raw = train_model(x.contiguous(memory_format=torch.channels_last))
-            loss, _ = region_loss(raw.float(), t, train_model.anchors, cfg=LossConfig(box_loss="ciou" if bins else "mse"),
-                                  stride=train_model.stride, box_bins=bins)
+            loss, _ = region_loss(raw.float(), t, train_model.anchors, cfg=loss_cfg, stride=train_model.stride,
+                                  box_bins=bins)
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -144,7 +150,7 @@ def main():
             row += [f"{o_ms:.1f}", f"{oracle / o_ms:.2f}", f"{o_fps:.1f}", f"{o_fps * batch / 16000:.2f}"]
         rows.append(row)
     print(f"berrydet benchmark: {args.img} px, device {device}, torch {torch.__version__}, "
-          f"{torch.get_num_threads()} threads; medians of {args.repeats} calls")
+          f"{torch.get_num_threads()} threads; medians of {args.repeats} calls; training loss {args.loss}'s")
     head = ["model", "params (M)", "oracle ms/frame", "oracle ms/frame, BatchNorm unfolded", "unfolded / folded time",
             "detect+NMS ms/frame", "batch-16 frames/s", "train img/s"]
     if half is not None:
