@@ -1,0 +1,32 @@
+#!/bin/bash
+# Every command of the record, in the order run, on 2 cores (AMD EPYC, AVX2, no GPU), from checkouts of
+# the commits named (berrydet's code as it trained them): 8a47313 (the base, before --box-bins existed)
+# and 2a037db (--box-bins). After bins16-s0 the next runs followed RULE.txt (its seed 0 passed the
+# seed-0 test: 0.597 against 0.578). D is the paper recipe's dataset (berrydata collect --recipe paper).
+# Run from the repository's root.
+D=${D:-datasets/paper}
+O=${O:-runs/abl34c}
+R=docs/experiments/2026-12-20-box-bins
+run() { name=$1; shift; berrydet train $D --epochs 2 --out $O/$name "$@" > $O/$name.log 2>&1; }
+ev() { OMP_NUM_THREADS=1 berrydet eval $O/$1/best.pt $D --split val --out $O/$1/eval-val; }  # beside the next run
+run base-s0                             # commit 8a47313
+ev base-s0
+run bins16-s0 --box-bins 16             # commit 2a037db
+ev bins16-s0
+run bins16-s1 --box-bins 16 --seed 1    # commit 2a037db
+ev bins16-s1
+run base-s1 --seed 1                    # commit 8a47313
+ev base-s1
+# the record's copies: each run's results.csv and args.json, and its eval-val/metrics.json less the PR curve
+for n in base-s0 base-s1 bins16-s0 bins16-s1; do
+  cp $O/$n/results.csv $R/$n.results.csv; cp $O/$n/args.json $R/$n.args.json
+  python -c "import json,sys; m=json.load(open(sys.argv[1])); m.pop('pr_curve'); print(json.dumps(m, indent=1))" \
+    $O/$n/eval-val/metrics.json > $R/$n.val.json
+done
+# what a step costs, on the quiet machine after the screens (commit of the record): the loss's forward
+# and backward, the old decode against the new (git worktree add /tmp/old 2a037db), and a training step
+# and the oracle of each model side by side (the record's commit)
+python $R/loss_time.py /tmp/old . > $R/loss_time.txt
+python bench/detector.py --models yolov2-tiny-s8:0.5:decoupled,yolov2-tiny-s8:0.5:decoupled:16 --loss berry --repeats 20 > $R/bench_detector.txt
+# the default model's oracle before the oracle's maximum came from the confidences alone (a checkout of 8a47313)
+(cd /tmp/before && PYTHONPATH=/tmp/before python bench/detector.py --models yolov2-tiny-s8:0.5:decoupled --repeats 20 --no-onnx) > $R/bench_detector_before.txt
