@@ -70,9 +70,13 @@ class Detector:
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Letterboxed inputs (B, 3, S, S) in [0, 1] -> boxes (B, N, 4) xyxy input pixels and confidences
         (B, N, C), objectness x class probability."""
+        return scores(self._raw(x), self.model.anchors, self.model.stride, self.model.xy_scale, self.model.box_bins)
+
+    def _raw(self, x: torch.Tensor) -> torch.Tensor:
+        """The network's raw head in fp32 (the network under this detector's autocast)."""
         with torch.autocast(self.device.type, dtype=self.autocast, enabled=self.autocast is not None):
             raw = self.model(x)
-        return scores(raw.float(), self.model.anchors, self.model.stride, self.model.xy_scale, self.model.box_bins)
+        return raw.float()
 
     def _batch(self, images):
         if isinstance(images, np.ndarray) and images.ndim == 3:
@@ -100,9 +104,7 @@ class Detector:
     def confidences(self, x: torch.Tensor) -> torch.Tensor:
         """Letterboxed inputs -> confidences (B, N, C), ``forward``'s second output without decoding the
         boxes (``model.confidences``)."""
-        with torch.autocast(self.device.type, dtype=self.autocast, enabled=self.autocast is not None):
-            raw = self.model(x)
-        return confidences(raw.float(), self.model.box_bins)
+        return confidences(self._raw(x), self.model.box_bins)
 
     @torch.no_grad()
     def max_confidence(self, images, category: str = "ripe") -> np.ndarray:

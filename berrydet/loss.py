@@ -246,7 +246,7 @@ def region_loss(raw: torch.Tensor, targets: Targets, anchors: torch.Tensor, seen
         t = build_targets(targets, anchors, (h, w), stride, cfg.positive_iou, cfg.cells)
     noobj[t.index] = False
     terms = {}
-    pred = raw[t.index]  # (M, 5 + C)
+    pred = raw[t.index]  # (M, k + 1 + C)
     # the responsible predictions' decoded boxes, with their gradient
     pb = dfl_boxes(pred[:, :k], t.col, t.row, stride, xy_scale) if box_bins else boxes.view(B, A, h, w, 4)[t.index]
     scale = cfg.coord_scale * (2.0 - t.wh_norm[:, 0] * t.wh_norm[:, 1])

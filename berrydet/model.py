@@ -207,8 +207,9 @@ class DecoupledHead(nn.Module):
 
     def __init__(self, cin: int, num_anchors: int, num_classes: int, box_bins: int = 0):
         super().__init__()
-        self.num_anchors, self.num_classes, self.box_ch = num_anchors, num_classes, box_channels(box_bins) + 1
-        self.box_branch, self.box_out = ConvBN(cin, cin), nn.Conv2d(cin, num_anchors * self.box_ch, 1)
+        # an anchor's box-branch outputs: its box channels and its objectness
+        self.num_anchors, self.num_classes, self.box_obj_ch = num_anchors, num_classes, box_channels(box_bins) + 1
+        self.box_branch, self.box_out = ConvBN(cin, cin), nn.Conv2d(cin, num_anchors * self.box_obj_ch, 1)
         self.cls_branch, self.cls_out = ConvBN(cin, cin), nn.Conv2d(cin, num_anchors * num_classes, 1)
 
     def outputs(self) -> tuple[nn.Conv2d, nn.Conv2d]:
@@ -216,7 +217,7 @@ class DecoupledHead(nn.Module):
 
     def forward(self, f: torch.Tensor) -> torch.Tensor:
         b, _, h, w = f.shape
-        box = self.box_out(self.box_branch(f)).reshape(b, self.num_anchors, self.box_ch, h, w)
+        box = self.box_out(self.box_branch(f)).reshape(b, self.num_anchors, self.box_obj_ch, h, w)
         cls = self.cls_out(self.cls_branch(f)).reshape(b, self.num_anchors, self.num_classes, h, w)
         return torch.cat([box, cls], 2).reshape(b, -1, h, w)
 
@@ -249,8 +250,7 @@ class YOLO(nn.Module):
         self.backbone = MODELS[name](width)
         self.stride = int(self.backbone.stride)
         c = self.backbone.out_channels
-        k = box_channels(self.box_bins)
-        self.head = nn.Conv2d(c, self.num_anchors * (k + 1 + self.num_classes), 1) if head == "coupled" \
+        self.head = nn.Conv2d(c, self.num_anchors * (self.box_ch + 1 + self.num_classes), 1) if head == "coupled" \
             else DecoupledHead(c, self.num_anchors, self.num_classes, self.box_bins)
         self._init_head()
 
@@ -336,17 +336,20 @@ def decode(raw: torch.Tensor, anchors: torch.Tensor, stride: int = 32, xy_scale:
         bw = aw * torch.exp(raw[..., 2].clamp(-TW_CLAMP, TW_CLAMP)) * stride
         bh = ah * torch.exp(raw[..., 3].clamp(-TW_CLAMP, TW_CLAMP)) * stride
         boxes = torch.stack([cx - bw / 2, cy - bh / 2, cx + bw / 2, cy + bh / 2], -1).view(b, -1, 4)
-    obj = torch.sigmoid(raw[..., k]).view(b, -1)
-    cls = torch.softmax(raw[..., k + 1:], -1).view(b, obj.shape[1], -1)
-    return boxes, obj, cls
+    return (boxes, *_obj_cls(raw, k))
+
+
+def _obj_cls(raw: torch.Tensor, k: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """Objectness (B, N) and class probabilities (B, N, C) of a raw head whose objectness is channel k."""
+    obj = torch.sigmoid(raw[..., k]).view(raw.shape[0], -1)
+    return obj, torch.softmax(raw[..., k + 1:], -1).view(raw.shape[0], obj.shape[1], -1)
 
 
 def confidences(raw: torch.Tensor, box_bins: int = 0) -> torch.Tensor:
     """Raw head -> confidences (B, N, C) = objectness x class probability, the boxes left undecoded
     (what the reward oracle needs: ``scores``' second output, the same arithmetic)."""
-    b, k = raw.shape[0], box_channels(box_bins)
-    obj = torch.sigmoid(raw[..., k]).view(b, -1)
-    return obj.unsqueeze(-1) * torch.softmax(raw[..., k + 1:], -1).view(b, obj.shape[1], -1)
+    obj, cls = _obj_cls(raw, box_channels(box_bins))
+    return obj.unsqueeze(-1) * cls
 
 
 def scores(raw: torch.Tensor, anchors: torch.Tensor, stride: int = 32,
