@@ -59,6 +59,7 @@ def train(a) -> dict:
     import torch
     from stable_baselines3 import SAC, TD3
     from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.logger import Logger
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.noise import NormalActionNoise
 
@@ -79,6 +80,9 @@ def train(a) -> dict:
         model = TD3("MultiInputPolicy", env, **kw)
     else:
         model = SAC("MultiInputPolicy", env, **kw)
+    # a logger that writes nowhere: the library's default makes an empty SB3-<time> folder in the system's
+    # temporary directory every run (monitor.csv and summary.json are this run's logs)
+    model.set_logger(Logger(folder=None, output_formats=[]))
     settings = {k: getattr(model, k) for k in ("learning_rate", "buffer_size", "learning_starts", "batch_size", "tau",
                                                "gamma", "gradient_steps") if hasattr(model, k)}
     settings["train_freq"] = list(model.train_freq)

@@ -22,8 +22,14 @@ def _bench():
 
 
 @pytest.mark.parametrize("algo", ["td3", "sac"])
-def test_a_peer_trains_evaluates_and_pools_by_seed(algo, tmp_path):
+def test_a_peer_trains_evaluates_and_pools_by_seed(algo, tmp_path, monkeypatch):
+    import tempfile
+
     from berryrl.cli import main
+
+    sys_tmp = tmp_path / "system-tmp"  # the library's default logger would make a folder here every run
+    sys_tmp.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(sys_tmp))
     from berryrl.protocol import VALID_PLANT_BASE
 
     b = _bench()
@@ -35,6 +41,7 @@ def test_a_peer_trains_evaluates_and_pools_by_seed(algo, tmp_path):
         s = json.loads((tmp_path / f"run-s{seed}" / "summary.json").read_text())
         assert s["steps"] == 24 and s["episodes"] >= 3
         assert (tmp_path / f"run-s{seed}" / "model.zip").stat().st_size > 0
+        assert not list(sys_tmp.glob("SB3-*")), "stable-baselines3's default logger wrote outside --out"
         b.main(["eval", str(tmp_path / f"run-s{seed}"), *tiny, "--plants", "validation", "--episodes", "2",
                 "--max-steps", "5", "--workers", "1", "--out", str(tmp_path / f"ev-s{seed}")])
         meta = json.loads((tmp_path / f"ev-s{seed}" / "results.json").read_text())["meta"]
