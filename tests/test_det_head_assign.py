@@ -35,6 +35,30 @@ def test_the_decoupled_head_gives_the_coupled_layout_from_two_branches():
         YOLO("yolov2-tiny", 2, head="split")
 
 
+@pytest.mark.parametrize("bins", [0, 16])
+def test_the_decoupled_head_joins_its_branches_as_the_coupled_conv_splits(bins):
+    """Each anchor's channels: its box branch's (box channels, objectness), then its class branch's, the
+    raw head split_head makes of one conv's output; the same values and gradients whether the features
+    are channels-first or channels-last (how training runs)."""
+    from berrydet.model import split_head
+
+    torch.manual_seed(0)
+    m = YOLO("yolov2-tiny-s8", 2, width=0.25, head="decoupled", box_bins=bins).train()
+    h = m.head
+    for fmt in (torch.contiguous_format, torch.channels_last):
+        f = torch.randn(2, m.backbone.out_channels, 5, 7).contiguous(memory_format=fmt).requires_grad_()
+        box = h.box_out(h.box_branch(f)).reshape(2, 5, h.box_obj_ch, 5, 7)  # channels-first, then permuted
+        cls = h.cls_out(h.cls_branch(f)).reshape(2, 5, 2, 5, 7)
+        want = split_head(torch.cat([box, cls], 2).reshape(2, -1, 5, 7), 5)
+        g = torch.randn_like(want)
+        (grad_want,) = torch.autograd.grad((want * g).sum(), f)
+        got = h(f)
+        assert got.shape == (2, 5, 5, 7, h.box_obj_ch + 2) and got.is_contiguous()
+        assert torch.equal(got, want)
+        (grad_got,) = torch.autograd.grad((got * g).sum(), f)
+        assert torch.equal(grad_got, grad_want)
+
+
 def test_task_aligned_keeps_the_best_shape_and_the_most_aligned_others():
     anchors = torch.tensor(ANCHORS5)
     box = torch.tensor([[20.0, 20.0, 36.0, 36.0]])  # 16 px: 1 cell of 16 px, the best shape is anchor 1
