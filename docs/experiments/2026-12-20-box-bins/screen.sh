@@ -17,8 +17,14 @@ run bins16-s1 --box-bins 16 --seed 1    # commit 2a037db
 ev bins16-s1
 run base-s1 --seed 1                    # commit 8a47313
 ev base-s1
+# the second candidate of RULE.txt, from a checkout of d4b2893 (its seed 0 passed the seed-0 test:
+# 0.584 against 0.578, so seed 1 ran)
+run cscale1-s0 --close-scale 1          # commit d4b2893
+ev cscale1-s0
+run cscale1-s1 --close-scale 1 --seed 1 # commit d4b2893
+ev cscale1-s1
 # the record's copies: each run's results.csv and args.json, and its eval-val/metrics.json less the PR curve
-for n in base-s0 base-s1 bins16-s0 bins16-s1; do
+for n in base-s0 base-s1 bins16-s0 bins16-s1 cscale1-s0 cscale1-s1; do
   cp $O/$n/results.csv $R/$n.results.csv; cp $O/$n/args.json $R/$n.args.json
   python -c "import json,sys; m=json.load(open(sys.argv[1])); m.pop('pr_curve'); print(json.dumps(m, indent=1))" \
     $O/$n/eval-val/metrics.json > $R/$n.val.json
