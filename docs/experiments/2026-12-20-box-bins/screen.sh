@@ -45,3 +45,7 @@ python $R/loss_time.py /tmp/old . > $R/loss_time.txt
 python bench/detector.py --models yolov2-tiny-s8:0.5:decoupled,yolov2-tiny-s8:0.5:decoupled:16 --loss berry --repeats 20 > $R/bench_detector.txt
 # the default model's oracle before the oracle's maximum came from the confidences alone (a checkout of 8a47313)
 (cd /tmp/before && PYTHONPATH=/tmp/before python bench/detector.py --models yolov2-tiny-s8:0.5:decoupled --repeats 20 --no-onnx) > $R/bench_detector_before.txt
+# after the full run, on its machine (commit a5771be: the one-copy join), three runs in a row
+for i in "" _2 _3; do
+  python bench/detector.py --models yolov2-tiny-s8:0.5:decoupled,yolov2-tiny-s8:0.5:decoupled:16 --loss berry --repeats 20 > $R/bench_detector_join$i.txt
+done
