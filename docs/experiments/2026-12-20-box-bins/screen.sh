@@ -49,3 +49,9 @@ python bench/detector.py --models yolov2-tiny-s8:0.5:decoupled,yolov2-tiny-s8:0.
 for i in "" _2 _3; do
   python bench/detector.py --models yolov2-tiny-s8:0.5:decoupled,yolov2-tiny-s8:0.5:decoupled:16 --loss berry --repeats 20 > $R/bench_detector_join$i.txt
 done
+# eight bins, one seed (RULE-BINS8.txt, written before it), from a checkout of e9629a4, on the full run's machine
+berrydet train $D --epochs 2 --box-bins 8 --out $O/bins8-s0 > $O/bins8-s0.log 2>&1
+berrydet eval $O/bins8-s0/best.pt $D --split val --out $O/bins8-s0/eval-val
+n=bins8-s0; cp $O/$n/results.csv $R/$n.results.csv; cp $O/$n/args.json $R/$n.args.json
+python -c "import json,sys; m=json.load(open(sys.argv[1])); m.pop('pr_curve'); print(json.dumps(m, indent=1))" \
+  $O/$n/eval-val/metrics.json > $R/$n.val.json
