@@ -24,20 +24,21 @@ ev cscale1-s0
 run cscale1-s1 --close-scale 1 --seed 1 # commit d4b2893
 ev cscale1-s1
 # the record's copies: each run's results.csv and args.json, and its eval-val/metrics.json less the PR curve
-for n in base-s0 base-s1 bins16-s0 bins16-s1 cscale1-s0 cscale1-s1; do
-  cp $O/$n/results.csv $R/$n.results.csv; cp $O/$n/args.json $R/$n.args.json
-  python -c "import json,sys; m=json.load(open(sys.argv[1])); m.pop('pr_curve'); print(json.dumps(m, indent=1))" \
-    $O/$n/eval-val/metrics.json > $R/$n.val.json
-done
+keep() {  # keep NAME...: the record's copies of each run
+  for n; do
+    cp $O/$n/results.csv $R/$n.results.csv; cp $O/$n/args.json $R/$n.args.json
+    python -c "import json,sys; m=json.load(open(sys.argv[1])); m.pop('pr_curve'); print(json.dumps(m, indent=1))" \
+      $O/$n/eval-val/metrics.json > $R/$n.val.json
+  done
+}
+keep base-s0 base-s1 bins16-s0 bins16-s1 cscale1-s0 cscale1-s1
 # the full run (FULL-RULE.txt, written before it started), from a checkout of 265c031, on a later machine of
 # the same kind (an earlier start of the same command on the screens' machine stopped after 6 epochs
 # when that machine was ended, its files with it); by the rule the run was not kept, so the test split
 # and the canopies were not scored
 berrydet train $D --box-bins 16 --epochs 10 --out $O/final-10ep > $O/final-10ep.log 2>&1
 berrydet eval $O/final-10ep/best.pt $D --split val --out $O/final-10ep/eval-val
-n=final-10ep; cp $O/$n/results.csv $R/$n.results.csv; cp $O/$n/args.json $R/$n.args.json
-python -c "import json,sys; m=json.load(open(sys.argv[1])); m.pop('pr_curve'); print(json.dumps(m, indent=1))" \
-  $O/$n/eval-val/metrics.json > $R/$n.val.json
+keep final-10ep
 # what a step costs, on the quiet machine after the screens (commit of the record): the loss's forward
 # and backward, the old decode against the new (git worktree add /tmp/old 2a037db), and a training step
 # and the oracle of each model side by side (the record's commit)
@@ -52,6 +53,4 @@ done
 # eight bins, one seed (RULE-BINS8.txt, written before it), from a checkout of e9629a4, on the full run's machine
 berrydet train $D --epochs 2 --box-bins 8 --out $O/bins8-s0 > $O/bins8-s0.log 2>&1
 berrydet eval $O/bins8-s0/best.pt $D --split val --out $O/bins8-s0/eval-val
-n=bins8-s0; cp $O/$n/results.csv $R/$n.results.csv; cp $O/$n/args.json $R/$n.args.json
-python -c "import json,sys; m=json.load(open(sys.argv[1])); m.pop('pr_curve'); print(json.dumps(m, indent=1))" \
-  $O/$n/eval-val/metrics.json > $R/$n.val.json
+keep bins8-s0
