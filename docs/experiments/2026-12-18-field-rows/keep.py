@@ -2,7 +2,9 @@
 metrics.json without its PR arrays (precision and recall at confidence 0.6 for each IoU kept as
 `at_confidence_0.6`), its unmatched-detection sheet and list.
 
-    python docs/experiments/2026-12-18-field-rows/keep.py RUN NAME [EVAL_DIR=LABEL ...]
+    python docs/experiments/2026-12-18-field-rows/keep.py RUN NAME [EVAL_DIR=LABEL ...] [--into FOLDER]
+
+(into this script's folder, or FOLDER: another record's).
 """
 import json
 import shutil
@@ -27,8 +29,13 @@ def trimmed(metrics: dict) -> dict:
 
 
 def main():
-    run, name, evals = Path(sys.argv[1]), sys.argv[2], sys.argv[3:]
-    out = HERE / name
+    args = sys.argv[1:]
+    root = HERE
+    if "--into" in args:
+        k = args.index("--into")
+        root, args = Path(args[k + 1]), args[:k] + args[k + 2:]
+    run, name, evals = Path(args[0]), args[1], args[2:]
+    out = root / name
     out.mkdir(exist_ok=True)
     for f in ("args.json", "results.csv"):
         if (run / f).exists():

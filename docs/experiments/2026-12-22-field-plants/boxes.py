@@ -69,7 +69,7 @@ def main():
             ious.append(iou[k, j])
     rw, rh, ious = map(np.asarray, (rw, rh, ious))
     out = {"ckpt": a.ckpt, "data": a.data, "split": a.split, "img_size": det.img_size, "labels": n_gt,
-           "pairs_iou_0.1": int(len(ious)), "pairs_iou_0.5": int((ious >= 0.5).sum()),
+           "pairs_iou_0.1": len(ious), "pairs_iou_0.5": int((ious >= 0.5).sum()),
            "label_over_detection_width": {"median": float(np.median(rw)), "p25": float(np.percentile(rw, 25)),
                                           "p75": float(np.percentile(rw, 75))},
            "label_over_detection_height": {"median": float(np.median(rh)), "p25": float(np.percentile(rh, 25)),

@@ -1,19 +1,39 @@
 #!/bin/bash
-# Every command of the record 2026-12-22-field-plants, in the order run (2 cores, gl).
+# Every command of the record 2026-12-22-field-plants, in the order run (2 cores, gl), from a checkout
+# with the photos' repository (theonegareth/strawberryPicker) beside it.
 set -e
-git --git-dir=strawberryPicker.git archive HEAD legacy/datasets/dataset_3class_backup | tar x -C photos
+D=docs/experiments/2026-12-22-field-plants
+keep() { python docs/experiments/2026-12-18-field-rows/keep.py "$@" --into $D; }
+git --git-dir=strawberryPicker/.git archive HEAD legacy/datasets/dataset_3class_backup | tar x -C photos
 berrydata import photos/legacy/datasets/dataset_3class_backup --format yolo --map 0=ripe --partial-labels \
     --missing-labels empty --out datasets/field
-berrydata collect --recipe field --out datasets/field-v3
-berrydata collect --recipe docs/experiments/2026-12-22-field-plants/field_v4.toml --out datasets/field-v4
+berrydata collect --recipe field --out datasets/field-v3                  # field v3 (the recipe field before this record)
+berrydata collect --recipe $D/field_v4.toml --out datasets/field-v4
 berrydet train datasets/field-v4 --config berry-s16 --out runs/det-v4
-berrydet train datasets/field-v3 --config berry-s16 --out runs/det-v3
-# the validation photos (every choice), each detector
-for v in v4 v3; do
-  r=runs/det-$v
-  berrydet eval $r/best.pt datasets/field --split val --out $r/eval-field-val --unmatched 24
-  berrydet eval $r/best.pt datasets/field --split val --img 512 --out $r/eval-field-val-512
-  berrydet eval $r/best.pt datasets/field --split val --img 608 --out $r/eval-field-val-608
-  python docs/experiments/2026-12-22-field-plants/boxes.py $r/best.pt datasets/field --split val --out $r/boxes-val.json
-  berrydet eval $r/best.pt datasets/field-$v --split test --out $r/eval-rendered-test
-done
+berrydet train datasets/field-v3 --config berry-s16 --out runs/det-v3     # stopped unscored in its first epoch (RULE-V5.txt)
+r=runs/det-v4
+berrydet eval $r/best.pt datasets/field --split val --out $r/eval-field-val --unmatched 24
+berrydet eval $r/best.pt datasets/field --split val --img 512 --out $r/eval-field-val-512
+berrydet eval $r/best.pt datasets/field --split val --img 608 --out $r/eval-field-val-608
+python $D/boxes.py $r/best.pt datasets/field --split val --out $r/boxes-val.json
+berrydata collect --recipe $D/field_v5.toml --out datasets/field-v5       # after RULE-V5.txt
+berrydet train datasets/field-v5 --config berry-s16 --out runs/det-v5
+berrydet eval $r/best.pt datasets/field --split test --out $r/eval-field-test --unmatched 24
+berrydet eval $r/best.pt datasets/field-v4 --split test --out $r/eval-rendered-test
+keep $r det-v4 eval-field-val=field-val eval-field-val-512=field-val-512 eval-field-val-608=field-val-608 \
+    eval-field-test=field-test eval-rendered-test=rendered-test
+cp $r/boxes-val.json $D/det-v4/
+r=runs/det-v5
+berrydet eval $r/best.pt datasets/field --split val --out $r/eval-field-val --unmatched 24
+berrydet eval $r/best.pt datasets/field --split val --img 512 --out $r/eval-field-val-512
+berrydet eval $r/best.pt datasets/field --split val --img 608 --out $r/eval-field-val-608
+python $D/boxes.py $r/best.pt datasets/field --split val --out $r/boxes-val.json
+berrydet eval $r/best.pt datasets/field --split test --out $r/eval-field-test --unmatched 24
+berrydet eval $r/best.pt datasets/field --split test --img 608 --out $r/eval-field-test-608 --unmatched 24
+berrydet eval $r/best.pt datasets/field-v5 --split test --out $r/eval-rendered-test
+keep $r det-v5 eval-field-val=field-val eval-field-val-512=field-val-512 eval-field-val-608=field-val-608 \
+    eval-field-test=field-test eval-field-test-608=field-test-608 eval-rendered-test=rendered-test
+cp $r/boxes-val.json $D/det-v5/
+berrydata show datasets/field-v4 --split train --n 8 --cols 4 --out /tmp/v4.png   # field-v4-train.jpg
+berrydata show datasets/field-v5 --split train --n 8 --cols 4 --out /tmp/v5.png   # field-v5-train.jpg
+python -m research.recipe_sheet --recipes paper,field,tabletop --photos datasets/field-sample --out docs/recipes.jpg
