@@ -17,9 +17,9 @@ berrydet eval $r/best.pt datasets/field --split val --img 512 --out $r/eval-fiel
 berrydet eval $r/best.pt datasets/field --split val --img 608 --out $r/eval-field-val-608
 python $D/boxes.py $r/best.pt datasets/field --split val --out $r/boxes-val.json
 berrydata collect --recipe $D/field_v5.toml --out datasets/field-v5       # after RULE-V5.txt
-berrydet train datasets/field-v5 --config berry-s16 --out runs/det-v5
-berrydet eval $r/best.pt datasets/field --split test --out $r/eval-field-test --unmatched 24
+berrydet eval $r/best.pt datasets/field --split test --out $r/eval-field-test --unmatched 24   # beside the collection
 berrydet eval $r/best.pt datasets/field-v4 --split test --out $r/eval-rendered-test
+berrydet train datasets/field-v5 --config berry-s16 --out runs/det-v5
 keep $r det-v4 eval-field-val=field-val eval-field-val-512=field-val-512 eval-field-val-608=field-val-608 \
     eval-field-test=field-test eval-rendered-test=rendered-test
 cp $r/boxes-val.json $D/det-v4/
