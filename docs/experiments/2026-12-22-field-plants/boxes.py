@@ -6,7 +6,9 @@ Pairs each labelled ripe berry with a detection of confidence >= 0.6 (greedy one
 IoU first, as berrydet eval's recall) at IoU >= 0.1, and prints the median ratio of the label's width and
 height to the detection's, how many pairs reach IoU 0.5, and the recall at IoU 0.5 that the same
 detections would have with every box scaled about its centre by a factor (a diagnostic of a size bias
-between the rendered labels and the photos' labels, not a setting of the detector).
+between the rendered labels and the photos' labels, not a setting of the detector). Each labelled berry
+that the reward point misses is counted by the best ripe detection at IoU >= 0.3 near it: one of
+confidence >= 0.6 (a box of the wrong extent), 0.25-0.6, under 0.25, or none (`misses`).
 """
 import argparse
 import json
@@ -48,16 +50,28 @@ def main():
     for g in doc["annotations"]:
         if g["category_id"] == cid and not g.get("iscrowd", 0):
             gts.setdefault(g["image_id"], []).append(xyxy(g["bbox"]))
+    scored = {}
     for r in results:
-        if r["category_id"] == cid and r["score"] >= 0.6:
-            dets.setdefault(r["image_id"], []).append(xyxy(r["bbox"]))
+        if r["category_id"] == cid:
+            scored.setdefault(r["image_id"], []).append((r["score"], xyxy(r["bbox"])))
+            if r["score"] >= 0.6:
+                dets.setdefault(r["image_id"], []).append(xyxy(r["bbox"]))
     factors = [0.8, 0.9, 1.0, 1.1, 1.2, 1.3, 1.4]
     n_gt = sum(len(v) for v in gts.values())
     matched = {s: 0 for s in factors}
     rw, rh, ious = [], [], []
+    misses = {"confidence >= 0.6, IoU 0.3-0.5": 0, "confidence 0.25-0.6": 0, "confidence < 0.25": 0, "none": 0}
     for img, g in gts.items():
         g = np.asarray(g, float)
         d = np.asarray(dets.get(img, []), float).reshape(-1, 4)
+        hit = {j for _, j in greedy_pairs(box_iou(d, g), 0.5)} if len(d) else set()
+        sc = scored.get(img, [])
+        near = box_iou(np.asarray([b for _, b in sc], float).reshape(-1, 4), g) if sc else np.zeros((0, len(g)))
+        for j in set(range(len(g))) - hit:
+            best = max((s for (s, _), o in zip(sc, near[:, j]) if o >= 0.3), default=None)
+            key = ("none" if best is None else "confidence >= 0.6, IoU 0.3-0.5" if best >= 0.6
+                   else "confidence 0.25-0.6" if best >= 0.25 else "confidence < 0.25")
+            misses[key] += 1
         if not len(d):
             continue
         for s in factors:
@@ -74,7 +88,8 @@ def main():
                                           "p75": float(np.percentile(rw, 75))},
            "label_over_detection_height": {"median": float(np.median(rh)), "p25": float(np.percentile(rh, 25)),
                                            "p75": float(np.percentile(rh, 75))},
-           "recall_iou_0.5_boxes_scaled": {str(s): matched[s] / n_gt for s in factors}}
+           "recall_iou_0.5_boxes_scaled": {str(s): matched[s] / n_gt for s in factors},
+           "misses": misses}
     print(json.dumps(out, indent=1))
     if a.out:
         Path(a.out).write_text(json.dumps(out, indent=1) + "\n", encoding="utf-8")

@@ -37,3 +37,24 @@ cp $r/boxes-val.json $D/det-v5/
 berrydata show datasets/field-v4 --split train --n 8 --cols 4 --out /tmp/v4.png   # field-v4-train.jpg
 berrydata show datasets/field-v5 --split train --n 8 --cols 4 --out /tmp/v5.png   # field-v5-train.jpg
 python -m research.recipe_sheet --recipes paper,field,tabletop --photos datasets/field-sample --out docs/recipes.jpg
+python $D/boxes.py runs/det-v5/best.pt datasets/field --split val --img 608 --out runs/det-v5/boxes-val-608.json
+berrydata collect --recipe $D/field_v6.toml --out datasets/field-v6       # after RULE-V6.txt
+berrydet train datasets/field-v6 --config berry-s16 --out runs/det-v6
+r=runs/det-v6
+berrydet eval $r/best.pt datasets/field --split val --out $r/eval-field-val --unmatched 24
+berrydet eval $r/best.pt datasets/field --split val --img 512 --out $r/eval-field-val-512
+berrydet eval $r/best.pt datasets/field --split val --img 608 --out $r/eval-field-val-608
+python $D/boxes.py $r/best.pt datasets/field --split val --out $r/boxes-val.json
+berrydet eval $r/best.pt datasets/field --split test --out $r/eval-field-test --unmatched 24   # v6 not kept (RULE-V6.txt)
+berrydet eval $r/best.pt datasets/field-v6 --split test --out $r/eval-rendered-test
+keep $r det-v6 eval-field-val=field-val eval-field-val-512=field-val-512 eval-field-val-608=field-val-608 \
+    eval-field-test=field-test eval-rendered-test=rendered-test
+cp $r/boxes-val.json $D/det-v6/
+python $D/boxes.py $r/best.pt datasets/field --split val --img 608 --out $D/det-v6/boxes-val-608.json
+cp runs/det-v5/boxes-val-608.json $D/det-v5/
+berrydata show datasets/field-v6 --split train --n 8 --cols 4 --out /tmp/v6.png   # field-v6-train.jpg
+python -m research.field_learning_curve datasets/field runs/det-v5/best.pt runs/curve5 --starts synthetic
+python -m research.field_learning_curve datasets/field runs/det-v5/best.pt runs/curve5 --sizes 302 --starts scratch
+python -m research.field_learning_curve datasets/field runs/det-v5/best.pt runs/curve5 --sizes 10,30,100 --starts scratch
+python -m research.field_learning_curve datasets/field runs/det-v5/best.pt runs/curve5 --starts none   # curve.json, curve.png
+# curve5/: curve.json, curve.png and each run's keep.py files (synthetic-0: its two evaluations' metrics)
