@@ -75,7 +75,7 @@ class AnnotateConfig:
     min_visible: float = 0.5  # keep if visible_fraction >= this
     min_hue: float = 0.18  # keep if hue_fraction >= this (filter = "hue"); F1-best against min_visible 0.5, by calibrate-hue
     rejected: str = "ignore"  # "ignore": iscrowd = 1 ignore regions; "drop": left out
-    bbox: str = "sphere"  # "sphere": the box of the bounding sphere (Algorithm 1); "visible": tight visible box
+    bbox: str = "sphere"  # "sphere": the bounding sphere's box (Algorithm 1); "visible": tight visible box; "amodal": the whole berry's
     min_visible_pixels: int = 1  # berries with fewer visible pixels are not in the image: left out (0 keeps hidden ones, rejected)
 
     def __post_init__(self):
@@ -83,8 +83,8 @@ class AnnotateConfig:
             raise RecipeError(f"annotate.filter must be 'visible' or 'hue', got {self.filter!r}")
         if self.rejected not in ("ignore", "drop"):
             raise RecipeError(f"annotate.rejected must be 'ignore' or 'drop', got {self.rejected!r}")
-        if self.bbox not in ("sphere", "visible"):
-            raise RecipeError(f"annotate.bbox must be 'sphere' or 'visible', got {self.bbox!r}")
+        if self.bbox not in ("sphere", "visible", "amodal"):
+            raise RecipeError(f"annotate.bbox must be 'sphere', 'visible' or 'amodal', got {self.bbox!r}")
         for name in ("min_visible", "min_hue"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and 0.0 <= v <= 1.0):
@@ -108,6 +108,7 @@ class BerryAnnotation:
     silhouette_pixels: int
     segmentation: dict  # COCO RLE of the visible mask, counts as str
     keep: bool
+    bbox_amodal: tuple[float, float, float, float] | None = None  # its unoccluded silhouette's tight box; None without one
 
 
 def sphere_boxes(centers: np.ndarray, radii: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -367,6 +368,16 @@ class _Measured:
     silhouette_pixels: int  # of its unoccluded silhouette (``silhouette_mask``)
     visible_fraction: float  # visible / silhouette pixels, at most 1 (1 with visible pixels but no silhouette)
     bbox_visible: tuple[float, float, float, float] | None  # None without visible pixels
+    bbox_amodal: tuple[float, float, float, float] | None  # the silhouette's tight box in the image; None without one
+
+
+def _tight_box(mask: np.ndarray, window) -> tuple[float, float, float, float] | None:
+    """xyxy pixels of the True pixels of ``mask`` (the window (c0, r0, c1, r1)'s), None where there are none."""
+    ys, xs = np.nonzero(mask)
+    if not len(xs):
+        return None
+    c0, r0 = window[0], window[1]
+    return float(c0 + xs.min()), float(r0 + ys.min()), float(c0 + xs.max() + 1), float(r0 + ys.max() + 1)
 
 
 def _measure_berries(berries: list[Berry], camera: Camera, berry_mask: np.ndarray, berry_meshes: dict,
@@ -392,9 +403,8 @@ def _measure_berries(berries: list[Berry], camera: Camera, berry_mask: np.ndarra
         if n_vis < min_pixels:
             continue
         m = berry_meshes[berry.berry_id]
-        n_sil = int(silhouette_mask(m.vertices, m.faces, camera, window, closed=True).sum())  # a berry: closed
-        ys, xs = np.nonzero(vis)
-        vbox = (float(c0 + xs.min()), float(r0 + ys.min()), float(c0 + xs.max() + 1), float(r0 + ys.max() + 1)) if n_vis else None
+        sil = silhouette_mask(m.vertices, m.faces, camera, window, closed=True)  # a berry: closed
+        n_sil = int(sil.sum())
         out.append(_Measured(
             berry=berry,
             center_cam=cam_c[i],
@@ -404,7 +414,8 @@ def _measure_berries(berries: list[Berry], camera: Camera, berry_mask: np.ndarra
             visible_pixels=n_vis,
             silhouette_pixels=n_sil,
             visible_fraction=float(min(1.0, n_vis / n_sil) if n_sil else float(n_vis > 0)),
-            bbox_visible=vbox,
+            bbox_visible=_tight_box(vis, window),
+            bbox_amodal=_tight_box(sil, window),
         ))
     return out
 
@@ -456,5 +467,6 @@ def annotate_view(plant: Plant, camera: Camera, rgb: np.ndarray, berry_mask: np.
             silhouette_pixels=m.silhouette_pixels,
             segmentation=encode_rle_window(m.visible, m.window, W, H),
             keep=bool(keep),
+            bbox_amodal=m.bbox_amodal,
         ))
     return out

@@ -122,9 +122,11 @@ def annotation_record(a: BerryAnnotation, berry: Berry, bbox: str = "sphere") ->
     """The COCO annotation of one berry in one view (without ``id`` and ``image_id``, which ``finalize`` numbers).
 
     ``berry`` is the plant's berry ``a.berry_id``; ``bbox`` is the recipe's ``annotate.bbox``: "sphere"
-    (the bounding sphere's box) or "visible" (the tight box of the visible pixels, where there are any).
+    (the bounding sphere's box), "visible" (the tight box of the visible pixels, where there are any)
+    or "amodal" (the tight box of the whole berry's silhouette in the image, its occluded parts too, as
+    photographs' labellers box a berry half behind a leaf; where it has one). Otherwise the sphere box.
     """
-    box = a.bbox_sphere if bbox == "sphere" or a.bbox_visible is None else a.bbox_visible
+    box = {"visible": a.bbox_visible, "amodal": a.bbox_amodal}.get(bbox) or a.bbox_sphere
     return {
         "category_id": a.category_id,
         "bbox": _xywh(box),

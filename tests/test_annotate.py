@@ -203,6 +203,29 @@ def test_unoccluded_berry_of_every_stage_is_fully_visible_and_in_its_hue_range(s
     assert a.keep
 
 
+def test_amodal_box_is_the_whole_berry_s_holding_the_visible_box(scene):
+    """``bbox = "amodal"``: the tight box of the berry's unoccluded silhouette, its hidden parts too."""
+    plant = generate_plant(PlantConfig(), plant_rng(0, 2), 2)
+    scene.set_plant(plant)
+    grown = whole = 0
+    for view_id in range(4):
+        rng = view_rng(0, 2, view_id)
+        cam = CameraConfig().at(*rng.uniform((-math.pi, 0.2), (math.pi, 1.0)))
+        render = scene.render(cam, rng)
+        for a in annotate_view(plant, cam, render.rgb, render.berry_mask, scene.berry_meshes, AnnotateConfig()):
+            assert a.bbox_amodal is not None and a.bbox_visible is not None
+            v, m, s = a.bbox_visible, a.bbox_amodal, a.bbox_sphere
+            assert m[0] <= v[0] + 1 and m[1] <= v[1] + 1 and m[2] >= v[2] - 1 and m[3] >= v[3] - 1  # holds it (edge pixels)
+            assert m[0] >= max(s[0], 0) - 1 and m[2] <= s[2] + 1 and m[1] >= max(s[1], 0) - 1 and m[3] <= s[3] + 1
+            area = (m[2] - m[0]) * (m[3] - m[1])
+            assert area >= a.silhouette_pixels  # the silhouette fills part of its own box
+            if a.visible_fraction < 0.6:
+                grown += area > (v[2] - v[0]) * (v[3] - v[1]) * 1.2
+            elif a.visible_fraction > 0.98:
+                whole += abs(area / ((v[2] - v[0]) * (v[3] - v[1])) - 1) < 0.15
+    assert grown and whole  # a berry half hidden gets a larger box; an unoccluded one the same box
+
+
 def test_berry_visibility_is_annotate_views_exact_visibility(scene):
     """berryrl's truth oracle and the dataset measure visibility alike: same berries, fractions, pixels, boxes."""
     plant = generate_plant(PlantConfig(), plant_rng(0, 1), 1)

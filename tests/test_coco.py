@@ -113,7 +113,7 @@ def test_torchvision_coco_detection_reads_every_split(tiny_dataset):
             assert all(t["image_id"] == rec["id"] and len(t["bbox"]) == 4 for t in target)
 
 
-def test_annotation_record_box_is_the_sphere_s_or_the_visible_one():
+def test_annotation_record_box_is_the_sphere_s_the_visible_or_the_amodal_one():
     berry = generate_plant(PlantConfig(), np.random.default_rng(0)).berries[0]
     a = BerryAnnotation(berry_id=berry.berry_id, stage="red_1", category_id=2, bbox_sphere=(1.0, 2.0, 11.0, 12.5),
                         bbox_visible=(3.0, 4.0, 9.0, 10.0), visible_fraction=0.71234, hue_fraction=0.5, visible_pixels=30,
@@ -125,3 +125,7 @@ def test_annotation_record_box_is_the_sphere_s_or_the_visible_one():
     assert annotation_record(a, berry, "visible")["bbox"] == [3.0, 4.0, 6.0, 6.0]
     hidden = BerryAnnotation(**{**vars(a), "bbox_visible": None})
     assert annotation_record(hidden, berry, "visible")["bbox"] == [1.0, 2.0, 10.0, 10.5]
+    assert annotation_record(a, berry, "amodal")["bbox"] == [1.0, 2.0, 10.0, 10.5]  # no silhouette: the sphere's
+    whole = BerryAnnotation(**{**vars(a), "bbox_amodal": (2.0, 3.0, 10.0, 12.0)})
+    assert annotation_record(whole, berry, "amodal")["bbox"] == [2.0, 3.0, 8.0, 9.0]
+    assert annotation_record(whole, berry, "visible") == rec | {"bbox": [3.0, 4.0, 6.0, 6.0]}  # no other key changes
