@@ -58,3 +58,18 @@ python -m research.field_learning_curve datasets/field runs/det-v5/best.pt runs/
 python -m research.field_learning_curve datasets/field runs/det-v5/best.pt runs/curve5 --sizes 10,30,100 --starts scratch
 python -m research.field_learning_curve datasets/field runs/det-v5/best.pt runs/curve5 --starts none   # curve.json, curve.png
 # curve5/: curve.json, curve.png and each run's keep.py files (synthetic-0: its two evaluations' metrics)
+berrydata collect --recipe $D/field_v7.toml --out datasets/field-v7       # after RULE-V7.txt
+berrydet train datasets/field-v7 --config berry-s16 --out runs/det-v7
+r=runs/det-v7
+berrydet eval $r/best.pt datasets/field --split val --out $r/eval-field-val --unmatched 24
+berrydet eval $r/best.pt datasets/field --split val --img 512 --out $r/eval-field-val-512
+berrydet eval $r/best.pt datasets/field --split val --img 608 --out $r/eval-field-val-608
+python $D/boxes.py $r/best.pt datasets/field --split val --out $r/boxes-val.json
+python $D/boxes.py $r/best.pt datasets/field --split val --img 608 --out $r/boxes-val-608.json
+berrydata collect --recipe field --out datasets/field-v5                  # after RULE-JITTER.txt (the recipe field is v5)
+berrydet eval $r/best.pt datasets/field --split test --out $r/eval-field-test --unmatched 24   # v7 not kept (RULE-V7.txt)
+berrydet eval $r/best.pt datasets/field-v7 --split test --out $r/eval-rendered-test
+keep $r det-v7 eval-field-val=field-val eval-field-val-512=field-val-512 eval-field-val-608=field-val-608 \
+    eval-field-test=field-test eval-rendered-test=rendered-test
+cp $r/boxes-val.json $r/boxes-val-608.json $D/det-v7/
+berrydet train datasets/field-v5 --config berry-s16 --scale-jitter 0.5 --out runs/det-v5-j50
