@@ -73,3 +73,14 @@ keep $r det-v7 eval-field-val=field-val eval-field-val-512=field-val-512 eval-fi
     eval-field-test=field-test eval-rendered-test=rendered-test
 cp $r/boxes-val.json $r/boxes-val-608.json $D/det-v7/
 berrydet train datasets/field-v5 --config berry-s16 --scale-jitter 0.5 --out runs/det-v5-j50
+r=runs/det-v5-j50
+berrydet eval $r/best.pt datasets/field --split val --out $r/eval-field-val --unmatched 24
+berrydet eval $r/best.pt datasets/field --split val --img 512 --out $r/eval-field-val-512
+berrydet eval $r/best.pt datasets/field --split val --img 608 --out $r/eval-field-val-608
+python $D/boxes.py $r/best.pt datasets/field --split val --out $r/boxes-val.json
+python $D/boxes.py $r/best.pt datasets/field --split val --img 608 --out $r/boxes-val-608.json
+berrydet eval $r/best.pt datasets/field --split test --out $r/eval-field-test --unmatched 24   # not kept (RULE-JITTER.txt)
+berrydet eval $r/best.pt datasets/field-v5 --split test --out $r/eval-rendered-test
+keep $r det-v5-j50 eval-field-val=field-val eval-field-val-512=field-val-512 eval-field-val-608=field-val-608 \
+    eval-field-test=field-test eval-rendered-test=rendered-test
+cp $r/boxes-val.json $r/boxes-val-608.json $D/det-v5-j50/
