@@ -4,6 +4,17 @@
 set -e
 D=docs/experiments/2026-12-22-field-plants
 keep() { python docs/experiments/2026-12-18-field-rows/keep.py "$@" --into $D; }
+# A detector's evaluations on the validation photos at the three input sizes, and its box diagnostic
+val_evals() {
+    berrydet eval $1/best.pt datasets/field --split val --out $1/eval-field-val --unmatched 24
+    berrydet eval $1/best.pt datasets/field --split val --img 512 --out $1/eval-field-val-512
+    berrydet eval $1/best.pt datasets/field --split val --img 608 --out $1/eval-field-val-608
+    python $D/boxes.py $1/best.pt datasets/field --split val --out $1/boxes-val.json
+}
+# Its small files: RUN NAME, then the evaluations beyond the validation ones as EVAL=LABEL
+keep_run() {
+    keep $1 $2 eval-field-val=field-val eval-field-val-512=field-val-512 eval-field-val-608=field-val-608 "${@:3}"
+}
 git --git-dir=strawberryPicker/.git archive HEAD legacy/datasets/dataset_3class_backup | tar x -C photos
 berrydata import photos/legacy/datasets/dataset_3class_backup --format yolo --map 0=ripe --partial-labels \
     --missing-labels empty --out datasets/field
@@ -12,27 +23,19 @@ berrydata collect --recipe $D/field_v4.toml --out datasets/field-v4
 berrydet train datasets/field-v4 --config berry-s16 --out runs/det-v4
 berrydet train datasets/field-v3 --config berry-s16 --out runs/det-v3     # stopped unscored in its first epoch (RULE-V5.txt)
 r=runs/det-v4
-berrydet eval $r/best.pt datasets/field --split val --out $r/eval-field-val --unmatched 24
-berrydet eval $r/best.pt datasets/field --split val --img 512 --out $r/eval-field-val-512
-berrydet eval $r/best.pt datasets/field --split val --img 608 --out $r/eval-field-val-608
-python $D/boxes.py $r/best.pt datasets/field --split val --out $r/boxes-val.json
+val_evals $r
 berrydata collect --recipe $D/field_v5.toml --out datasets/field-v5       # after RULE-V5.txt
 berrydet eval $r/best.pt datasets/field --split test --out $r/eval-field-test --unmatched 24   # beside the collection
 berrydet eval $r/best.pt datasets/field-v4 --split test --out $r/eval-rendered-test
 berrydet train datasets/field-v5 --config berry-s16 --out runs/det-v5
-keep $r det-v4 eval-field-val=field-val eval-field-val-512=field-val-512 eval-field-val-608=field-val-608 \
-    eval-field-test=field-test eval-rendered-test=rendered-test
+keep_run $r det-v4 eval-field-test=field-test eval-rendered-test=rendered-test
 cp $r/boxes-val.json $D/det-v4/
 r=runs/det-v5
-berrydet eval $r/best.pt datasets/field --split val --out $r/eval-field-val --unmatched 24
-berrydet eval $r/best.pt datasets/field --split val --img 512 --out $r/eval-field-val-512
-berrydet eval $r/best.pt datasets/field --split val --img 608 --out $r/eval-field-val-608
-python $D/boxes.py $r/best.pt datasets/field --split val --out $r/boxes-val.json
+val_evals $r
 berrydet eval $r/best.pt datasets/field --split test --out $r/eval-field-test --unmatched 24
 berrydet eval $r/best.pt datasets/field --split test --img 608 --out $r/eval-field-test-608 --unmatched 24
 berrydet eval $r/best.pt datasets/field-v5 --split test --out $r/eval-rendered-test
-keep $r det-v5 eval-field-val=field-val eval-field-val-512=field-val-512 eval-field-val-608=field-val-608 \
-    eval-field-test=field-test eval-field-test-608=field-test-608 eval-rendered-test=rendered-test
+keep_run $r det-v5 eval-field-test=field-test eval-field-test-608=field-test-608 eval-rendered-test=rendered-test
 cp $r/boxes-val.json $D/det-v5/
 berrydata show datasets/field-v4 --split train --n 8 --cols 4 --out /tmp/v4.png   # field-v4-train.jpg
 berrydata show datasets/field-v5 --split train --n 8 --cols 4 --out /tmp/v5.png   # field-v5-train.jpg
@@ -41,14 +44,10 @@ python $D/boxes.py runs/det-v5/best.pt datasets/field --split val --img 608 --ou
 berrydata collect --recipe $D/field_v6.toml --out datasets/field-v6       # after RULE-V6.txt
 berrydet train datasets/field-v6 --config berry-s16 --out runs/det-v6
 r=runs/det-v6
-berrydet eval $r/best.pt datasets/field --split val --out $r/eval-field-val --unmatched 24
-berrydet eval $r/best.pt datasets/field --split val --img 512 --out $r/eval-field-val-512
-berrydet eval $r/best.pt datasets/field --split val --img 608 --out $r/eval-field-val-608
-python $D/boxes.py $r/best.pt datasets/field --split val --out $r/boxes-val.json
+val_evals $r
 berrydet eval $r/best.pt datasets/field --split test --out $r/eval-field-test --unmatched 24   # v6 not kept (RULE-V6.txt)
 berrydet eval $r/best.pt datasets/field-v6 --split test --out $r/eval-rendered-test
-keep $r det-v6 eval-field-val=field-val eval-field-val-512=field-val-512 eval-field-val-608=field-val-608 \
-    eval-field-test=field-test eval-rendered-test=rendered-test
+keep_run $r det-v6 eval-field-test=field-test eval-rendered-test=rendered-test
 cp $r/boxes-val.json $D/det-v6/
 python $D/boxes.py $r/best.pt datasets/field --split val --img 608 --out $D/det-v6/boxes-val-608.json
 cp runs/det-v5/boxes-val-608.json $D/det-v5/
@@ -61,26 +60,18 @@ python -m research.field_learning_curve datasets/field runs/det-v5/best.pt runs/
 berrydata collect --recipe $D/field_v7.toml --out datasets/field-v7       # after RULE-V7.txt
 berrydet train datasets/field-v7 --config berry-s16 --out runs/det-v7
 r=runs/det-v7
-berrydet eval $r/best.pt datasets/field --split val --out $r/eval-field-val --unmatched 24
-berrydet eval $r/best.pt datasets/field --split val --img 512 --out $r/eval-field-val-512
-berrydet eval $r/best.pt datasets/field --split val --img 608 --out $r/eval-field-val-608
-python $D/boxes.py $r/best.pt datasets/field --split val --out $r/boxes-val.json
+val_evals $r
 python $D/boxes.py $r/best.pt datasets/field --split val --img 608 --out $r/boxes-val-608.json
 berrydata collect --recipe field --out datasets/field-v5                  # after RULE-JITTER.txt (the recipe field is v5)
 berrydet eval $r/best.pt datasets/field --split test --out $r/eval-field-test --unmatched 24   # v7 not kept (RULE-V7.txt)
 berrydet eval $r/best.pt datasets/field-v7 --split test --out $r/eval-rendered-test
-keep $r det-v7 eval-field-val=field-val eval-field-val-512=field-val-512 eval-field-val-608=field-val-608 \
-    eval-field-test=field-test eval-rendered-test=rendered-test
+keep_run $r det-v7 eval-field-test=field-test eval-rendered-test=rendered-test
 cp $r/boxes-val.json $r/boxes-val-608.json $D/det-v7/
 berrydet train datasets/field-v5 --config berry-s16 --scale-jitter 0.5 --out runs/det-v5-j50
 r=runs/det-v5-j50
-berrydet eval $r/best.pt datasets/field --split val --out $r/eval-field-val --unmatched 24
-berrydet eval $r/best.pt datasets/field --split val --img 512 --out $r/eval-field-val-512
-berrydet eval $r/best.pt datasets/field --split val --img 608 --out $r/eval-field-val-608
-python $D/boxes.py $r/best.pt datasets/field --split val --out $r/boxes-val.json
+val_evals $r
 python $D/boxes.py $r/best.pt datasets/field --split val --img 608 --out $r/boxes-val-608.json
 berrydet eval $r/best.pt datasets/field --split test --out $r/eval-field-test --unmatched 24   # not kept (RULE-JITTER.txt)
 berrydet eval $r/best.pt datasets/field-v5 --split test --out $r/eval-rendered-test
-keep $r det-v5-j50 eval-field-val=field-val eval-field-val-512=field-val-512 eval-field-val-608=field-val-608 \
-    eval-field-test=field-test eval-rendered-test=rendered-test
+keep_run $r det-v5-j50 eval-field-test=field-test eval-rendered-test=rendered-test
 cp $r/boxes-val.json $r/boxes-val-608.json $D/det-v5-j50/
