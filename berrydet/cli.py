@@ -113,6 +113,14 @@ def anchors(data, split, img, k, seed):
                f"(VOC anchors: {mean_best_iou(wh, np.asarray(VOC_ANCHORS) * 32):.3f})")
 
 
+# the options of the commands that run a checkpoint on images (eval, predict)
+_img_option = click.option("--img", default=None, type=click.IntRange(min=32),
+                           help="Run the detector at this input side, a multiple of its stride [default: its "
+                                "training size].")
+_tta_option = click.option("--tta", is_flag=True, help="Test-time augmentation: each image also run mirrored "
+                           "left-right, the two views' detections merged by NMS (twice the time).")
+
+
 @main.command("eval")
 @click.argument("ckpt", type=click.Path())
 @click.argument("data", type=click.Path(exists=True))
@@ -120,8 +128,7 @@ def anchors(data, split, img, k, seed):
 @click.option("--out", required=True, type=click.Path(file_okay=False), help="Folder for metrics and curves.")
 @click.option("--category", default="ripe", show_default=True, help="Class of the PR curves.")
 @click.option("--device", default=None)
-@click.option("--img", default=None, type=click.IntRange(min=32),
-              help="Run the detector at this input side, a multiple of its stride [default: its training size].")
+@_img_option
 @click.option("--precision", default="fp32", show_default=True, type=click.Choice(PRECISIONS),
               help="The network's arithmetic (autocast; the decode in fp32): bf16 on a CPU with native bf16, fp16 "
                    "on CUDA, auto as training's.")
@@ -129,8 +136,9 @@ def anchors(data, split, img, k, seed):
               help="Also draw the N highest-scoring detections at the reward point (confidence 0.6) that no "
                    "labelled box takes (IoU 0.5) on unmatched.png, listed in unmatched.json: on a partially "
                    "labelled set, are they unlabelled objects?")
+@_tta_option
 @one_line_errors
-def evaluate(ckpt, data, split, out, category, device, img, precision, unmatched):
+def evaluate(ckpt, data, split, out, category, device, img, precision, unmatched, tta):
     """COCO AP (AP, AP50, AP75, per class) and the paper's precision-recall curves on DATA's SPLIT.
 
     On a dataset imported with --partial-labels the headline is the recall of the labelled objects at
@@ -143,7 +151,7 @@ def evaluate(ckpt, data, split, out, category, device, img, precision, unmatched
     from .evaluate import coco_metrics, pr_curves, predict_dataset
     from .plots import plot_pr
 
-    det = Detector.load(ckpt, device, img_size=img, precision=precision)
+    det = Detector.load(ckpt, device, img_size=img, precision=precision, tta=tta)
     ann, root = resolve_split(data, split)
     ds = CocoDetection(ann, root, det.img_size)
     if category not in ds.class_names:
@@ -155,7 +163,7 @@ def evaluate(ckpt, data, split, out, category, device, img, precision, unmatched
     i5 = pr["ious"].index(0.5)
     j6 = pr["confidences"].index(0.6)
     metrics.update({"split": split, "images": len(ds), "category": category, "img_size": det.img_size,
-                    "precision": det.precision,
+                    "precision": det.precision, "tta": det.tta,
                     "operating_point": {"confidence": 0.6, "iou": 0.5, "precision": pr["precision"][i5][j6],
                                         "recall": pr["recall"][i5][j6]},
                     "pr_curve": pr, "partial_labels": _partially_labelled(data)})
@@ -240,15 +248,17 @@ def export(ckpt, fmt, out, img, dynamic_batch, opset):
 @click.option("--out", required=True, type=click.Path(file_okay=False))
 @click.option("--conf", default=0.25, show_default=True, type=click.FloatRange(0, 1), help="Minimum confidence.")
 @click.option("--device", default=None)
+@_img_option
+@_tta_option
 @one_line_errors
-def predict(ckpt, images, out, conf, device):
+def predict(ckpt, images, out, conf, device, img, tta):
     """Detect in IMAGES: annotated copies and detections.json (COCO results, image_id = position,
     category_id = the checkpoint's COCO category id of the class)."""
     import cv2
 
     from .detector import Detector
 
-    det = Detector.load(ckpt, device)
+    det = Detector.load(ckpt, device, img_size=img, tta=tta)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     results = []

@@ -6,6 +6,7 @@
     det.category_ids[c]                           # the COCO category id of class c (from the checkpoint)
     Detector.load("runs/x/best.onnx")             # an export (berrydet.export): onnxruntime, the same API
     Detector.load("runs/x/best.pt", precision="bf16")  # the network under bf16 autocast (the decode in fp32)
+    Detector.load("runs/x/best.pt", tta=True)       # test-time augmentation: each image and its mirror
 
 Images are uint8 HWC RGB numpy arrays of any size (a list, or one (N, H, W, 3) array).
 """
@@ -31,10 +32,13 @@ class Detector:
     """A model with its input size and classes. ``category_ids`` are the COCO ids of ``class_names`` (as
     the checkpoint stores them; ``None`` for a model built in memory without them). ``precision``: the
     network's arithmetic (``berrydet.device.autocast_dtype``): fp32 (the default), bf16 (on a CPU with
-    AMX, 2.3x faster at batch 1) or fp16 (CUDA), or auto (as training's); the decode is fp32 always."""
+    AMX, 2.3x faster at batch 1) or fp16 (CUDA), or auto (as training's); the decode is fp32 always.
+    ``tta``: test-time augmentation, each image run with its left-right mirror (one batch of twice the
+    images, twice the time) and the mirror's predictions mapped back beside the image's, so NMS keeps the
+    better of the two boxes of an object and ``max_confidence`` is the higher of the two views'."""
 
     def __init__(self, model, img_size: int, class_names, device=None, conf_thresh: float = 0.01,
-                 nms_iou: float = 0.4, category_ids=None, precision: str = "fp32"):
+                 nms_iou: float = 0.4, category_ids=None, precision: str = "fp32", tta: bool = False):
         self.device = pick_device(device)
         self.precision, self.autocast = precision, autocast_dtype(self.device, precision)  # autocast None: fp32
         # an inference copy, BatchNorms folded into their convs (``fused_for_inference``: 0.9x the time of a
@@ -49,7 +53,7 @@ class Detector:
         self.category_ids = None if category_ids is None else [int(c) for c in category_ids]
         if self.category_ids is not None and len(self.category_ids) != len(self.class_names):
             raise DetError(f"{len(self.category_ids)} category ids for {len(self.class_names)} classes")
-        self.conf_thresh, self.nms_iou = conf_thresh, nms_iou
+        self.conf_thresh, self.nms_iou, self.tta = conf_thresh, nms_iou, bool(tta)
 
     @classmethod
     def load(cls, ckpt, device=None, img_size: int | None = None, **kw) -> "Detector":
@@ -65,11 +69,21 @@ class Detector:
     def at_size(self, img_size: int) -> "Detector":
         """The same detector at another input size (the same model and classes)."""
         return Detector(self.model, img_size, self.class_names, self.device, self.conf_thresh, self.nms_iou,
-                        self.category_ids, self.precision)
+                        self.category_ids, self.precision, self.tta)
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Letterboxed inputs (B, 3, S, S) in [0, 1] -> boxes (B, N, 4) xyxy input pixels and confidences
-        (B, N, C), objectness x class probability."""
+        (B, N, C), objectness x class probability (with ``tta``, N is twice the cells: the image's
+        predictions, then its mirror's mapped back)."""
+        if not self.tta:
+            return self._forward(x)
+        n, side = len(x), x.shape[-1]
+        boxes, conf = self._forward(torch.cat([x, x.flip(-1)]))
+        back = torch.stack([side - boxes[n:, :, 2], boxes[n:, :, 1], side - boxes[n:, :, 0], boxes[n:, :, 3]], -1)
+        return torch.cat([boxes[:n], back], 1), torch.cat([conf[:n], conf[n:]], 1)
+
+    def _forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``forward`` of the inputs as they are."""
         return scores(self._raw(x), self.model.anchors, self.model.stride, self.model.xy_scale, self.model.box_bins)
 
     def _raw(self, x: torch.Tensor) -> torch.Tensor:
@@ -104,6 +118,12 @@ class Detector:
     def confidences(self, x: torch.Tensor) -> torch.Tensor:
         """Letterboxed inputs -> confidences (B, N, C), ``forward``'s second output without decoding the
         boxes (``model.confidences``)."""
+        if not self.tta:
+            return self._confidences(x)
+        conf = self._confidences(torch.cat([x, x.flip(-1)]))
+        return torch.cat([conf[:len(x)], conf[len(x):]], 1)
+
+    def _confidences(self, x: torch.Tensor) -> torch.Tensor:
         return confidences(self._raw(x), self.model.box_bins)
 
     @torch.no_grad()
@@ -123,7 +143,7 @@ class OnnxDetector(Detector):
     in Python, the network and its decode in onnxruntime). Outputs are CPU tensors."""
 
     def __init__(self, path: str | Path, device=None, img_size: int | None = None, conf_thresh: float = 0.01,
-                 nms_iou: float = 0.4, precision: str = "fp32"):
+                 nms_iou: float = 0.4, precision: str = "fp32", tta: bool = False):
         if precision != "fp32":
             raise DetError(f"an ONNX export runs in fp32 (its graph's arithmetic), not {precision}: load the "
                            f"checkpoint for --precision {precision}")
@@ -139,7 +159,7 @@ class OnnxDetector(Detector):
         self.memory_format = torch.contiguous_format
         self.img_size, self.class_names = int(self.meta["img_size"]), list(self.meta["class_names"])
         self.category_ids = [int(c) for c in self.meta["category_ids"]]
-        self.conf_thresh, self.nms_iou = conf_thresh, nms_iou
+        self.conf_thresh, self.nms_iou, self.tta = conf_thresh, nms_iou, bool(tta)
         self.max_batch = None if self.meta["dynamic_batch"] else 1
         self._outputs = [o.name for o in self.session.get_outputs()]
         if set(OUTPUTS) - set(self._outputs):
@@ -161,9 +181,9 @@ class OnnxDetector(Detector):
         parts = [self.session.run(list(OUTPUTS), {"images": x[i:i + step]}) for i in range(0, len(x), step)]
         return {n: np.concatenate([p[k] for p in parts]) for k, n in enumerate(OUTPUTS)}
 
-    def forward(self, x: torch.Tensor):
+    def _forward(self, x: torch.Tensor):
         o = self.run(x)
         return torch.from_numpy(o["boxes"]), torch.from_numpy(o["scores"])
 
-    def confidences(self, x: torch.Tensor) -> torch.Tensor:
-        return self.forward(x)[1]
+    def _confidences(self, x: torch.Tensor) -> torch.Tensor:
+        return self._forward(x)[1]

@@ -69,6 +69,11 @@ def test_the_export_gives_torchs_outputs_on_real_frames(tiny_dataset, tmp_path):
     # a fixed-batch export runs a batch of any size one frame at a time; the same answers
     assert Detector.load(tmp_path / "det0.onnx").max_batch == 1
     assert Detector.load(tmp_path / "det1.onnx").max_batch is None
+    # test-time augmentation runs the mirror through the graph as through the checkpoint
+    tta = Detector(model, 128, ["unripe", "ripe"], device="cpu", tta=True)
+    for f in ("det0.onnx", "det1.onnx"):
+        np.testing.assert_allclose(Detector.load(tmp_path / f, tta=True).max_confidence(frames),
+                                   tta.max_confidence(frames), atol=1e-4, rtol=0)
 
 
 def test_an_export_evaluates_and_rewards_like_its_checkpoint(tiny_dataset, tmp_path):

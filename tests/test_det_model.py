@@ -157,3 +157,46 @@ def test_the_oracle_folds_batchnorm_into_convs_leaving_the_model_as_it_was(name,
         assert torch.allclose(fused_for_inference(model)(x), ref, atol=1e-4, rtol=1e-4)
         assert torch.allclose(det.model(x.contiguous(memory_format=det.memory_format)), ref, atol=1e-4, rtol=1e-4)
         assert ref.abs().max() > 0.1  # the comparison is not of two near-zero outputs
+
+
+def test_tta_runs_each_image_with_its_mirror_and_keeps_the_better_view():
+    """``Detector(tta=True)``: the image's predictions as they are, then its mirror's mapped back to the
+    image; the oracle's confidence is the higher of the two views'; the detections of a mirrored image are
+    the mirrored detections of the image (the two views are the same two, swapped)."""
+    import numpy as np
+    import torch
+
+    from berrydet import Detector
+    from berrydet.model import YOLO
+
+    torch.manual_seed(2)
+    model = YOLO("yolov2-tiny-s8", 2, width=0.25, head="decoupled").eval()
+    with torch.no_grad():  # away from the initial objectness prior, so that confidences vary over the image
+        for p in model.parameters():
+            p.add_(torch.randn_like(p) * 0.1)
+    plain = Detector(model, 96, ["unripe", "ripe"], device="cpu", conf_thresh=0.0)
+    tta = Detector(model, 96, ["unripe", "ripe"], device="cpu", conf_thresh=0.0, tta=True)
+    assert tta.at_size(64).tta and not plain.at_size(64).tta
+    imgs = [np.random.default_rng(i).integers(0, 255, (96, 96, 3), dtype=np.uint8) for i in range(3)]
+    mirrored = [im[:, ::-1].copy() for im in imgs]
+    x, _ = plain._batch(imgs)
+    with torch.no_grad():
+        b, c = tta.forward(x)
+        b0, c0 = plain.forward(x)
+        b1, c1 = plain.forward(x.flip(-1))
+    n = b0.shape[1]
+    assert b.shape == (3, 2 * n, 4) and c.shape == (3, 2 * n, 2)
+    assert torch.allclose(b[:, :n], b0, atol=1e-4) and torch.allclose(c[:, :n], c0, atol=1e-5)
+    assert torch.allclose(b[:, n:, [0, 2]], 96 - b1[:, :, [2, 0]], atol=1e-4)
+    assert torch.allclose(b[:, n:, [1, 3]], b1[:, :, [1, 3]], atol=1e-4) and torch.allclose(c[:, n:], c1, atol=1e-5)
+    assert not torch.allclose(c0, c1, atol=1e-3)  # a random model is no mirror-symmetric: two views differ
+    both = np.maximum(plain.max_confidence(imgs), plain.max_confidence(mirrored))
+    assert np.allclose(tta.max_confidence(imgs), both, atol=1e-6)
+    assert (tta.max_confidence(imgs) >= plain.max_confidence(imgs) - 1e-6).all()
+    for d, dm in zip(tta.detect(imgs, conf_thresh=0.03), tta.detect(mirrored, conf_thresh=0.03)):
+        assert len(d.scores) == len(dm.scores) > 10
+        back = dm.boxes.clone()
+        back[:, [0, 2]] = 96 - dm.boxes[:, [2, 0]]
+        assert torch.allclose(d.scores.sort().values, dm.scores.sort().values, atol=1e-5)
+        gap = (d.boxes[:, None] - back[None]).abs().amax(-1)  # each box has its mirror among the other's
+        assert (gap.min(1).values <= 1e-3).all()

@@ -165,9 +165,12 @@ def test_eval_on_partial_labels_heads_with_recall_and_fine_tuning_maps_classes_b
     assert "partially labelled" in res.output and "lower bounds" in res.output
     m = json.loads((tmp_path / "ev" / "metrics.json").read_text())
     assert m["partial_labels"] and m["headline"]["recall"] == m["operating_point"]["recall"] and m["img_size"] == 64
-    res = r.invoke(det_main, ["eval", str(synth), str(field), "--split", "val", "--img", "96", "--out",
+    assert not m["tta"]
+    res = r.invoke(det_main, ["eval", str(synth), str(field), "--split", "val", "--img", "96", "--tta", "--out",
                               str(tmp_path / "ev96")])
-    assert res.exit_code == 0 and json.loads((tmp_path / "ev96" / "metrics.json").read_text())["img_size"] == 96
+    assert res.exit_code == 0, res.output
+    m96 = json.loads((tmp_path / "ev96" / "metrics.json").read_text())
+    assert m96["img_size"] == 96 and m96["tta"]
     res = r.invoke(det_main, ["train", str(field), "--out", str(tmp_path / "ft"), *small, "--init", str(synth)])
     assert res.exit_code == 0, res.output
     assert json.loads((tmp_path / "ft" / "args.json").read_text())["init"] == str(synth)
