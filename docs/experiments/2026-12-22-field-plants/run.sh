@@ -75,3 +75,16 @@ berrydet eval $r/best.pt datasets/field --split test --out $r/eval-field-test --
 berrydet eval $r/best.pt datasets/field-v5 --split test --out $r/eval-rendered-test
 keep_run $r det-v5-j50 eval-field-test=field-test eval-rendered-test=rendered-test
 cp $r/boxes-val.json $r/boxes-val-608.json $D/det-v5-j50/
+berrydet train datasets/field-v5 --config berry --epochs 6 --out runs/det-v5-s8   # after RULE-S8.txt and RULE-TTA.txt
+r=runs/det-v5-s8
+val_evals $r
+python $D/boxes.py $r/best.pt datasets/field --split val --img 608 --out $r/boxes-val-608.json
+berrydet eval $r/best.pt datasets/field --split val --tta --out $r/eval-field-val-tta
+berrydet eval $r/best.pt datasets/field --split val --img 512 --tta --out $r/eval-field-val-512-tta
+berrydet eval $r/best.pt datasets/field --split val --img 608 --tta --out $r/eval-field-val-608-tta
+berrydet eval $r/best.pt datasets/field --split test --out $r/eval-field-test --unmatched 24   # not kept (RULE-S8.txt)
+berrydet train datasets/field-v5 --config berry-s16 --out runs/det-v5    # v5's detector again (RULE-TTA.txt)
+berrydet eval $r/best.pt datasets/field-v5 --split test --out $r/eval-rendered-test   # beside the training
+keep_run $r det-v5-s8 eval-field-val-tta=field-val-tta eval-field-val-512-tta=field-val-512-tta \
+    eval-field-val-608-tta=field-val-608-tta eval-field-test=field-test eval-rendered-test=rendered-test
+cp $r/boxes-val.json $r/boxes-val-608.json $D/det-v5-s8/
