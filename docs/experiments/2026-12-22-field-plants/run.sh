@@ -88,3 +88,13 @@ berrydet eval $r/best.pt datasets/field-v5 --split test --out $r/eval-rendered-t
 keep_run $r det-v5-s8 eval-field-val-tta=field-val-tta eval-field-val-512-tta=field-val-512-tta \
     eval-field-val-608-tta=field-val-608-tta eval-field-test=field-test eval-rendered-test=rendered-test
 cp $r/boxes-val.json $r/boxes-val-608.json $D/det-v5-s8/
+r=runs/det-v5       # v5's detector again: the record's validation figures, then --tta (RULE-TTA.txt)
+berrydet eval $r/best.pt datasets/field --split val --out $r/eval-field-val --unmatched 24
+berrydet eval $r/best.pt datasets/field --split val --img 512 --out $r/eval-field-val-512
+berrydet eval $r/best.pt datasets/field --split val --img 608 --out $r/eval-field-val-608
+berrydet eval $r/best.pt datasets/field --split val --tta --out $r/eval-field-val-tta
+berrydet eval $r/best.pt datasets/field --split val --img 512 --tta --out $r/eval-field-val-512-tta
+berrydet eval $r/best.pt datasets/field --split val --img 608 --tta --out $r/eval-field-val-608-tta
+keep $r det-v5 eval-field-val=field-val eval-field-val-512=field-val-512 eval-field-val-608=field-val-608 \
+    eval-field-val-tta=field-val-tta eval-field-val-512-tta=field-val-512-tta eval-field-val-608-tta=field-val-608-tta
+# (results.csv restored to the first training's; the retraining's as det-v5/results-retrained.csv)
