@@ -98,3 +98,13 @@ berrydet eval $r/best.pt datasets/field --split val --img 608 --tta --out $r/eva
 keep $r det-v5 eval-field-val=field-val eval-field-val-512=field-val-512 eval-field-val-608=field-val-608 \
     eval-field-val-tta=field-val-tta eval-field-val-512-tta=field-val-512-tta eval-field-val-608-tta=field-val-608-tta
 # (results.csv restored to the first training's; the retraining's as det-v5/results-retrained.csv)
+# after RULE-CURVE608.txt: the two compared runs of the curve again, at their own input size
+python -m research.field_learning_curve datasets/field runs/det-v5/best.pt runs/curve5 --sizes 30 --starts synthetic
+python -m research.field_learning_curve datasets/field runs/det-v5/best.pt runs/curve5 --sizes 302 --starts scratch
+c=runs/curve5      # beside the scratch-302 training, then after it
+berrydet eval $c/synthetic-30/best.pt $c/field-30 --split val --img 512 --out $c/synthetic-30/eval-val-512
+berrydet eval $c/synthetic-30/best.pt $c/field-30 --split val --img 608 --out $c/synthetic-30/eval-val-608
+berrydet eval $c/synthetic-30/best.pt $c/field-30 --split test --img 512 --out $c/synthetic-30/eval-test-512
+berrydet eval $c/scratch-302/best.pt $c/field-302 --split val --img 512 --out $c/scratch-302/eval-val-512
+berrydet eval $c/scratch-302/best.pt $c/field-302 --split val --img 608 --out $c/scratch-302/eval-val-608
+# each evaluation's metrics-*.json into curve5/synthetic-30/ and curve5/scratch-302/ (keep.py, their results.csv as first kept)
