@@ -108,3 +108,11 @@ berrydet eval $c/synthetic-30/best.pt $c/field-30 --split test --img 512 --out $
 berrydet eval $c/scratch-302/best.pt $c/field-302 --split val --img 512 --out $c/scratch-302/eval-val-512
 berrydet eval $c/scratch-302/best.pt $c/field-302 --split val --img 608 --out $c/scratch-302/eval-val-608
 # each evaluation's metrics-*.json into curve5/synthetic-30/ and curve5/scratch-302/ (keep.py, their results.csv as first kept)
+# after RULE-S8-CURVE.txt: 30 real photos from the stride-8 detector's weights
+python -m research.field_learning_curve datasets/field runs/det-v5-s8/best.pt runs/curve-s8 --sizes 30 --starts synthetic
+c=runs/curve-s8
+berrydet eval $c/synthetic-30/best.pt $c/field-30 --split val --img 512 --out $c/synthetic-30/eval-val-512
+berrydet eval $c/synthetic-30/best.pt $c/field-30 --split val --img 608 --out $c/synthetic-30/eval-val-608
+berrydet eval $c/synthetic-30/best.pt $c/field-30 --split test --img 512 --out $c/synthetic-30/eval-test-512
+keep $c/synthetic-30 curve-s8/synthetic-30 eval-val=val eval-val-512=val-512 eval-val-608=val-608 eval-test=test eval-test-512=test-512
+cp $c/curve.json $D/curve-s8/
