@@ -78,9 +78,9 @@ class Detector:
         if not self.tta:
             return self._forward(x)
         n, side = len(x), x.shape[-1]
-        boxes, conf = self._forward(torch.cat([x, x.flip(-1)]))
+        boxes, conf = self._forward(_with_mirror(x))
         back = torch.stack([side - boxes[n:, :, 2], boxes[n:, :, 1], side - boxes[n:, :, 0], boxes[n:, :, 3]], -1)
-        return torch.cat([boxes[:n], back], 1), torch.cat([conf[:n], conf[n:]], 1)
+        return _beside(torch.cat([boxes[:n], back]), n), _beside(conf, n)
 
     def _forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """``forward`` of the inputs as they are."""
@@ -120,8 +120,7 @@ class Detector:
         boxes (``model.confidences``)."""
         if not self.tta:
             return self._confidences(x)
-        conf = self._confidences(torch.cat([x, x.flip(-1)]))
-        return torch.cat([conf[:len(x)], conf[len(x):]], 1)
+        return _beside(self._confidences(_with_mirror(x)), len(x))
 
     def _confidences(self, x: torch.Tensor) -> torch.Tensor:
         return confidences(self._raw(x), self.model.box_bins)
@@ -136,6 +135,16 @@ class Detector:
         c = self.class_names.index(category)
         x, _ = self._batch(images)
         return self.confidences(x)[..., c].max(1).values.cpu().numpy().astype(np.float64)
+
+
+def _with_mirror(x: torch.Tensor) -> torch.Tensor:
+    """A batch (B, 3, S, S) and its left-right mirrors: (2B, 3, S, S), the mirrors second."""
+    return torch.cat([x, x.flip(-1)])
+
+
+def _beside(t: torch.Tensor, n: int) -> torch.Tensor:
+    """Per-cell outputs (2B, N, K) of ``_with_mirror``'s batch -> (B, 2N, K): each image's cells, then its mirror's."""
+    return torch.cat([t[:n], t[n:]], 1)
 
 
 class OnnxDetector(Detector):

@@ -158,7 +158,7 @@ def test_predict_writes_the_checkpoints_category_ids(tmp_path):
     res = CliRunner().invoke(main, ["predict", str(ck), str(img), "--out", str(tmp_path / "t"), "--conf", "0",
                                     "--img", "64", "--tta"])
     assert res.exit_code == 0, res.output
-    assert json.loads((tmp_path / "t" / "detections.json").read_text())  # the mirror's detections among them
+    assert json.loads((tmp_path / "t" / "detections.json").read_text())  # detections written with --tta
     res = CliRunner().invoke(main, ["predict", str(ck), str(img), "--out", str(tmp_path / "u"), "--img", "100"])
     assert res.exit_code == 2 and "multiple of 32" in res.output and not (tmp_path / "u").exists()
 
