@@ -161,7 +161,8 @@ class TrainConfig:
     actors: int = setting(1, "Environments feeding the one learner, each in its own actor process (with "
                           "--serial: stepped together in this one); the update ratio stays exact. A bigger "
                           "machine: cores - 1.", min=1)
-    max_minutes: float | None = setting(None, "Stop cleanly after this much wall time.", min=0, shown="none")
+    max_minutes: float | None = setting(None, "Stop cleanly when the run has spent this much wall time (a "
+                                              "resumed run counts what its checkpoint had spent).", min=0, shown="none")
     checkpoint_every: int = setting(5000, "Steps between checkpoints.", min=1)
     validate_episodes: int = setting(MIN_VALIDATION_PLANTS, "Validation plants run at each checkpoint; the best "
                                      "by mean return is kept as best.pt (0: off). The protocol chooses on at least "

@@ -98,7 +98,7 @@ def train(make_env: Callable, cfg: DDPGConfig, steps: int, out, seed: int = defa
           episodes_per_process: int | None = None, progress: bool = True, max_minutes: float | None = None,
           validate_episodes: int = default_of(TrainConfig, "validate_episodes"), keep_checkpoints: bool = False,
           make_validation_env: Callable | None = None, demos: list | None = None, actors: int = 1,
-          run_config=None) -> dict:
+          run_config=None, budget_used_s: float = 0.0) -> dict:
     """Train for ``steps`` environment steps; the run folder ``out`` gets progress.csv, returns.png and
     validation.csv (``RunLog``), agent.pt (latest, every ``checkpoint_every`` steps and at the end) and
     config.json; with ``validate_episodes`` > 0 each checkpoint is also run on that many validation
@@ -116,9 +116,13 @@ def train(make_env: Callable, cfg: DDPGConfig, steps: int, out, seed: int = defa
     oracle call for all (deterministic). ``resume``
     continues from ``out/agent.pt`` (networks, optimisers, counters and the log; the replay, which is not
     saved, is refilled without updates by ``min(warmup, 2 batch)`` steps of uniform random actions, then
-    learning resumes). ``max_minutes`` stops earlier, cleanly (checkpoint and logs written), after that
-    much wall time. Returns a summary dict."""
-    deadline = math.inf if max_minutes is None else time.monotonic() + 60.0 * max_minutes
+    learning resumes). ``max_minutes`` stops earlier, cleanly (checkpoint and logs written), when the
+    run's wall time reaches it: ``budget_used_s`` seconds of it already spent before this call (e.g.
+    planning demonstrations), and a resumed run starts with what its checkpoint had spent (each
+    checkpoint records ``budget_used_s``; the time after the last checkpoint of a killed run is not
+    counted, as its steps are not kept), so a run stopped and resumed gets its budget once, not twice.
+    Returns a summary dict."""
+    start = time.monotonic()
     if not (isinstance(actors, int) and actors >= 1):
         raise RLError(f"actors must be an integer >= 1, got {actors!r}")
     out = Path(out)
@@ -132,7 +136,7 @@ def train(make_env: Callable, cfg: DDPGConfig, steps: int, out, seed: int = defa
     if demos and not n_demo:
         raise RLError(f"{len(demos)} demonstrations were given but ddpg.demo_share is {cfg.demo_share}: "
                       "no batch would draw from them")
-    step0, episode0, warmup, log_state = 0, 0, cfg.warmup, None
+    step0, episode0, warmup, log_state, resumed_s = 0, 0, cfg.warmup, None, 0.0
     if not resume:
         agent = Agent(cfg, img_shape, joints_dim, device, seed)
     else:
@@ -142,13 +146,16 @@ def train(make_env: Callable, cfg: DDPGConfig, steps: int, out, seed: int = defa
         check_resumable(out / "agent.pt", c, cfg, env_options, img_shape, joints_dim)
         step0, episode0, log_state = int(c["extra"]["steps"]), int(c["extra"]["episodes"]), c["extra"]["log"]
         warmup = step0 + min(cfg.warmup, 2 * cfg.batch)  # refill the replay (random actions), then learn
+        resumed_s = float(c["extra"].get("budget_used_s", 0.0))  # the run's time up to its checkpoint
+        budget_used_s += resumed_s
+    deadline = math.inf if max_minutes is None else start + 60.0 * max_minutes - budget_used_s
     atomic_write_json(out / "config.json", {"preset": cfg.preset, "ddpg": asdict(cfg), "env": env_options or {},
                                             "steps": steps, "seed": seed, "parallel": parallel, "actors": actors,
                                             **({"train": asdict(run_config)} if run_config is not None else {})},
                       indent=2)
     replay = Replay(min(cfg.buffer, max(steps, 1)), (img_shape[0], img_shape[1], 3), joints_dim, img_shape[2] // 3, seed)
     demo_replay = _demo_replay(demos, img_shape, joints_dim, seed) if n_demo else None
-    if steps <= step0:
+    if steps <= step0 or (resume and time.monotonic() >= deadline):  # nothing left of its steps or its time
         return {"steps": step0, "episodes": episode0}
     log = RunLog(out, log_state)
     t0 = time.perf_counter()
@@ -176,7 +183,7 @@ def train(make_env: Callable, cfg: DDPGConfig, steps: int, out, seed: int = defa
 
     def checkpoint():
         nonlocal validated, venvs, last_ckpt
-        extra = {"steps": step, "episodes": episode}
+        extra = {"steps": step, "episodes": episode, "budget_used_s": budget_used_s + time.monotonic() - start}
         if validate_episodes > 0 and step > warmup and validated != step:
             validated = step
             venvs = venvs or [(make_validation_env or make_env)() for _ in range(min(validate_episodes, VALIDATION_ENVS))]
@@ -228,7 +235,7 @@ def train(make_env: Callable, cfg: DDPGConfig, steps: int, out, seed: int = defa
             else:  # "episode"
                 episode += 1
                 payload.episode = episode
-                log.episode(payload, step, time.perf_counter() - t0, agent.updates)
+                log.episode(payload, step, resumed_s + time.perf_counter() - t0, agent.updates)
                 if bar is not None:
                     bar.set_postfix(episodes=episode, ret20=f"{log.recent_return():.2f}")
         if bar is not None:
@@ -274,7 +281,7 @@ def run(cfg, oracle: str, env_cfg, progress: bool = True) -> dict:
     make_env = functools.partial(ViewpointEnv, oracle, env_cfg, device=odev)
     make_validation_env = functools.partial(ViewpointEnv, oracle, replace(env_cfg, max_steps=PAPER_EPISODE_STEPS),
                                             device=odev)
-    max_minutes, demo_list = cfg.max_minutes, None
+    demo_list, planning_s = None, 0.0
     if cfg.demos:
         from . import demos as demos_mod
 
@@ -285,10 +292,9 @@ def run(cfg, oracle: str, env_cfg, progress: bool = True) -> dict:
                                            planner=cfg.demo_planner, miss_cost=cfg.demo_miss_cost)
         if not demo_list:
             raise RLError(f"no demonstration found on {cfg.demos} training plants (none rewarded within reach)")
-        if max_minutes is not None:  # planning counts against the training budget
-            max_minutes = max(max_minutes - (time.monotonic() - t0) / 60.0, 0.0)
+        planning_s = time.monotonic() - t0  # planning counts against the training budget
     return train(make_env, dcfg, cfg.steps, cfg.out, seed=cfg.seed, parallel=not cfg.serial, device=dev,
                  resume=cfg.resume, checkpoint_every=cfg.checkpoint_every, env_options=options, progress=progress,
-                 max_minutes=max_minutes, validate_episodes=cfg.validate_episodes,
+                 max_minutes=cfg.max_minutes, validate_episodes=cfg.validate_episodes,
                  keep_checkpoints=cfg.keep_checkpoints, make_validation_env=make_validation_env, demos=demo_list,
-                 actors=cfg.actors, run_config=cfg)
+                 actors=cfg.actors, run_config=cfg, budget_used_s=planning_s)

@@ -199,6 +199,32 @@ def test_serial_training_is_deterministic_and_resumes(tmp_path):
     assert ck["extra"]["steps"] == 90 and (tmp_path / "a" / "returns.png").exists()
 
 
+def test_a_time_budget_is_spent_once_across_a_resume(tmp_path):
+    """Each checkpoint records the wall time its run has spent; a resumed run's --max-minutes counts it,
+    so a run stopped and resumed is not given its budget twice; time spent before train (planning)
+    counts too."""
+    cfg = preset("paper", warmup=10, buffer=200, batch=8)
+    kw = dict(seed=1, parallel=False, progress=False, checkpoint_every=20, validate_episodes=0)
+    train(_tiny_env, cfg, 40, tmp_path / "a", **kw)
+    _, ck = load_agent(tmp_path / "a" / "agent.pt")
+    spent = ck["extra"]["budget_used_s"]
+    assert ck["extra"]["steps"] == 40 and spent > 0
+    before = (tmp_path / "a" / "agent.pt").read_bytes()
+    # a budget its checkpoint has already spent: nothing more is run or written
+    r = train(_tiny_env, cfg, 80, tmp_path / "a", resume=True, max_minutes=0.5 * spent / 60, **kw)
+    assert r["steps"] == 40 and (tmp_path / "a" / "agent.pt").read_bytes() == before
+    # a budget with time left: it goes on, and its checkpoints count the earlier run's time
+    r = train(_tiny_env, cfg, 60, tmp_path / "a", resume=True, max_minutes=60.0, **kw)
+    _, ck = load_agent(tmp_path / "a" / "agent.pt")
+    assert r["steps"] == ck["extra"]["steps"] == 60 and ck["extra"]["budget_used_s"] > spent
+    rows = (tmp_path / "a" / "progress.csv").read_text().splitlines()
+    wall = rows[0].split(",").index("wall")
+    assert float(rows[-1].split(",")[wall]) > spent  # the log's clock goes on from the earlier run's
+    # time spent before train counts against the budget: a spent budget runs no step
+    r = train(_tiny_env, cfg, 40, tmp_path / "b", max_minutes=1.0, budget_used_s=60.0, **kw)
+    assert r["steps"] == 0
+
+
 class _Factory:
     """A real environment factory that counts its calls and keeps the environments it built."""
 
