@@ -43,7 +43,9 @@ def stats(folder: str) -> str:
 
 if __name__ == "__main__":
     for title, f in (("every run", runs), ("against the baselines", lambda: stats("stats")),
-                     ("against the peers", lambda: stats("stats-peers"))):
+                     ("against the peers", lambda: stats("stats-peers")),
+                     ("seeds 0-2, against the baselines", lambda: stats("stats-3seeds")),
+                     ("seeds 0-2, against the peers", lambda: stats("stats-peers-3seeds"))):
         try:
             print(f"## {title}\n\n{f()}\n")
         except (OSError, ValueError, KeyError) as e:
