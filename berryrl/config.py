@@ -96,7 +96,10 @@ PRESETS = {
     # the best measured: modern DDPG, a 64 px observation and the oracle's confidence in it
     # (docs/experiments/2026-12-17-reproduce-cpu-from-empty.md: 70.67 +- 3.79 sd over 3 seeds in 8 minutes
     # of training, against 69.40 for the best baseline and 69.36 +- 5.13 for the paper's observation in 25)
-    "berry": DDPGConfig(preset="berry", **_MODERN),
+    # and the actor's pre-tanh L2 penalty at 0.001, against saturated actors: on validation plants 30-79,
+    # five seeds each, 70.11 [62.64, 76.82] against 54.71 [48.43, 60.72] without it, no seed saturated
+    # against one (docs/experiments/2026-12-22-pre-tanh-seeds.md)
+    "berry": DDPGConfig(preset="berry", **_MODERN, pre_tanh_l2=0.001),
 }
 PRESET_ENV: dict[str, dict] = {
     "paper": {},

@@ -96,6 +96,7 @@ def test_the_defaults_are_the_measured_rows():
                                box_loss="ciou", positive_iou=0.35, head="decoupled")
     assert replace(measured, config="berry") == DetConfig(data="d", out="o")
     berry, modern = TrainConfig(out="o"), TrainConfig(out="o", preset="modern")
-    assert berry.preset == "berry" and replace(berry.ddpg(), preset="modern") == modern.ddpg()
+    # and the actor's pre-tanh penalty (docs/experiments/2026-12-22-pre-tanh-seeds.md)
+    assert berry.preset == "berry" and replace(berry.ddpg(), preset="modern") == replace(modern.ddpg(), pre_tanh_l2=0.001)
     assert berry.env() == replace(EnvConfig(), image_size=64, observe_confidence=True)
     assert TrainConfig(out="o", preset="paper").env() == EnvConfig()  # the paper's observation, exact
