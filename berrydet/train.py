@@ -36,7 +36,10 @@ from .loss import LossConfig, Targets, region_loss
 from .model import MODELS, VOC_ANCHORS, YOLO
 from .plots import plot_history
 
-__all__ = ["TrainConfig", "train", "pick_device"]
+__all__ = ["TrainConfig", "train", "pick_device", "WALL_TIMES"]
+
+#: results.csv's columns of wall time, which best.pt leaves out (its bytes then depend on the training alone)
+WALL_TIMES = ("train_s", "img_s")
 
 
 def _lr_at(step: float, total: float, warmup: float, lr: float) -> float:
@@ -318,8 +321,9 @@ def _train(cfg: TrainConfig, d: Dist, progress: bool, log) -> dict:
             "train_state_dict": {k: v.detach().cpu() for k, v in model.state_dict().items()}, "ema_updates": ema.updates}
         save_checkpoint(out / "last.pt", final, cfg.img, **extra, epoch=epoch, optimizer=opt.state_dict(),
                         best_map=best, history=history, steps=steps, seed=cfg.seed, args=asdict(cfg), **resume_state)
-        if is_best:
-            save_checkpoint(out / "best.pt", final, cfg.img, **extra, epoch=epoch, best_map=best, history=history,
+        if is_best:  # without the wall times: the same training writes the same bytes (its SHA-256 names the oracle)
+            save_checkpoint(out / "best.pt", final, cfg.img, **extra, epoch=epoch, best_map=best,
+                            history=[{k: v for k, v in r.items() if k not in WALL_TIMES} for r in history],
                             seed=cfg.seed, args=asdict(cfg))
         log(f"epoch {epoch + 1}/{cfg.epochs}: loss {row['loss']:.3f}  val AP50 {m['AP50']:.3f}  AP {m['AP']:.3f}  "
             f"ripe AP50 {ripe:.3f}  {row['img_s']:.1f} img/s")

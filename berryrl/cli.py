@@ -229,7 +229,7 @@ def stats(rows, baselines, policy, versus, reps, seed, out):
 @click.option("--out", required=True, type=click.Path(file_okay=False), help="Output folder of the whole run.")
 @click.option("--scale", default="smoke", show_default=True, type=click.Choice(["smoke", "cpu", "full"]),
               help="smoke: every stage at toy sizes, minutes; cpu: the paper's dataset and detector, the paper's "
-                   "agent (25 min), four 8-minute agents and 100 evaluation plants on 2 cores "
+                   "agent (25 min) and two 8-minute agents over five seeds each, 100 final-test plants, on 2 cores "
                    "(berryrl.reproduce.SCALES); full: the paper's scale, for a GPU machine.")
 @click.option("--stage", "stages", multiple=True, type=click.Choice(["dataset", "detector", "agents", "evaluations",
                                                                      "report"]),
@@ -242,7 +242,9 @@ def reproduce(out, scale, stages, dry_run):
     naming its command and files).
 
     Each stage is marked finished in OUT/stages/; rerunning the command skips finished stages and
-    continues a killed one. The stages' commands and their output are in OUT/logs/.
+    continues a killed one. The stages' commands and their output are in OUT/logs/. A run moves to
+    another machine of the same type without its *.pt files and dataset/images/: the dataset and the
+    detector are made again where needed, and must come out the same bytes as the markers record.
     """
     from . import reproduce as rp
 

@@ -26,7 +26,7 @@ from .env import rollout
 from .episode import Episode
 from .errors import RLError
 from .protocol import EVAL_PLANT_BASE, PLANT_SETS, check_final_test, checkpoint_kind, plant_range, run_dir_of
-from .report import BASELINE_IMAGE_SIZE
+from .report import BASELINE_IMAGE_SIZE, oracle_digest
 
 __all__ = ["run_episode", "evaluate", "make_policies", "run_evaluation", "BASELINE_IMAGE_SIZE", "PLANTS"]
 
@@ -99,7 +99,8 @@ def _agent_run(agent_path) -> dict:
     """What the evaluated agent is: its run's ``config.json`` (``agent_run``: the preset and every resolved
     field, its training seed among them) and which of the run's checkpoints it is (``agent_checkpoint``:
     "best", "last" or the snapshot's file name), for pooling the seeds of a configuration
-    (``berryrl.rlstats``); empty without an agent."""
+    (``berryrl.rlstats``), and the checkpoint file's SHA-256 (``agent_sha256``: what tells two trainings
+    apart whose run folders have the same name); empty without an agent."""
     if not agent_path:
         return {}
     import json
@@ -108,7 +109,8 @@ def _agent_run(agent_path) -> dict:
         config = json.loads((run_dir_of(agent_path) / "config.json").read_text())
     except (OSError, ValueError):
         config = None
-    return {"agent_run": config, "agent_checkpoint": checkpoint_kind(agent_path)}
+    digest = {"agent_sha256": oracle_digest(agent_path)} if Path(agent_path).is_file() else {}
+    return {"agent_run": config, "agent_checkpoint": checkpoint_kind(agent_path), **digest}
 
 
 def run_evaluation(out, oracle: str, agent_path=None, episodes: int = 100, plants: str = "evaluation",

@@ -117,7 +117,8 @@ def markdown_table(header: list[str], rows: list[list]) -> str:
 
 
 def oracle_digest(path) -> str:
-    """The SHA-256 of a detector oracle's file: what identifies the oracle, however its path is spelled."""
+    """The SHA-256 of a file (a detector oracle's, an agent's checkpoint, a stage's product): what identifies
+    it, however its path is spelled."""
     import hashlib
 
     h = hashlib.sha256()

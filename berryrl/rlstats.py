@@ -177,7 +177,10 @@ def _seed_of(meta: dict, folder):
 
 
 def _run_id(meta: dict, folder):
-    """What identifies the evaluated run's checkpoint: its run folder and which checkpoint, or the path."""
+    """What identifies the evaluated run's checkpoint: the checkpoint file's digest (``agent_sha256``), or,
+    for evaluations written before it was recorded, its run folder and which checkpoint, or the path."""
+    if meta.get("agent_sha256"):
+        return ("sha256", meta["agent_sha256"])
     cfg = _run_config(meta, folder) or {}
     out = _train_fields(cfg).get("out")
     return (out, meta.get("agent_checkpoint")) if out else (meta.get("agent"),)

@@ -158,7 +158,7 @@ def test_multiscale_sgd_training_runs_and_records_its_epochs(tiny_dataset, tmp_p
 
 
 @pytest.mark.slow
-def test_training_is_seeded_by_its_config_alone_and_leaves_the_callers_rng_alone(tiny_dataset, tmp_path):
+def test_training_is_seeded_by_its_config_alone_and_leaves_the_callers_rng_alone(tiny_dataset, tmp_path, monkeypatch):
     from berrydet.train import TrainConfig, train
 
     out, _ = tiny_dataset
@@ -167,13 +167,18 @@ def test_training_is_seeded_by_its_config_alone_and_leaves_the_callers_rng_alone
         torch.manual_seed(caller_seed)
         np.random.seed(caller_seed)
         torch_state, np_state = torch.get_rng_state(), np.random.get_state()
-        train(TrainConfig(data=str(out), out=str(tmp_path / f"r{k}"), img=64, width=0.25, epochs=1, batch=4,
+        (tmp_path / f"r{k}").mkdir()
+        monkeypatch.chdir(tmp_path / f"r{k}")  # the same command in two folders (a run folder's paths are relative)
+        train(TrainConfig(data=str(out), out="run", img=64, width=0.25, epochs=1, batch=4,
                           workers=0, seed=3), progress=False, log=lambda *_: None)
         assert torch.equal(torch.get_rng_state(), torch_state)
         after = np.random.get_state()
         assert after[0] == np_state[0] and np.array_equal(after[1], np_state[1]) and after[2:] == np_state[2:]
-        runs.append(load_checkpoint(tmp_path / f"r{k}" / "last.pt"))
-    det = Detector.load(tmp_path / "r0" / "last.pt")
+        runs.append(load_checkpoint(tmp_path / f"r{k}" / "run" / "last.pt"))
+    # best.pt, which leaves out the wall times, is the same file byte for byte (the oracle's SHA-256)
+    assert (tmp_path / "r0" / "run" / "best.pt").read_bytes() == (tmp_path / "r1" / "run" / "best.pt").read_bytes()
+    assert all("train_s" not in row for row in load_checkpoint(tmp_path / "r0" / "run" / "best.pt")["history"])
+    det = Detector.load(tmp_path / "r0" / "run" / "last.pt")
     state = torch.get_rng_state()
     assert predict_dataset(det.model, CocoDetection(*resolve_split(out, "val"), img_size=64), det.device) is not None
     assert torch.equal(torch.get_rng_state(), state)  # evaluation draws from no global RNG either

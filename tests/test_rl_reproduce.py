@@ -7,6 +7,7 @@ import json
 import math
 import re
 import shutil
+from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
@@ -160,6 +161,75 @@ def test_rerun_skips_finished_stages_and_redoes_a_killed_one(smoke, tmp_path):
     (other / "x.txt").write_text("mine")
     r = run("reproduce", "--out", other)
     assert r.exit_code == 2 and "not empty" in r.output and (other / "x.txt").read_text() == "mine"
+
+
+def test_each_agent_is_evaluated_right_after_its_training():
+    cmds = plan(SCALES["cpu"])["agents"]
+    trains = [i for i, c in enumerate(cmds) if c[1] == "train"]
+    for i, j in zip(trains, trains[1:] + [len(cmds)]):
+        run = cmds[i][cmds[i].index("--out") + 1]
+        evals = cmds[i + 1:j]
+        assert evals and all(c[1] == "eval" and c[c.index("--agent") + 1].startswith(run + "/") for c in evals)
+    assert [c[-1] for c in plan(SCALES["cpu"])["evaluations"]] == ["eval/baselines-detector"]
+
+
+def _small_files(src, dst):
+    """A run folder as carried to another machine: without its checkpoints and images."""
+    shutil.copytree(src, dst, ignore=shutil.ignore_patterns("*.pt", "images"))
+
+
+def test_a_run_moves_to_another_machine_with_its_small_files(smoke, tmp_path):
+    out = tmp_path / "moved"
+    _small_files(smoke, out)
+    # the run moved after the agents stage's last training, before that agent's evaluation
+    cmds = json.loads((out / "stages" / "agents.json").read_text())["commands"]
+    k = max(i for i, c in enumerate(cmds) if c.startswith("berryrl train "))
+    run = cmds[k].split("--out ")[1].split()[0]
+    for c in cmds[k + 1:]:
+        shutil.rmtree(out / c.split("--out ")[1].split()[0])
+    (out / "stages" / "agents.json").unlink()
+    (out / "stages" / "agents.partial.json").write_text(json.dumps({"done": cmds[:k + 1], "minutes": 1.0}))
+    (out / run / "progress.csv").write_text("the earlier training's\n")
+    rewritten = ("stages", "logs", "figures", "stats")  # the markers, the logs and the report's files
+    kept = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file() and p.name not in (
+        "REPORT.md", "report.json") and p.relative_to(out).parts[0] not in rewritten}
+    r = run("reproduce", "--out", out, "--scale", "smoke")
+    assert r.exit_code == 0, r.output
+    assert "made again in remake/dataset" in r.output and "made again in remake/detector" in r.output
+    # the dataset and the detector made again, the same bytes; the folder's own files as they were
+    images = [p.relative_to(smoke) for p in (smoke / "dataset" / "images").rglob("*") if p.is_file()]
+    assert images and all((out / f).read_bytes() == (smoke / f).read_bytes() for f in images)
+    assert (out / "detector" / "best.pt").read_bytes() == (smoke / "detector" / "best.pt").read_bytes()
+    assert not (out / "remake").exists()
+    for f, data in kept.items():
+        if f.parts[0] != "agents" or f.parts[1] != Path(run).name:
+            assert (out / f).read_bytes() == data, f
+    # the agent that had no checkpoint for its evaluation: trained again, the earlier training kept aside
+    assert (out / "agents" / "lost" / f"{Path(run).name}.1" / "progress.csv").read_text() == "the earlier training's\n"
+    assert (out / run / "best.pt").exists()
+    for c in cmds[k + 1:]:
+        assert (out / c.split("--out ")[1].split()[0] / "results.json").exists()
+    assert json.loads((out / "stages" / "agents.json").read_text())["ran_now"] == cmds[k:]
+    assert json.loads((out / "stages" / "detector.json").read_text())["products"] == \
+        json.loads((smoke / "stages" / "detector.json").read_text())["products"]
+
+
+def test_a_moved_run_whose_files_come_out_other_stops_in_one_line(smoke, tmp_path):
+    out = tmp_path / "other"
+    shutil.copytree(smoke, out, ignore=shutil.ignore_patterns("best.pt", "last.pt"))  # the dataset came along
+    mark_path = out / "stages" / "detector.json"
+    mark = json.loads(mark_path.read_text())
+    assert set(mark["products"]) == {"detector/best.pt"}
+    mark["products"]["detector/best.pt"] = "0" * 64  # as if trained on another machine type
+    mark_path.write_text(json.dumps(mark))
+    (out / "stages" / "evaluations.json").unlink()
+    shutil.rmtree(out / "eval" / "baselines-detector")  # a command still to run that needs the detector
+    before = sorted(p.relative_to(out) for p in (out / "detector").rglob("*"))
+    r = run("reproduce", "--out", out, "--scale", "smoke")
+    assert r.exit_code == 2 and len(r.output.strip().splitlines()) == 1, r.output
+    assert "other bytes: detector/best.pt" in r.output and "remake" in r.output
+    assert sorted(p.relative_to(out) for p in (out / "detector").rglob("*")) == before  # nothing moved in
+    assert (out / "remake" / "detector" / "detector" / "best.pt").exists()  # what was made, kept to look at
 
 
 def test_dry_run_lists_every_stage():

@@ -106,13 +106,13 @@ def _run_dir(root, name, seed, **train):
     return run
 
 
-def _eval_dir(root, name, agent, returns, firsts, policy="agent", seed=0, plants=None):
+def _eval_dir(root, name, agent, returns, firsts, policy="agent", seed=0, plants=None, **meta_fields):
     from berryrl.report import write_results
 
     plants = plants or [(1 << 30) + (1 << 28) + k for k in range(len(returns))]
     eps = [Episode(policy, k, p, float(r), 20, int(f), False, []) for k, (p, r, f) in enumerate(zip(plants, returns, firsts))]
     meta = {"agent": str(agent / "best.pt") if agent else None, "oracle": "truth", "plants": "test", "seed": seed,
-            "env": {"max_steps": 100}, "agent_checkpoint": "best"}
+            "env": {"max_steps": 100}, "agent_checkpoint": "best", **meta_fields}
     if agent:
         meta["agent_run"] = json.loads((agent / "config.json").read_text())
     write_results(root / name, eps, [{"policy": policy}], meta)
@@ -191,6 +191,14 @@ def test_stats_refuses_mixing_configurations_or_plants(tmp_path):
     again = _eval_dir(tmp_path / "eval", "again", tmp_path / "runs" / "d", rng.normal(0, 1, 4), [2] * 4)
     with pytest.raises(RLError, match="the same checkpoint of the same run"):
         load_row("x", [str(d), str(again)])
+    # two records' trainings of one command have run folders of the same name: their checkpoints' digests
+    # tell them apart (two runs), and the same digest is the same checkpoint again (refused)
+    run = _run_dir(tmp_path / "runs", "f", 0)
+    f1, f2, f3 = (_eval_dir(tmp_path / "eval", n, run, rng.normal(0, 1, 4), [2] * 4, agent_sha256=h)
+                  for n, h in (("f1", "1" * 64), ("f2", "2" * 64), ("f3", "1" * 64)))
+    assert load_row("x", [str(f1), str(f2)]).runs == 2
+    with pytest.raises(RLError, match="the same checkpoint of the same run"):
+        load_row("x", [str(f1), str(f3)])
     assert expand([str(tmp_path / "eval" / "a*"), str(tmp_path / "eval" / "a") + "/"]) == [
         str(tmp_path / "eval" / "a"), str(tmp_path / "eval" / "again")]
 

@@ -8,11 +8,11 @@ with the settings it ran with:
 2. ``detector``: ``berrydet train`` on it, ``berrydet eval`` on its test split (the PR curves).
 3. ``agents``: ``berryrl train`` of every agent of the scale (the paper's agent: image and pose only,
    rewarded by the detector; the default preset ``berry``, rewarded by the detector, over several
-   seeds; the same preset rewarded by the truth oracle, for the cost of the detector's errors).
-4. ``evaluations``: ``berryrl eval`` of the baselines and of every agent (with its hybrid; the agent
-   alone for an agent's other seeds) on the same evaluation plants with the detector as the oracle,
-   and of the default preset's two agents with the truth oracle too (the cost table, for every seed the two
-   share: ``cost_seeds``).
+   seeds; the same preset rewarded by the truth oracle, for the cost of the detector's errors), seed by
+   seed across them, each training followed by its ``berryrl eval`` on the evaluation plants: as the
+   agent and its hybrid with the detector as the oracle, and for the default preset's two agents with
+   the truth oracle too (the cost table, for every seed the two share: ``cost_seeds``).
+4. ``evaluations``: ``berryrl eval`` of the baselines on the same plants with the detector as the oracle.
 5. ``report``: ``OUT/REPORT.md``, its figures in ``OUT/figures/``, and ``OUT/report.json``.
 
 Rerunning skips the stages marked finished (and writes the report afresh). In a stage that was killed,
@@ -21,12 +21,20 @@ killed continues from what it wrote: collection resumes, training runs ``--resum
 checkpoint, an evaluation runs again. A folder made at another scale or with other settings is
 refused, in one line.
 
+A run moves to another machine with its small files (everything but ``*.pt`` and ``dataset/images/``):
+the markers of the dataset and detector stages record their files' SHA-256 (``products``), and a later
+command that needs files that are not here has them made again in ``OUT/remake/STAGE``, where they
+must come out byte for byte the same (the same machine type), else the run stops in one line; an agent
+whose checkpoint is gone before its evaluations ran is trained again (its earlier folder kept in
+``agents/lost/``).
+
 Modules: ``scales`` (the scales as config instances, and the run folder's layout), ``plan`` (every
 command of every stage), ``stages`` (the runner), ``report`` (REPORT.md).
 
 Scales (``SCALES``): ``smoke`` (minutes: every stage and every row of the report, at toy sizes),
-``cpu`` (the paper's dataset and detector, the paper's agent in 25 minutes, four 8-minute agents of
-the default preset and every evaluation on 100 plants, on two cores) and ``full`` (the paper's scale: 10 000
+``cpu`` (the paper's dataset and detector, five seeds each of the paper's agent in 25 minutes and of the
+default preset and its truth-trained twin in 8 minutes, every evaluation on 100 final-test plants, on two
+cores) and ``full`` (the paper's scale: 10 000
 episodes of training, 800 px observations; a GPU).
 """
 

@@ -31,14 +31,10 @@ def plan(scale: Scale) -> dict[str, list[list[str]]]:
     workers = ("--workers", scale.workers) if scale.workers else ()
     common = ("--plants", scale.plants, "--episodes", scale.episodes, "--render-size", size, *scale.eval_args, *workers,
               "--quiet")
-    stages["evaluations"].append(
-        _cmd("berryrl", "eval", "--detector", det, *osz, *common, "--out", eval_dir("baselines", "detector")))
-    # evaluations in the order the report needs them most: each recipe's first seed with the detector, the
-    # truth-oracle evaluations of the cost table's first seed (the truth-trained agent's first), then the
-    # other seeds
-    first, truth, more = [], [], []
+    # seed by seed across the agents, so that a run stopped early has every agent's first seeds; each
+    # training followed by its evaluations, so that a run moved to another machine needs no agent's
+    # checkpoint but the one in training (docs/berryrl.md: a run across machines)
     shared = cost_seeds(scale)
-    # seed by seed across the agents, so that a run stopped early has every agent's first seeds
     pairs = [(spec, spec.seeds[i]) for i in range(max(len(sp.seeds) for sp in scale.agents))
              for spec in scale.agents if i < len(spec.seeds)]
     for spec, seed in pairs:
@@ -47,15 +43,13 @@ def plan(scale: Scale) -> dict[str, list[list[str]]]:
         stages["agents"].append(_cmd("berryrl", "train", *oracle, *spec.args(), "--seed", seed, "--out", run, "--quiet"))
         # every seed as the agent and as its hybrid (the rows pool the seeds)
         agent = ("--agent", f"{run}/{scale.checkpoint_file()}", "--policies", "agent,hybrid")
-        (first if seed == spec.seeds[0] else more).append(
+        stages["agents"].append(
             _cmd("berryrl", "eval", *agent, "--detector", det, *osz, *common, "--out", eval_dir(Path(run).name, "detector")))
         if seed in shared and spec.role in ("headline", "truth"):  # the cost table's cells of this seed
-            cmd = _cmd("berryrl", "eval", *agent, "--oracle", "truth", *common, "--out", eval_dir(Path(run).name, "truth"))
-            if seed == shared[0]:
-                truth.insert(0 if spec.role == "truth" else len(truth), cmd)
-            else:
-                more.append(cmd)
-    stages["evaluations"] += first + truth + more
+            stages["agents"].append(
+                _cmd("berryrl", "eval", *agent, "--oracle", "truth", *common, "--out", eval_dir(Path(run).name, "truth")))
+    stages["evaluations"].append(
+        _cmd("berryrl", "eval", "--detector", det, *osz, *common, "--out", eval_dir("baselines", "detector")))
     return stages
 
 

@@ -19,7 +19,9 @@ __all__ = ["AgentSpec", "Scale", "SCALES", "STAGES", "REPORT_FORMAT", "PAPER_FIG
            "eval_dir", "render_size"]
 
 STAGES = ("dataset", "detector", "agents", "evaluations", "report")
-REPORT_FORMAT = "berryrl-reproduce-2"  # 2: the final-test plants, the checkpoint rule, the seeds pooled
+# 2: the final-test plants, the checkpoint rule, the seeds pooled; 3: each agent evaluated right after its
+# training, the stage markers of the dataset and the detector with their files' digests (a run across machines)
+REPORT_FORMAT = "berryrl-reproduce-3"
 DATASET, DETECTOR = "dataset", "detector"  # the run folder's dataset and detector folders
 
 

@@ -16,16 +16,14 @@ from typing import Callable
 from berrydata.atomic import atomic_write_json
 
 from ..errors import RLError
+from ..report import oracle_digest
 from .plan import command_line, plan
 from .report import write_report
-from .scales import REPORT_FORMAT, SCALES, STAGES, Scale
+from .scales import DATASET, DETECTOR, REPORT_FORMAT, SCALES, STAGES, Scale
 
 __all__ = ["reproduce"]
 
 
-# ---------------------------------------------------------------------------------------------------
-# the plan: every command of every stage
-# ---------------------------------------------------------------------------------------------------
 # ---------------------------------------------------------------------------------------------------
 # running the stages
 # ---------------------------------------------------------------------------------------------------
@@ -88,6 +86,120 @@ def _finished_command(cmd: list[str], out: Path) -> bool:
     return False
 
 
+# ---------------------------------------------------------------------------------------------------
+# a run moved to another machine without its large files (docs/berryrl.md: a run across machines)
+# ---------------------------------------------------------------------------------------------------
+FOLDER_OF = {"dataset": DATASET, "detector": DETECTOR}  # the stages whose files later stages read, and where
+
+
+def _out_of(cmd: list[str]) -> str | None:
+    return cmd[cmd.index("--out") + 1] if "--out" in cmd else None
+
+
+def _products(stage: str, root: Path) -> dict[str, str]:
+    """The files of a finished stage that later stages read, each with its SHA-256: the manifest and COCO
+    files of the dataset (its images follow from them), the detector's best.pt (the reward oracle, whose
+    digest every evaluation records)."""
+    if stage == "dataset":
+        files = [root / DATASET / "dataset.json", *sorted((root / DATASET / "annotations").glob("*.json"))]
+    elif stage == "detector":
+        files = [root / DETECTOR / "best.pt"]
+    else:
+        return {}
+    return {f.relative_to(root).as_posix(): oracle_digest(f) for f in files if f.is_file()}
+
+
+def _whole(stage: str, out: Path) -> bool:
+    """Whether a finished stage's files are all here (a folder carried without its large files is not)."""
+    if stage == "detector":
+        return (out / DETECTOR / "best.pt").is_file()
+    try:
+        manifest = json.loads((out / DATASET / "dataset.json").read_text())
+        return manifest.get("complete") is True and all(
+            sum(1 for _ in (out / DATASET / "images" / split).iterdir()) >= c["images"]
+            for split, c in manifest["counts"].items() if c["images"])
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return False
+
+
+def _needs(cmd: list[str]) -> list[str]:
+    """The stages whose files ``cmd`` reads."""
+    need = ["dataset"] if cmd[0] == "berrydet" else []  # train and eval read the dataset
+    return need + (["detector"] if f"{DETECTOR}/best.pt" in cmd else [])
+
+
+def _remake(stage: str, out: Path, commands: dict, log, env: dict, progress) -> None:
+    """Make a finished stage's missing files again: its commands that write its folder run in
+    ``OUT/remake/STAGE`` (beside a link to each folder they read), what they make must be the stage's
+    recorded files byte for byte, and then the files this folder lacks are moved in; the files it has are
+    left as they are. Different bytes (another machine type, another version) are an RLError."""
+    folder = FOLDER_OF[stage]
+    want = json.loads((out / "stages" / f"{stage}.json").read_text()).get("products") or {}
+    where = out / "remake" / stage
+    if where.exists():
+        shutil.rmtree(where)
+    where.mkdir(parents=True)
+    for cmd in commands[stage]:
+        if _out_of(cmd) != folder:
+            continue  # the detector's test evaluation: its metrics are in the folder already
+        for dep in _needs(cmd):
+            _ensure(dep, out, commands, log, env, progress)
+            if not (where / FOLDER_OF[dep]).exists():
+                (where / FOLDER_OF[dep]).symlink_to(out / FOLDER_OF[dep], target_is_directory=True)
+        if progress:
+            progress(f"{stage} (its files are not here: made again in remake/{stage}): {command_line(cmd)}")
+        log.write(f"# {stage}: {folder}/ lacks its files; made again in remake/{stage}\n")
+        _run(cmd, where, log, env)
+    got = _products(stage, where)
+    bad = sorted(k for k in want if got.get(k) != want[k])
+    if not want or bad:
+        what = f"{bad[0]} (SHA-256 {got.get(bad[0], 'none')[:12]}, the run's {want[bad[0]][:12]})" if bad else \
+            "nothing to compare (its stage marker records no files)"
+        raise RLError(f"{out / folder} lacks its files and making them again here gave other bytes: {what}; "
+                      f"the rest of the run needs the run's own: put them back in {out / folder} (what was made "
+                      f"is in {where})")
+    for f in sorted((where / folder).rglob("*")):
+        target = out / folder / f.relative_to(where / folder)
+        if f.is_file() and not target.exists():
+            target.parent.mkdir(parents=True, exist_ok=True)
+            os.replace(f, target)
+    shutil.rmtree(where)
+    if not any((out / "remake").iterdir()):
+        (out / "remake").rmdir()
+
+
+def _ensure(stage: str, out: Path, commands: dict, log, env: dict, progress) -> None:
+    """A finished stage's files, made again if they are not here (``_remake``)."""
+    if (out / "stages" / f"{stage}.json").exists() and not _whole(stage, out):
+        _remake(stage, out, commands, log, env, progress)
+
+
+def _retrain_lost(cmds: list[list[str]], finished: list[str], out: Path, log) -> None:
+    """Agents trained but not yet wholly evaluated whose checkpoint is not here (a run moved between an
+    agent's training and its evaluations) are trained again, and every evaluation of them made again:
+    the earlier training's folder and its evaluations go to ``agents/lost/`` and ``eval/lost/`` (a
+    training is not the same twice, and an agent's figures come from one training)."""
+    for train in cmds:
+        run = _out_of(train)
+        if train[:2] != ["berryrl", "train"] or command_line(train) not in finished:
+            continue
+        evals = [c for c in cmds if "--agent" in c and str(Path(c[c.index("--agent") + 1]).parent) == run]
+        todo = [c for c in evals if command_line(c) not in finished and not _finished_command(c, out)]
+        if not todo or all((out / c[c.index("--agent") + 1]).exists() for c in todo):
+            continue
+        for folder, kind in [(run, "agents"), *((_out_of(c), "eval") for c in evals)]:
+            if (out / folder).exists():
+                lost = out / kind / "lost"
+                lost.mkdir(parents=True, exist_ok=True)
+                k = 1 + sum(1 for _ in lost.glob(f"{Path(folder).name}.*"))
+                os.replace(out / folder, lost / f"{Path(folder).name}.{k}")
+                log.write(f"# {folder}/ moved to {kind}/lost/{Path(folder).name}.{k}\n")
+        log.write(f"# {run}/ has no checkpoint for its evaluations still to run: trained again, evaluated again\n")
+        for c in [train, *evals]:
+            if command_line(c) in finished:
+                finished.remove(command_line(c))
+
+
 def reproduce(out, scale: str = "smoke", stages: list[str] | None = None, progress: Callable[[str], None] | None = None,
               threads: int | None = None) -> Path:
     """Run the stages of ``scale`` (``SCALES``) in ``out`` that are not finished yet (``stages``: only
@@ -141,10 +253,13 @@ def reproduce(out, scale: str = "smoke", stages: list[str] | None = None, progre
             state = json.loads(partial.read_text()) if partial.exists() else {"done": [], "minutes": 0.0}
             finished, t0 = state["done"], t0 - 60.0 * state["minutes"]  # a resumed stage's minutes add up
             with open(out / "logs" / f"{stage}.log", "a") as log:
+                _retrain_lost(commands[stage], finished, out, log)
                 for cmd in commands[stage]:
                     line = command_line(cmd)
                     if line in finished or _finished_command(cmd, out):
                         continue
+                    for dep in _needs(cmd):
+                        _ensure(dep, out, commands, log, env, progress)
                     cmd = _resumable(cmd, out)
                     if progress:
                         progress(f"{stage}: {command_line(cmd)}")
@@ -154,6 +269,7 @@ def reproduce(out, scale: str = "smoke", stages: list[str] | None = None, progre
                     atomic_write_json(partial, {"stage": stage, "done": finished,
                                                 "minutes": (time.monotonic() - t0) / 60.0}, indent=2)
         atomic_write_json(done, {"stage": stage, "commands": [command_line(c) for c in commands.get(stage, [])],
-                                 "ran_now": ran, "minutes": (time.monotonic() - t0) / 60.0}, indent=2)
+                                 "ran_now": ran, "minutes": (time.monotonic() - t0) / 60.0,
+                                 "products": _products(stage, out)}, indent=2)
         (out / "stages" / f"{stage}.partial.json").unlink(missing_ok=True)
     return out / "REPORT.md"
