@@ -243,8 +243,9 @@ def reproduce(out, scale, stages, dry_run):
 
     Each stage is marked finished in OUT/stages/; rerunning the command skips finished stages and
     continues a killed one. The stages' commands and their output are in OUT/logs/. A run moves to
-    another machine of the same type without its *.pt files and dataset/images/: the dataset and the
-    detector are made again where needed, and must come out the same bytes as the markers record.
+    another machine of the same type without its *.pt files, dataset/images/ and dataset/annotations/:
+    the dataset and the detector are made again where needed, and must come out the same bytes as the
+    markers record.
     """
     from . import reproduce as rp
 

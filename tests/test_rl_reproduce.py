@@ -174,8 +174,8 @@ def test_each_agent_is_evaluated_right_after_its_training():
 
 
 def _small_files(src, dst):
-    """A run folder as carried to another machine: without its checkpoints and images."""
-    shutil.copytree(src, dst, ignore=shutil.ignore_patterns("*.pt", "images"))
+    """A run folder as carried to another machine: without its checkpoints and the dataset's images and COCO files."""
+    shutil.copytree(src, dst, ignore=shutil.ignore_patterns("*.pt", "images", "annotations"))
 
 
 def test_a_run_moves_to_another_machine_with_its_small_files(smoke, tmp_path):
@@ -184,12 +184,12 @@ def test_a_run_moves_to_another_machine_with_its_small_files(smoke, tmp_path):
     # the run moved after the agents stage's last training, before that agent's evaluation
     cmds = json.loads((out / "stages" / "agents.json").read_text())["commands"]
     k = max(i for i, c in enumerate(cmds) if c.startswith("berryrl train "))
-    run = cmds[k].split("--out ")[1].split()[0]
+    agent = cmds[k].split("--out ")[1].split()[0]
     for c in cmds[k + 1:]:
         shutil.rmtree(out / c.split("--out ")[1].split()[0])
     (out / "stages" / "agents.json").unlink()
     (out / "stages" / "agents.partial.json").write_text(json.dumps({"done": cmds[:k + 1], "minutes": 1.0}))
-    (out / run / "progress.csv").write_text("the earlier training's\n")
+    (out / agent / "progress.csv").write_text("the earlier training's\n")
     rewritten = ("stages", "logs", "figures", "stats")  # the markers, the logs and the report's files
     kept = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file() and p.name not in (
         "REPORT.md", "report.json") and p.relative_to(out).parts[0] not in rewritten}
@@ -197,16 +197,16 @@ def test_a_run_moves_to_another_machine_with_its_small_files(smoke, tmp_path):
     assert r.exit_code == 0, r.output
     assert "made again in remake/dataset" in r.output and "made again in remake/detector" in r.output
     # the dataset and the detector made again, the same bytes; the folder's own files as they were
-    images = [p.relative_to(smoke) for p in (smoke / "dataset" / "images").rglob("*") if p.is_file()]
-    assert images and all((out / f).read_bytes() == (smoke / f).read_bytes() for f in images)
+    made = [p.relative_to(smoke) for d in ("images", "annotations") for p in (smoke / "dataset" / d).rglob("*") if p.is_file()]
+    assert made and all((out / f).read_bytes() == (smoke / f).read_bytes() for f in made)
     assert (out / "detector" / "best.pt").read_bytes() == (smoke / "detector" / "best.pt").read_bytes()
     assert not (out / "remake").exists()
     for f, data in kept.items():
-        if f.parts[0] != "agents" or f.parts[1] != Path(run).name:
+        if f.parts[0] != "agents" or f.parts[1] != Path(agent).name:
             assert (out / f).read_bytes() == data, f
     # the agent that had no checkpoint for its evaluation: trained again, the earlier training kept aside
-    assert (out / "agents" / "lost" / f"{Path(run).name}.1" / "progress.csv").read_text() == "the earlier training's\n"
-    assert (out / run / "best.pt").exists()
+    assert (out / "agents" / "lost" / f"{Path(agent).name}.1" / "progress.csv").read_text() == "the earlier training's\n"
+    assert (out / agent / "best.pt").exists()
     for c in cmds[k + 1:]:
         assert (out / c.split("--out ")[1].split()[0] / "results.json").exists()
     assert json.loads((out / "stages" / "agents.json").read_text())["ran_now"] == cmds[k:]
@@ -226,8 +226,9 @@ def test_a_moved_run_whose_files_come_out_other_stops_in_one_line(smoke, tmp_pat
     shutil.rmtree(out / "eval" / "baselines-detector")  # a command still to run that needs the detector
     before = sorted(p.relative_to(out) for p in (out / "detector").rglob("*"))
     r = run("reproduce", "--out", out, "--scale", "smoke")
-    assert r.exit_code == 2 and len(r.output.strip().splitlines()) == 1, r.output
-    assert "other bytes: detector/best.pt" in r.output and "remake" in r.output
+    errors = [line for line in r.output.splitlines() if line.startswith("error:")]  # beside the progress lines
+    assert r.exit_code == 2 and len(errors) == 1 and "Traceback" not in r.output, r.output
+    assert "other bytes: detector/best.pt" in errors[0] and "remake" in errors[0]
     assert sorted(p.relative_to(out) for p in (out / "detector").rglob("*")) == before  # nothing moved in
     assert (out / "remake" / "detector" / "detector" / "best.pt").exists()  # what was made, kept to look at
 

@@ -21,8 +21,8 @@ killed continues from what it wrote: collection resumes, training runs ``--resum
 checkpoint, an evaluation runs again. A folder made at another scale or with other settings is
 refused, in one line.
 
-A run moves to another machine with its small files (everything but ``*.pt`` and ``dataset/images/``):
-the markers of the dataset and detector stages record their files' SHA-256 (``products``), and a later
+A run moves to another machine with its small files (everything but ``*.pt``, ``dataset/images/`` and
+``dataset/annotations/``): the markers of the dataset and detector stages record their files' SHA-256 (``products``), and a later
 command that needs files that are not here has them made again in ``OUT/remake/STAGE``, where they
 must come out byte for byte the same (the same machine type), else the run stops in one line; an agent
 whose checkpoint is gone before its evaluations ran is trained again (its earlier folder kept in
