@@ -154,7 +154,7 @@ def evaluate(a) -> list[dict]:
     results = run_episodes(make_env, functools.partial(_policies, path=str(model)), ["agent"], a.episodes, a.seed,
                            a.workers, None, PLANTS[a.plants], a.first_plant)
     rows = stats.summarize(results, ["agent"])
-    digest = {} if oracle == "truth" else {"oracle_sha256": report.oracle_digest(oracle)}
+    digest = {} if oracle == "truth" else {"oracle_sha256": report.file_sha256(oracle)}
     meta = {"agent": str(model), **_agent_run(model), "oracle": oracle, **digest, "episodes": a.episodes,
             "plants": a.plants, "first_plant": a.first_plant, "plant_ids": [ids.start, ids.stop - 1], "seed": a.seed,
             "env": opts, "headline": {}}

@@ -20,7 +20,7 @@ import torch
 
 from .checkpoint import load_checkpoint, model_from_checkpoint
 from .data import letterbox, unletterbox
-from .device import autocast_dtype, pick_device
+from .device import autocast_dtype, conv_memory_format, pick_device
 from .errors import DetError
 from .model import INPUT_MULTIPLE, Detections, confidences, fused_for_inference, postprocess_scores, scores
 from .onnxfile import OUTPUTS, open_session, providers, read_metadata, track
@@ -45,7 +45,7 @@ class Detector:
         # frame, the same outputs to ~1e-6); ``model`` itself is not changed
         self.model = fused_for_inference(model).to(self.device)
         # on a CPU, convolutions and pools run 1.2-1.3x faster on NHWC tensors (the same outputs to ~1e-6)
-        self.memory_format = torch.channels_last if self.device.type == "cpu" else torch.contiguous_format
+        self.memory_format = conv_memory_format(self.device)
         self.model = self.model.to(memory_format=self.memory_format)
         self.img_size, self.class_names = int(img_size), list(class_names)
         if self.img_size < INPUT_MULTIPLE or self.img_size % INPUT_MULTIPLE:

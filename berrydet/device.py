@@ -9,7 +9,7 @@ import torch
 
 from .errors import DetError
 
-__all__ = ["pick_device", "device_count", "native_bf16", "autocast_dtype"]
+__all__ = ["pick_device", "device_count", "native_bf16", "autocast_dtype", "conv_memory_format"]
 
 
 def pick_device(name: str | None = None) -> torch.device:
@@ -45,3 +45,12 @@ def autocast_dtype(device: torch.device, precision: str = "auto") -> torch.dtype
     if precision == "fp16" and device.type != "cuda":
         raise DetError(f"--precision fp16 needs a CUDA device (this run is on {device}); use bf16 or fp32")
     return {"fp32": None, "bf16": torch.bfloat16, "fp16": torch.float16}[precision]
+
+
+def conv_memory_format(device: torch.device) -> torch.memory_format:
+    """The memory format convolutional networks run in on ``device``: NHWC (channels_last) on a CPU, where
+    oneDNN's convolutions need no reorder of their inputs and weights (a detector's frame 1.2-1.3x faster,
+    berryrl's update 1.29x: docs/experiments/2026-12-24-nhwc-learner.md),
+    the default NCHW elsewhere. A module moved to it keeps
+    its parameters' values and names: its checkpoints load into either format."""
+    return torch.channels_last if torch.device(device).type == "cpu" else torch.contiguous_format

@@ -36,7 +36,7 @@ from .loss import LossConfig, Targets, region_loss
 from .model import MODELS, VOC_ANCHORS, YOLO
 from .plots import plot_history
 
-__all__ = ["TrainConfig", "train", "pick_device", "WALL_TIMES"]
+__all__ = ["TrainConfig", "train", "pick_device"]
 
 #: results.csv's columns of wall time, which best.pt leaves out (its bytes then depend on the training alone)
 WALL_TIMES = ("train_s", "img_s")

@@ -9,6 +9,8 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from berrydet.device import conv_memory_format
+
 from .config import DDPGConfig
 from .networks import Actor, Critic, random_shift, to_tensor_images
 
@@ -39,6 +41,11 @@ class Agent:
                                       self.critic_target.enc if share else None).to(self.device)
         self.actor_target.load_state_dict(self.actor.state_dict())
         self.critic_target.load_state_dict(self.critic.state_dict())
+        # NHWC convolutions on a CPU (berrydet's ``conv_memory_format``): the frames arrive NHWC already
+        # (``to_tensor_images``), and the update is about 1.3x faster; values and checkpoints are unchanged
+        self.memory_format = conv_memory_format(self.device)
+        for net in (self.critic, self.critic_target, self.actor, self.actor_target):
+            net.to(memory_format=self.memory_format)
         self._opts = None  # (actor's, critic's), made on first use: an agent that only acts never imports
         self._opt_states = None  # the optimisers' machinery (torch.optim pulls in torch._dynamo: 1.6 s)
         # soft-updated pairs, each parameter once (a shared encoder belongs to the critic)
@@ -89,7 +96,8 @@ class Agent:
         d = self.device
         img, nimg = to_tensor_images(b["image"], d), to_tensor_images(b["next_image"], d)
         if self.pad:
-            img, nimg = random_shift(img, self.pad, self.gen).to(d), random_shift(nimg, self.pad, self.gen).to(d)
+            img, nimg = (random_shift(x, self.pad, self.gen).to(d).contiguous(memory_format=self.memory_format)
+                         for x in (img, nimg))
         t = {k: torch.from_numpy(np.asarray(b[k], np.float32)).to(d) for k in ("joints", "next_joints", "action", "ret", "discount")}
         return img, nimg, t
 

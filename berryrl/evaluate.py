@@ -26,7 +26,7 @@ from .env import rollout
 from .episode import Episode
 from .errors import RLError
 from .protocol import EVAL_PLANT_BASE, PLANT_SETS, check_final_test, checkpoint_kind, plant_range, run_dir_of
-from .report import BASELINE_IMAGE_SIZE, oracle_digest
+from .report import BASELINE_IMAGE_SIZE, file_sha256
 
 __all__ = ["run_episode", "evaluate", "make_policies", "run_evaluation", "BASELINE_IMAGE_SIZE", "PLANTS"]
 
@@ -109,7 +109,7 @@ def _agent_run(agent_path) -> dict:
         config = json.loads((run_dir_of(agent_path) / "config.json").read_text())
     except (OSError, ValueError):
         config = None
-    digest = {"agent_sha256": oracle_digest(agent_path)} if Path(agent_path).is_file() else {}
+    digest = {"agent_sha256": file_sha256(agent_path)} if Path(agent_path).is_file() else {}
     return {"agent_run": config, "agent_checkpoint": checkpoint_kind(agent_path), **digest}
 
 
@@ -163,7 +163,7 @@ def run_evaluation(out, oracle: str, agent_path=None, episodes: int = 100, plant
     make_pols = functools.partial(make_policies, agent_path=agent_path, device=device)
     results = evaluate(make_env, make_pols, names, episodes, seed, workers, progress, PLANTS[plants], first_plant)
     rows = stats.summarize(results, names)
-    digest = {} if oracle == "truth" else {"oracle_sha256": report.oracle_digest(oracle)}
+    digest = {} if oracle == "truth" else {"oracle_sha256": report.file_sha256(oracle)}
     meta = {"agent": agent_path, **_agent_run(agent_path), "oracle": oracle, **digest, "episodes": episodes,
             "plants": plants, "first_plant": first_plant, "plant_ids": [ids.start, ids.stop - 1], "seed": seed,
             "env": opts, "headline": stats.headline(rows, results)}

@@ -116,7 +116,7 @@ def markdown_table(header: list[str], rows: list[list]) -> str:
     return "\n".join(lines)
 
 
-def oracle_digest(path) -> str:
+def file_sha256(path) -> str:
     """The SHA-256 of a file (a detector oracle's, an agent's checkpoint, a stage's product): what identifies
     it, however its path is spelled."""
     import hashlib
@@ -140,7 +140,7 @@ def _oracle_of(meta: dict, folder) -> str | None:
     folder = Path(folder).resolve()
     for base in (Path.cwd(), *folder.parents):
         if (base / oracle).is_file():
-            return "sha256:" + oracle_digest(base / oracle)
+            return "sha256:" + file_sha256(base / oracle)
     return oracle
 
 

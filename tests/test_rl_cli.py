@@ -394,7 +394,7 @@ def test_bench_first_reward_bound_is_the_planners_and_resumes(tmp_path):
 
 def test_compare_knows_a_detector_oracle_by_its_content_not_its_path(tmp_path, monkeypatch):
     from berryrl.errors import RLError
-    from berryrl.report import VIEW_COLUMNS, merge_evals, oracle_digest
+    from berryrl.report import VIEW_COLUMNS, merge_evals, file_sha256
 
     (tmp_path / "runs" / "repro" / "detector").mkdir(parents=True)
     det = tmp_path / "runs" / "repro" / "detector" / "best.pt"
@@ -412,7 +412,7 @@ def test_compare_knows_a_detector_oracle_by_its_content_not_its_path(tmp_path, m
         return f
 
     # written by berryrl eval now: the digest is in the meta, whatever the path says
-    a = folder("a", {"oracle": "somewhere/else.pt", "oracle_sha256": oracle_digest(det)}, "agent")
+    a = folder("a", {"oracle": "somewhere/else.pt", "oracle_sha256": file_sha256(det)}, "agent")
     # written before the digest was recorded: paths relative to where each evaluation ran
     b = folder("repro/eval/base", {"oracle": "detector/best.pt"}, "downward")
     monkeypatch.chdir(tmp_path)

@@ -130,6 +130,27 @@ def test_paper_networks_and_initialisation():
     assert all(p.data_ptr() != q.data_ptr() for p in m.actor.head_parameters() for q in m.critic.enc.parameters())
 
 
+def test_nhwc_networks_learn_as_nchw_ones_and_share_checkpoints():
+    """On a CPU the agent's convolutions run NHWC (channels_last): the same updates as in NCHW, to rounding,
+    and a checkpoint of either loads into the other."""
+    cfg = preset("berry")
+    nhwc, nchw = Agent(cfg, (32, 32, 3), 3, seed=4), Agent(cfg, (32, 32, 3), 3, seed=4)
+    conv = next(m for m in nhwc.critic.enc.net if isinstance(m, torch.nn.Conv2d))
+    assert conv.weight.is_contiguous(memory_format=torch.channels_last) and nhwc.memory_format == torch.channels_last
+    nchw.memory_format = torch.contiguous_format
+    for net in (nchw.critic, nchw.critic_target, nchw.actor, nchw.actor_target):
+        net.to(memory_format=torch.contiguous_format)
+    for i in range(5):
+        b = _batch((32, 32, 3), seed=20 + i)
+        a, c = nhwc.update(b), nchw.update(b)
+        assert a["critic_loss"] == pytest.approx(c["critic_loss"], rel=1e-4, abs=1e-6)
+    for (k, p), q in zip(nhwc.critic.state_dict().items(), nchw.critic.state_dict().values()):
+        assert torch.allclose(p, q, atol=1e-5), k
+    nchw.load_state_dict(nhwc.state_dict())
+    obs = {"image": np.full((32, 32, 3), 90, np.uint8), "joints": np.zeros(3, np.float32)}
+    assert np.allclose(nchw.act(obs), nhwc.act(obs), atol=1e-6)
+
+
 def test_noise_processes():
     ou = OUNoise(DDPGConfig(), np.random.default_rng(0))
     xs = np.array([ou(0) for _ in range(5000)])

@@ -16,7 +16,7 @@ from typing import Callable
 from berrydata.atomic import atomic_write_json
 
 from ..errors import RLError
-from ..report import oracle_digest
+from ..report import file_sha256
 from .plan import command_line, plan
 from .report import write_report
 from .scales import DATASET, DETECTOR, REPORT_FORMAT, SCALES, STAGES, Scale
@@ -55,13 +55,18 @@ def _run(cmd: list[str], out: Path, log, env: dict) -> None:
 CHECKPOINT_OF = {("berryrl", "train"): "agent.pt", ("berrydet", "train"): "last.pt"}  # what --resume reads
 
 
+def _out_of(cmd: list[str]) -> str | None:
+    """The folder a stage command writes (relative to the run's folder), or None."""
+    return cmd[cmd.index("--out") + 1] if "--out" in cmd else None
+
+
 def _resumable(cmd: list[str], out: Path) -> list[str]:
     """A stage command continued from what a killed run of it wrote: a training with a checkpoint
     resumes; one killed before its first checkpoint starts afresh."""
-    ckpt = CHECKPOINT_OF.get((cmd[0], cmd[1]))
-    if ckpt is None or "--out" not in cmd:
+    ckpt, rel = CHECKPOINT_OF.get((cmd[0], cmd[1])), _out_of(cmd)
+    if ckpt is None or rel is None:
         return cmd
-    where = out / cmd[cmd.index("--out") + 1]
+    where = out / rel
     if (where / ckpt).exists():
         return cmd + ["--resume"]
     if where.exists():
@@ -71,10 +76,10 @@ def _resumable(cmd: list[str], out: Path) -> list[str]:
 
 def _finished_command(cmd: list[str], out: Path) -> bool:
     """Whether a stage command's output is already complete (a stage killed between two commands)."""
-    args = cmd[1:]
-    where = out / args[args.index("--out") + 1] if "--out" in args else None
-    if where is None:
+    args, rel = cmd[1:], _out_of(cmd)
+    if rel is None:
         return False
+    where = out / rel
     if cmd[0] == "berrydata":
         try:
             return json.loads((where / "dataset.json").read_text()).get("complete") is True
@@ -92,10 +97,6 @@ def _finished_command(cmd: list[str], out: Path) -> bool:
 FOLDER_OF = {"dataset": DATASET, "detector": DETECTOR}  # the stages whose files later stages read, and where
 
 
-def _out_of(cmd: list[str]) -> str | None:
-    return cmd[cmd.index("--out") + 1] if "--out" in cmd else None
-
-
 def _products(stage: str, root: Path) -> dict[str, str]:
     """The files of a finished stage that later stages read, each with its SHA-256: the manifest and COCO
     files of the dataset (its images follow from them), the detector's best.pt (the reward oracle, whose
@@ -106,7 +107,7 @@ def _products(stage: str, root: Path) -> dict[str, str]:
         files = [root / DETECTOR / "best.pt"]
     else:
         return {}
-    return {f.relative_to(root).as_posix(): oracle_digest(f) for f in files if f.is_file()}
+    return {f.relative_to(root).as_posix(): file_sha256(f) for f in files if f.is_file()}
 
 
 def _whole(stage: str, out: Path) -> bool:

@@ -3,7 +3,7 @@ plants 0-2 after a warm-up plant; cProfile's cumulative times, so stages nest: r
 
     python per_view.py field paper tabletop
 """
-import cProfile, pstats, sys, time, io
+import cProfile, pstats, sys
 from berrydata.recipe import load_recipe
 from berrydata.render import render_plant
 from berrydata.scene import Scene
