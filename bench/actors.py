@@ -107,7 +107,7 @@ def main():
 
 def _in_process(code: str, mode: str, n: int) -> float:
     """One run of ``code``'s checkout in a process of its own (the same arguments, ``--one MODE,N``)."""
-    argv = [a for a in sys.argv[1:]]
+    argv = list(sys.argv[1:])
     for flag in ("--before", "--repeats", "--actors", "--modes"):
         if flag in argv:
             i = argv.index(flag)

@@ -47,10 +47,9 @@ def autocast_dtype(device: torch.device, precision: str = "auto") -> torch.dtype
     return {"fp32": None, "bf16": torch.bfloat16, "fp16": torch.float16}[precision]
 
 
-def conv_memory_format(device: torch.device) -> torch.memory_format:
+def conv_memory_format(device: "torch.device | str") -> torch.memory_format:
     """The memory format convolutional networks run in on ``device``: NHWC (channels_last) on a CPU, where
     oneDNN's convolutions need no reorder of their inputs and weights (a detector's frame 1.2-1.3x faster,
-    berryrl's update 1.29x: docs/experiments/2026-12-24-nhwc-learner.md),
-    the default NCHW elsewhere. A module moved to it keeps
-    its parameters' values and names: its checkpoints load into either format."""
+    berryrl's update 1.29x: docs/experiments/2026-12-24-nhwc-learner.md), the default NCHW elsewhere. A
+    module moved to it keeps its parameters' values and names: its checkpoints load into either format."""
     return torch.channels_last if torch.device(device).type == "cpu" else torch.contiguous_format

@@ -137,7 +137,7 @@ def _newest_frame(obs: dict) -> dict:
 def _actor_main(make_env, slot, env_seed, cfg, actor_kwargs, shared, counter, stop, q, warmup, noise_seq):
     torch.set_num_threads(1)
     env = make_env()
-    actor = Actor(**actor_kwargs).to(memory_format=conv_memory_format(torch.device("cpu")))  # as the learner's
+    actor = Actor(**actor_kwargs).to(memory_format=conv_memory_format("cpu"))  # as the learner's
     version = -1
     rng = np.random.default_rng(noise_seq)
 
