@@ -32,6 +32,7 @@ from .camera import Camera
 from .errors import RecipeError, RendererError, recipe_range
 from .flowers import flower_texture, flowers_mesh
 from .plant import BERRY_LOOKS, LEAF_LOOKS, STAGES, Plant
+from .seeds import gaussian_draws, normal_quantiles
 
 __all__ = ["SceneConfig", "Render", "Lighting", "Scene", "Body", "RENDERERS", "scene_bodies", "scene_textures",
            "pixel_noise", "renderer_info", "describe_renderer"]
@@ -109,21 +110,17 @@ class SceneConfig:
 @functools.lru_cache(maxsize=8)
 def _noise_table(sigma: float) -> np.ndarray:
     """Rounded Gaussian quantiles: entry k is rint(255 sigma Phi^-1((k + 0.5) / 65536)), int16."""
-    from scipy.special import ndtri
-
-    q = (np.arange(65536, dtype=np.float64) + 0.5) / 65536.0
-    return np.rint(255.0 * sigma * ndtri(q)).astype(np.int16)
+    return np.rint(255.0 * sigma * normal_quantiles()).astype(np.int16)
 
 
 def pixel_noise(rng: np.random.Generator, shape, sigma: float) -> np.ndarray:
     """Gaussian pixel noise of ``sigma`` (on a [0, 1] scale), rounded to integer levels: int16 array.
 
-    Inverse-CDF sampling from 16-bit uniforms through a table: the same distribution as rounding
-    N(0, (255 sigma)^2) (to 1/65536 in probability), about 4x faster than drawing normals.
+    Inverse-CDF sampling from 16-bit uniforms through a table (``seeds.gaussian_draws``): the same
+    distribution as rounding N(0, (255 sigma)^2) (to 1/65536 in probability).
     Since RGB values are integers, rint(rgb + n) = rgb + rint(n): the result is exact to add.
     """
-    u = rng.integers(0, 65536, size=shape, dtype=np.uint16)
-    return _noise_table(float(sigma))[u]
+    return _noise_table(float(sigma))[gaussian_draws(rng, shape)]
 
 
 @dataclass(frozen=True)
@@ -172,15 +169,12 @@ class Render:
     berry_mask: np.ndarray = field(init=False)
 
     def __post_init__(self):
-        lut_keys = np.array(sorted(self.berry_of_body), dtype=np.int64)
-        mask = np.full(self.seg.shape, -1, np.int32)
-        if len(lut_keys):
-            lut = np.full(int(max(lut_keys.max(), self.seg.max())) + 2, -1, np.int32)
-            for b, i in self.berry_of_body.items():
-                lut[b] = i
-            valid = self.seg >= 0
-            mask[valid] = lut[self.seg[valid]]
-        self.berry_mask = mask
+        # one lookup a pixel: entry b + 1 of the table is the berry of body b, entry 0 the sky's -1
+        lut = np.full(int(self.seg.max(initial=-1)) + 2, -1, np.int32)
+        for b, i in self.berry_of_body.items():
+            if b + 1 < len(lut):  # a body drawn nowhere in this view
+                lut[b + 1] = i
+        self.berry_mask = lut[self.seg + 1]
 
 
 @dataclass(frozen=True)

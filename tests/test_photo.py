@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 import pytest
@@ -40,6 +41,20 @@ def test_each_effect_does_what_it_says():
     assert apply_photo(edge, {**base, "defocus_px": 2.0})[:, 15].mean() > 20  # the edge spreads
     noisy = apply_photo(img, {**base, "sensor_noise": 0.05})
     assert noisy.std() > 5 and np.array_equal(noisy, apply_photo(img, {**base, "sensor_noise": 0.05}))
+
+
+def test_sensor_noise_is_gaussian_of_its_sigma_and_seeded():
+    """The sensor noise is drawn through the normal's quantile table: on a mid-grey image its
+    levels have the drawn sigma, no bias, Gaussian tails, and the view's seed gives the same draw."""
+    img = np.full((300, 300, 3), 128, np.uint8)
+    p = {"exposure_ev": 0.0, "gain_red": 1.0, "gain_blue": 1.0, "defocus_px": 0.0, "motion_px": 0.0,
+         "motion_deg": 0.0, "sensor_noise": 0.02, "jpeg_quality": 0, "noise_seed": 7}
+    d = apply_photo(img, p).astype(np.float64) - 128.0
+    assert abs(d.mean()) < 0.05 and abs(d.std() - 0.02 * 255) < 0.05 * 0.02 * 255
+    tail = math.erfc(10.5 / (0.02 * 255) / math.sqrt(2))  # |d| >= 11 levels: |noise| >= 10.5 levels
+    assert abs((np.abs(d) >= 11).mean() - tail) < 0.003  # Gaussian tails (3.95 %; sd of the share 0.0004)
+    assert np.array_equal(apply_photo(img, p), apply_photo(img, p))
+    assert not np.array_equal(apply_photo(img, p), apply_photo(img, {**p, "noise_seed": 8}))
 
 
 @pytest.mark.parametrize("bad", [{"exposure_ev": (1.0, -1.0)}, {"defocus_p": 2.0}, {"jpeg_quality": (50.5, 60)},

@@ -395,3 +395,18 @@ def test_the_probe_child_imports_the_context_alone():
     from berrydata.gl_context import gl_context, probe
 
     assert render_gl.gl_context is gl_context and render_gl.probe is probe  # still importable from render_gl
+
+
+def test_a_renders_berry_mask_is_each_pixels_body_looked_up():
+    """``Render.berry_mask``: each pixel's berry (-1 for the sky, the plant's other bodies, and bodies
+    beyond the table), as a per-pixel lookup of ``berry_of_body`` gives it."""
+    from berrydata.scene import Render
+
+    rng = np.random.default_rng(3)
+    seg = rng.integers(-1, 9, (17, 23)).astype(np.int32)
+    berry_of_body = {2: 0, 5: 1, 7: 4, 30: 6}  # body 30 is in no pixel of this view
+    r = Render(np.zeros((17, 23, 3), np.uint8), seg, berry_of_body, Lighting((0.0, 0.0, 1.0), (1.0, 1.0, 1.0), 0.5, 0.5, 0.1))
+    want = np.array([[berry_of_body.get(int(b), -1) for b in row] for row in seg], np.int32)
+    assert r.berry_mask.dtype == np.int32 and np.array_equal(r.berry_mask, want)
+    sky = Render(np.zeros((2, 2, 3), np.uint8), np.full((2, 2), -1, np.int32), {}, r.lighting)
+    assert np.array_equal(sky.berry_mask, np.full((2, 2), -1))
