@@ -238,8 +238,8 @@ def scene_bodies(plant: Plant, leaflet_size: float, config: SceneConfig, look: B
     blossoms = flowers_mesh(plant.flowers)
     if blossoms is not None:
         bodies.append(Body(blossoms, "flower"))
-    for berry in plant.berries:
-        bodies.append(Body(meshes.berry_world_mesh(berry), f"berry_{berry.stage}_{berry.texture_variant}", berry.berry_id,
+    for berry, m in zip(plant.berries, meshes.berry_world_meshes(plant.berries)):
+        bodies.append(Body(m, f"berry_{berry.stage}_{berry.texture_variant}", berry.berry_id,
                            gloss=berry.gloss, tint=berry.tint))
     hole = meshes.disc_mesh(look.hole, 0.0008, uv_scale=0.1)  # planting hole, over the plastic
     for x, y in plant.crowns:

@@ -118,6 +118,16 @@ def test_the_fast_paths_give_the_numbers_of_the_slow_ones():
         assert abs(np.linalg.norm(m.vertices, axis=1).max() - 0.02) < 1e-12
     cloud = rng.normal(size=(300, 3))  # any cloud of points, not only a berry's
     assert mesh._sphere_centre(cloud) == every_vertex(cloud)
+    # side by side, as a world's berries are searched: each the search of every vertex, bit for bit
+    many = [mesh._berry_shape(rng.uniform(1.0, 1.7), rng.uniform(0.2, 0.45), 16, 12, 8)[0] for _ in range(60)] + [cloud]
+    assert mesh._sphere_centres(many) == [every_vertex(V) for V in many]
+    from berrydata.plant import quat_to_matrix
+
+    berries = [b for i in range(3) for b in plant_world(r, i)[0].berries]  # field rows: ~80 berries a row
+    for b, m in zip(berries, mesh.berry_world_meshes(berries), strict=True):
+        V, F, uv = mesh._berry_shape(b.shape[0], b.shape[1], 16, 12, 8)
+        V = mesh._berry_sized(V, every_vertex(V), b.radius) @ np.asarray(quat_to_matrix(b.orientation)).T + np.asarray(b.center)
+        assert np.array_equal(m.vertices, V) and np.array_equal(m.faces, F) and np.array_equal(m.visual.uv, uv)
     for radius in (0.004, 0.0061, 0.008):
         ico = trimesh.creation.icosphere(subdivisions=1, radius=radius)
         v, f = _sphere(radius)
