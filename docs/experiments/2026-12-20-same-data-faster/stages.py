@@ -2,7 +2,7 @@
 (gl, plants 0-3 after a warm-up plant, 80 views), each function timed by a wrapper (no profiler: its
 overhead would inflate the Python-heavy stages); stages nest (Scene.set_plant holds scene_bodies and
 GLBackend.set_bodies, annotate_view holds silhouette_mask and encode_rle). Run with the checkout to time
-on PYTHONPATH:
+on PYTHONPATH (STAGES_MORE="module:function,..." times more functions):
 
     PYTHONPATH=CHECKOUT python stages.py field paper
 """
@@ -29,6 +29,9 @@ targets = [("berrydata.scene", "Scene.set_plant"), ("berrydata.scene", "Scene.re
            ("berrydata.mesh", "berry_world_mesh"), ("berrydata.scene", "flowers_mesh"), ("berrydata.mesh", "plant_static_mesh"),
            ("berrydata.render", "plant_world"), ("berrydata.render", "apply_photo"), ("berrydata.render", "annotate_view"),
            ("berrydata.annotate", "silhouette_mask"), ("berrydata.annotate", "encode_rle"), ("berrydata.scene", "pixel_noise")]
+import os
+# more functions to time, "module:function" comma-separated (later records; unset: this record's list)
+targets += [tuple(x.split(":")) for x in os.environ.get("STAGES_MORE", "").split(",") if x]
 for t in targets:
     if t is None: continue
     try: wrap(*t)
