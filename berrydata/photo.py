@@ -12,8 +12,7 @@ which is of the scene (the boxes do not move: nothing here moves a pixel's conte
 3. defocus: a Gaussian blur of sigma in ``defocus_px`` (pixels of the written image), with
    probability ``defocus_p``;
 4. motion: a line blur of length in ``motion_px`` at a uniform angle, with probability ``motion_p``;
-5. sensor noise: Gaussian of sigma in ``sensor_noise`` on [0, 1] (beside the scene's pixel noise), drawn
-   through a table of the normal's quantiles as the scene's pixel noise is (``seeds.gaussian_draws``);
+5. sensor noise: Gaussian of sigma in ``sensor_noise`` on [0, 1] (beside the scene's pixel noise);
 6. JPEG: the file's quality drawn in ``jpeg_quality`` (jpg datasets; ``dataset.jpeg_quality`` when
    the range is empty).
 
@@ -29,7 +28,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import RecipeError
-from .seeds import gaussian_draws, normal_quantiles
 
 __all__ = ["PhotoConfig", "sample_photo", "apply_photo"]
 
@@ -140,9 +138,8 @@ def apply_photo(rgb: np.ndarray, p: dict) -> np.ndarray:
         rot = cv2.getRotationMatrix2D((n / 2 - 0.5, n / 2 - 0.5), p["motion_deg"], 1.0)
         k = cv2.warpAffine(k, rot, (n, n))
         img = cv2.filter2D(img, -1, k / max(float(k.sum()), 1e-6), borderType=cv2.BORDER_REFLECT)
-    if p["sensor_noise"] > 0:  # Gaussian by a table of its quantiles (seeds.gaussian_draws)
-        table = (normal_quantiles() * p["sensor_noise"]).astype(np.float32)
-        img += table[gaussian_draws(np.random.default_rng(p["noise_seed"]), img.shape)]
+    if p["sensor_noise"] > 0:
+        img += np.random.default_rng(p["noise_seed"]).normal(0.0, p["sensor_noise"], img.shape).astype(np.float32)
     np.clip(img, 0.0, 1.0, out=img)  # in place (img is this function's own): the same float32 values
     img *= 255.0
     img += 0.5

@@ -20,10 +20,10 @@ number, so any plant or view can be recomputed alone, in any process, in any ord
 ``seed`` is the recipe's ``dataset.seed`` (berryrl's environment passes its ``plant_seed`` to
 ``plant_rng``). Changing a stream number or the order of the draws changes every dataset.
 
-Gaussian noise of images (the scene's pixel noise, the photo's sensor noise) is drawn by
-``gaussian_draws``: a 16-bit uniform per value looked up in a table of the standard normal's
-quantiles (``normal_quantiles``), the same distribution to 1/65536 in probability, about 4x faster
-than drawing normals.
+The scene's pixel noise is drawn by ``gaussian_draws``: a 16-bit uniform per value looked up in a
+table of the standard normal's quantiles (``normal_quantiles``), the same distribution to 1/65536 in
+probability, about 4x faster than drawing normals. (The photo's sensor noise draws float64 normals, as
+it always has: a table there would change the field recipes' images.)
 """
 
 from __future__ import annotations

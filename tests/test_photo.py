@@ -44,8 +44,8 @@ def test_each_effect_does_what_it_says():
 
 
 def test_sensor_noise_is_gaussian_of_its_sigma_and_seeded():
-    """The sensor noise is drawn through the normal's quantile table: on a mid-grey image its
-    levels have the drawn sigma, no bias, Gaussian tails, and the view's seed gives the same draw."""
+    """The sensor noise on a mid-grey image: its levels have the drawn sigma, no bias and Gaussian
+    tails, and the view's seed gives the same draw."""
     img = np.full((300, 300, 3), 128, np.uint8)
     p = {"exposure_ev": 0.0, "gain_red": 1.0, "gain_blue": 1.0, "defocus_px": 0.0, "motion_px": 0.0,
          "motion_deg": 0.0, "sensor_noise": 0.02, "jpeg_quality": 0, "noise_seed": 7}
