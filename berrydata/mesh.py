@@ -314,7 +314,8 @@ def berry_world_mesh(berry: Berry, n_around: int = 16, n_along: int = 12) -> tri
 
 def berry_world_meshes(berries: list[Berry], n_around: int = 16, n_along: int = 12) -> list[trimesh.Trimesh]:
     """``berry_world_mesh`` of each berry, their bounding spheres found side by side (``_sphere_centres``):
-    the same meshes, bit for bit, for a fifth of the time of a field row's berries one at a time."""
+    the same meshes, bit for bit; a field row's berries in 0.44-0.51 ms a berry against 0.70 one at a time
+    (docs/experiments/2026-12-24-field-collection-exact.md)."""
     if not berries:
         return []
     shapes = [_berry_shape(b.shape[0], b.shape[1], n_around, n_along, 8) for b in berries]

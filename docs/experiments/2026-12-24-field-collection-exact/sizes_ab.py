@@ -3,7 +3,7 @@ in turn, for some rounds: each further plant's cost (the 16 plants' wall time le
 per recipe and checkout; each round's ratios (a recipe's to the first recipe's, within a checkout; a
 checkout's to the first checkout's, within a recipe), so that the machine's drifts fall on a round alike.
 
-    python sizes_ab.py --rounds 3 --checkouts OLD=/path/old NEW=/path/new paper field tabletop
+    python sizes_ab.py --rounds 3 paper field tabletop --checkouts OLD=/path/old NEW=/path/new
 
 Each collection is its own process, ``python -m berrydata collect`` run from the checkout's folder.
 """
