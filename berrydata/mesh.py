@@ -188,7 +188,7 @@ def _berry_grid(n_around: int, n_along: int):
 def _berry_arrays(radius, elongation, shoulder, n_around, n_along, n_sepals):
     """``berry_mesh``'s vertices (V, 3), faces (F, 3) and uv (V, 2), as plain arrays."""
     V, F, uv = _berry_shape(elongation, shoulder, n_around, n_along, n_sepals)
-    return _berry_sized(V, _sphere_centres([V])[0], radius), F, uv
+    return _berry_sized(V, _sphere_centre(V), radius), F, uv
 
 
 def _berry_sized(V: np.ndarray, centre: float, radius: float) -> np.ndarray:

@@ -32,7 +32,6 @@ from .camera import Camera
 from .errors import RecipeError, RendererError, recipe_range
 from .flowers import flower_texture, flowers_mesh
 from .plant import BERRY_LOOKS, LEAF_LOOKS, STAGES, Plant
-from .seeds import gaussian_draws, normal_quantiles
 
 __all__ = ["SceneConfig", "Render", "Lighting", "Scene", "Body", "RENDERERS", "scene_bodies", "scene_textures",
            "pixel_noise", "renderer_info", "describe_renderer"]
@@ -110,17 +109,21 @@ class SceneConfig:
 @functools.lru_cache(maxsize=8)
 def _noise_table(sigma: float) -> np.ndarray:
     """Rounded Gaussian quantiles: entry k is rint(255 sigma Phi^-1((k + 0.5) / 65536)), int16."""
-    return np.rint(255.0 * sigma * normal_quantiles()).astype(np.int16)
+    from scipy.special import ndtri
+
+    q = (np.arange(65536, dtype=np.float64) + 0.5) / 65536.0
+    return np.rint(255.0 * sigma * ndtri(q)).astype(np.int16)
 
 
 def pixel_noise(rng: np.random.Generator, shape, sigma: float) -> np.ndarray:
     """Gaussian pixel noise of ``sigma`` (on a [0, 1] scale), rounded to integer levels: int16 array.
 
-    Inverse-CDF sampling from 16-bit uniforms through a table (``seeds.gaussian_draws``): the same
-    distribution as rounding N(0, (255 sigma)^2) (to 1/65536 in probability).
+    Inverse-CDF sampling from 16-bit uniforms through a table: the same distribution as rounding
+    N(0, (255 sigma)^2) (to 1/65536 in probability), about 4x faster than drawing normals.
     Since RGB values are integers, rint(rgb + n) = rgb + rint(n): the result is exact to add.
     """
-    return _noise_table(float(sigma))[gaussian_draws(rng, shape)]
+    u = rng.integers(0, 65536, size=shape, dtype=np.uint16)
+    return _noise_table(float(sigma))[u]
 
 
 @dataclass(frozen=True)

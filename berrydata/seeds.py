@@ -19,21 +19,13 @@ number, so any plant or view can be recomputed alone, in any process, in any ord
 
 ``seed`` is the recipe's ``dataset.seed`` (berryrl's environment passes its ``plant_seed`` to
 ``plant_rng``). Changing a stream number or the order of the draws changes every dataset.
-
-The scene's pixel noise is drawn by ``gaussian_draws``: a 16-bit uniform per value looked up in a
-table of the standard normal's quantiles (``normal_quantiles``), the same distribution to 1/65536 in
-probability, about 4x faster than drawing normals. (The photo's sensor noise draws float64 normals, as
-it always has: a table there would change the field recipes' images.)
 """
 
 from __future__ import annotations
 
-import functools
-
 import numpy as np
 
-__all__ = ["plant_rng", "view_rng", "split_rng", "photo_rng", "bed_rng", "neighbour_rng", "camera_rng",
-           "normal_quantiles", "gaussian_draws"]
+__all__ = ["plant_rng", "view_rng", "split_rng", "photo_rng", "bed_rng", "neighbour_rng", "camera_rng"]
 
 
 def plant_rng(seed: int, plant_id: int) -> np.random.Generator:
@@ -69,20 +61,3 @@ def neighbour_rng(seed: int, plant_id: int, k: int) -> np.random.Generator:
 def camera_rng(seed: int, plant_id: int, view_id: int) -> np.random.Generator:
     """The generator of one view's camera distance, look-at point and pixel aspect."""
     return np.random.default_rng(np.random.SeedSequence([seed, 6, plant_id, view_id]))
-
-
-@functools.lru_cache(maxsize=1)
-def normal_quantiles() -> np.ndarray:
-    """The standard normal's quantiles at the 65536 midpoints: entry k is Phi^-1((k + 0.5) / 65536),
-    float64, read-only (they reach +-4.3)."""
-    from scipy.special import ndtri
-
-    q = ndtri((np.arange(65536, dtype=np.float64) + 0.5) / 65536.0)
-    q.setflags(write=False)
-    return q
-
-
-def gaussian_draws(rng: np.random.Generator, shape) -> np.ndarray:
-    """Indices into ``normal_quantiles`` (uint16 of ``shape``), one uniform 16-bit draw each: a table of
-    the quantiles times sigma, indexed by them, is Gaussian noise of that sigma."""
-    return rng.integers(0, 65536, size=shape, dtype=np.uint16)
