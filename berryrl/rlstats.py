@@ -296,6 +296,19 @@ def compare(x: Row, y: Row, reps: int = REPS, seed: int = 0) -> dict:
     return out
 
 
+def profile_colors(n: int) -> list:
+    """``n`` distinct colours for the profile curves: matplotlib's ten cycle colours (C0-C9), or tab20's
+    twenty when there are more rows (the cycle would repeat C0 as the eleventh), or n points of turbo
+    beyond twenty."""
+    if n <= 10:
+        return [f"C{i}" for i in range(n)]
+    from matplotlib import colormaps
+
+    if n <= 20:
+        return [colormaps["tab20"](i) for i in range(n)]
+    return [colormaps["turbo"](i / (n - 1)) for i in range(n)]
+
+
 def plot_profiles(rows: list[Row], path, metric: str = "return", reps: int = 200, seed: int = 0) -> None:
     """rliable's performance profile of ``metric``: the share of runs x plants scoring above tau, with
     its bootstrap band (``reps`` resamples: a picture, not a figure), one curve per row (numpy's global generator, which rliable draws from, is seeded
@@ -315,7 +328,7 @@ def plot_profiles(rows: list[Row], path, metric: str = "return", reps: int = 200
         np.random.set_state(state)
     fig = Figure(figsize=(7, 4.5))
     ax = fig.subplots()
-    colors = dict(zip(scores, [f"C{i}" for i in range(len(scores))]))
+    colors = dict(zip(scores, profile_colors(len(scores))))
     label = {"return": "episode return $\\tau$", "steps": "$-$ steps to the first reward $\\tau$"}[metric]
     plot_utils.plot_performance_profiles(prof, taus, performance_profile_cis=cis, colors=colors, ax=ax,
                                          xlabel=label, ylabel="share of runs x plants above $\\tau$")

@@ -59,6 +59,17 @@ def test_checkpoint_rule_names_a_file_of_the_run(tmp_path):
 # ---------------------------------------------------------------------------------------------------
 # the statistics against rliable's
 # ---------------------------------------------------------------------------------------------------
+def test_profile_colours_are_distinct_for_every_row():
+    from matplotlib.colors import to_rgba
+
+    from berryrl.rlstats import profile_colors
+
+    assert profile_colors(3) == ["C0", "C1", "C2"]  # ten rows or fewer: the plots as before
+    for n in (10, 11, 20, 27):  # the cpu report has 11 rows; C10 would repeat C0
+        cols = [to_rgba(c) for c in profile_colors(n)]
+        assert len(cols) == n and len(set(cols)) == n, n
+
+
 def test_probability_of_improvement_is_rliables():
     from rliable import metrics
 
