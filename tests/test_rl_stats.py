@@ -56,9 +56,6 @@ def test_checkpoint_rule_names_a_file_of_the_run(tmp_path):
     assert P.CHECKPOINT_RULE in P.CHECKPOINT_FILES
 
 
-# ---------------------------------------------------------------------------------------------------
-# the statistics against rliable's
-# ---------------------------------------------------------------------------------------------------
 def test_profile_colours_are_distinct_for_every_row():
     from matplotlib.colors import to_rgba
 
@@ -70,6 +67,9 @@ def test_profile_colours_are_distinct_for_every_row():
         assert len(cols) == n and len(set(cols)) == n, n
 
 
+# ---------------------------------------------------------------------------------------------------
+# the statistics against rliable's
+# ---------------------------------------------------------------------------------------------------
 def test_probability_of_improvement_is_rliables():
     from rliable import metrics
 
