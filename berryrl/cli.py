@@ -230,11 +230,12 @@ def stats(rows, baselines, policy, versus, reps, seed, out):
 @click.option("--scale", default="smoke", show_default=True, type=click.Choice(["smoke", "cpu", "full"]),
               help="smoke: every stage at toy sizes, minutes; cpu: the paper's dataset and detector, the paper's "
                    "agent (25 min) and two 8-minute agents over five seeds each, 100 final-test plants, on 2 cores "
-                   "(berryrl.reproduce.SCALES); full: the paper's scale, for a GPU machine.")
+                   "(about 7.5 h there; berryrl.reproduce.SCALES); full: the paper's scale, for a GPU machine.")
 @click.option("--stage", "stages", multiple=True, type=click.Choice(["dataset", "detector", "agents", "evaluations",
                                                                      "report"]),
               help="Run only this stage (repeatable) [default: every stage not finished yet].")
-@click.option("--dry-run", is_flag=True, help="Print the commands of every stage and stop.")
+@click.option("--dry-run", is_flag=True, help="Print the scale's training budgets, its measured time and the "
+              "commands of every stage, and stop.")
 @one_line_errors
 def reproduce(out, scale, stages, dry_run):
     """Reproduce the paper end to end: collect its dataset, train and evaluate the detector, train the
@@ -249,6 +250,8 @@ def reproduce(out, scale, stages, dry_run):
     """
     from . import reproduce as rp
 
+    for line in rp.SCALES[scale].time_lines():
+        click.echo(f"# {line}", err=not dry_run)
     if dry_run:
         for stage, cmds in rp.plan(rp.SCALES[scale]).items():
             click.echo(f"# {stage}")

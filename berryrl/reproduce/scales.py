@@ -62,6 +62,7 @@ class Scale:
     notes: tuple[str, ...] = field(default_factory=tuple)
     plants: str = "test"  # the plant set every reported evaluation runs on (berryrl.protocol)
     checkpoint: str = CHECKPOINT_RULE  # the run's checkpoint every evaluation takes (the protocol's rule)
+    measured: str = ""  # what a whole run of this scale took where it was measured, in words, with its record
 
     def __post_init__(self):
         if self.plants not in PLANT_SETS or self.plants == "validation":
@@ -76,6 +77,26 @@ class Scale:
                 raise RLError(f"scale {self.name}: the protocol wants at least {MIN_TEST_PLANTS} test plants and "
                               f"{MIN_VALIDATION_PLANTS} validation plants (episodes {self.episodes}"
                               + (f"; agents validating on fewer: {', '.join(few)}" if few else "") + ")")
+
+    def trainings(self) -> int:
+        return sum(len(a.seeds) for a in self.agents)
+
+    def training_minutes(self) -> float | None:
+        """The agents' wall-clock training budgets (``max_minutes``) summed over their seeds: a floor under
+        the run's time on any machine; None when an agent trains by steps alone."""
+        budgets = [a.train.max_minutes for a in self.agents]
+        if any(b is None for b in budgets):
+            return None
+        return float(sum(b * len(a.seeds) for a, b in zip(self.agents, budgets)))
+
+    def time_lines(self) -> list[str]:
+        """What the run will take, as far as it is known before it starts: its training budgets and the
+        measured time of a whole run."""
+        minutes = self.training_minutes()
+        lines = [f"scale {self.name}: {self.trainings()} agent trainings"
+                 + (f", {minutes:g} min of training budgets (--max-minutes) before any evaluation" if minutes else
+                    ", each for its steps (no time budget)")]
+        return lines + ([f"measured: {self.measured}"] if self.measured else [])
 
     def checkpoint_file(self) -> str:
         return CHECKPOINT_FILES[self.checkpoint]
@@ -164,7 +185,10 @@ SCALES: dict[str, Scale] = {
         episodes=100,
         budget="2 CPU cores: the paper's dataset and detector, five seeds of each agent (the paper's agent 25 min, "
                "the default preset and its truth-trained twin 8 min each), every evaluation on the 100 final-test "
-               "plants"),
+               "plants",
+        measured="about 7.5 h on 2 cores of an AMD EPYC without a GPU: the dataset 4 min, the detector 43, the "
+                 "agents with their evaluations 387 (the training budgets 205 of them), the baselines' evaluation "
+                 "15 (docs/experiments/2026-12-24-reproduce-cpu-five-seeds.md)"),
     "full": Scale(
         name="full",
         collect={},

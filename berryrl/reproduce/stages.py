@@ -33,10 +33,11 @@ def _settings(scale: Scale) -> dict:
 
 
 def _comparable(settings) -> dict:
-    """Settings as compared on a rerun: the scale's words (budget, notes) left out."""
+    """Settings as compared on a rerun: the scale's words (budget, notes, measured) left out."""
     if not isinstance(settings, dict) or not isinstance(settings.get("scale"), dict):
         return {"unreadable": settings}
-    return {**settings, "scale": {k: v for k, v in settings["scale"].items() if k not in ("budget", "notes")}}
+    words = ("budget", "notes", "measured")
+    return {**settings, "scale": {k: v for k, v in settings["scale"].items() if k not in words}}
 
 
 def _run(cmd: list[str], out: Path, log, env: dict) -> None:
