@@ -250,9 +250,9 @@ def reproduce(out, scale, stages, dry_run):
     """
     from . import reproduce as rp
 
-    for line in rp.SCALES[scale].time_lines():
-        click.echo(f"# {line}", err=not dry_run)
     if dry_run:
+        for line in rp.SCALES[scale].time_lines():
+            click.echo(f"# {line}")
         for stage, cmds in rp.plan(rp.SCALES[scale]).items():
             click.echo(f"# {stage}")
             for c in cmds:

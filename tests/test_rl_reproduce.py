@@ -153,6 +153,7 @@ def test_rerun_skips_finished_stages_and_redoes_a_killed_one(smoke, tmp_path):
     assert mark["minutes"] > 1.0 and not (out / "stages" / "evaluations.partial.json").exists()
     assert (out / last / "results.json").exists()
     assert "dataset:" not in r.output and "agents:" not in r.output  # finished stages skipped
+    assert "# scale smoke: 7 agent trainings, each for its steps" in r.output  # its cost, before the commands
     # another scale in the same folder, or a folder that is not a reproduce run: one line, exit 2
     r = run("reproduce", "--out", out, "--scale", "cpu")
     assert r.exit_code == 2 and "--scale smoke" in r.output and len(r.output.strip().splitlines()) == 1
@@ -243,7 +244,7 @@ def test_dry_run_lists_every_stage():
     assert "--preset berry" in r.output and "--preset modern" in r.output
 
 
-def test_a_scale_says_what_it_costs_before_it_runs():
+def test_a_scale_says_what_it_costs_before_it_runs(tmp_path):
     """The training budgets are a floor under a run's time: the cpu scale's 5 seeds x (25 + 8 + 8) minutes,
     printed with the measured time of a whole run before any command; a scale of steps says it has none."""
     cpu = SCALES["cpu"]
@@ -254,3 +255,10 @@ def test_a_scale_says_what_it_costs_before_it_runs():
     assert head[0] == "# scale cpu: 15 agent trainings, 205 min of training budgets (--max-minutes) before any evaluation"
     assert head[1].startswith("# measured: about 7.5 h") and "docs/experiments/" in head[1]
     assert (Path(__file__).parents[1] / head[1].rsplit("(", 1)[1].rstrip(")")).exists()  # the record it names
+    from berryrl.errors import RLError
+    from berryrl.reproduce import reproduce
+
+    heard = []
+    with pytest.raises(RLError):  # a run states them once its folder is known to be its own, never before an error
+        reproduce(tmp_path / "x", "smoke", ["nope"], progress=heard.append)
+    assert heard == []

@@ -231,6 +231,8 @@ def reproduce(out, scale: str = "smoke", stages: list[str] | None = None, progre
         raise RLError(f"{out} is not empty and holds no reproduce run; choose another --out")
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_json(marker, settings, indent=2)
+    for line in sc.time_lines() if progress else ():  # what it costs, once the folder is known to be its own
+        progress(f"# {line}")
     (out / "logs").mkdir(exist_ok=True)
     (out / "stages").mkdir(exist_ok=True)
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
