@@ -258,7 +258,9 @@ def test_a_scale_says_what_it_costs_before_it_runs(tmp_path):
     from berryrl.errors import RLError
     from berryrl.reproduce import reproduce
 
-    heard = []
+    heard, other = [], tmp_path / "other"
+    other.mkdir()
+    (other / "x.txt").write_text("mine")
     with pytest.raises(RLError):  # a run states them once its folder is known to be its own, never before an error
-        reproduce(tmp_path / "x", "smoke", ["nope"], progress=heard.append)
+        reproduce(other, "smoke", progress=heard.append)  # refused after the scale is known, at the folder check
     assert heard == []
