@@ -13,7 +13,8 @@ import pytest
 from click.testing import CliRunner
 
 from berryrl.cli import main
-from berryrl.reproduce import SCALES, STAGES, cost_seeds, plan
+from berryrl.errors import RLError
+from berryrl.reproduce import SCALES, STAGES, cost_seeds, plan, reproduce, write_report
 
 pytestmark = pytest.mark.slow  # the smoke scale: about 24 subprocesses, two minutes
 
@@ -100,7 +101,6 @@ def test_report_rows_come_from_the_files(smoke):
 
 def test_the_report_pools_every_seed_found_with_intervals_and_refuses_mixed_configurations(smoke, tmp_path):
     from berryrl.protocol import TEST_PLANT_BASE
-    from berryrl.reproduce import write_report
 
     data = json.loads((smoke / "report.json").read_text())
     rows = {r["row"]: r for r in data["pooled"]["stats"]["rows"]}
@@ -131,7 +131,6 @@ def test_the_report_pools_every_seed_found_with_intervals_and_refuses_mixed_conf
     meta = json.loads(res.read_text())
     meta["meta"]["agent_run"]["train"]["steps"] += 1
     res.write_text(json.dumps(meta))
-    from berryrl.errors import RLError
 
     with pytest.raises(RLError, match="pools different configurations.*train.steps"):
         write_report(out, sc)
@@ -255,8 +254,6 @@ def test_a_scale_says_what_it_costs_before_it_runs(tmp_path):
     assert head[0] == "# scale cpu: 15 agent trainings, 205 min of training budgets (--max-minutes) before any evaluation"
     assert head[1].startswith("# measured: about 7.5 h") and "docs/experiments/" in head[1]
     assert (Path(__file__).parents[1] / head[1].rsplit("(", 1)[1].rstrip(")")).exists()  # the record it names
-    from berryrl.errors import RLError
-    from berryrl.reproduce import reproduce
 
     heard, other = [], tmp_path / "other"
     other.mkdir()
