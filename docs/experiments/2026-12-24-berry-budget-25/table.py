@@ -9,27 +9,21 @@ their evaluations on validation plants 30-79. A seed appears once both of its ev
 
 from __future__ import annotations
 
-import csv
 import sys
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parents[2]))
 
-from berryrl.report import markdown_table, policy_rows  # noqa: E402
+from berryrl.report import markdown_table, policy_rows, read_csv  # noqa: E402
 
 A_AGENTS = HERE.parent / "2026-12-24-reproduce-cpu-five-seeds" / "run" / "agents"
-
-
-def _rows(path: Path) -> list[dict]:
-    with open(path, newline="") as f:
-        return list(csv.DictReader(f))
 
 
 def training(folder: Path) -> tuple[int, int, float]:
     """A run's steps (validation.csv's last row: the end of the run), and its best.pt's step and return
     on the validation plants it was chosen on (validation.csv: the highest mean return, the first of equals)."""
-    val = _rows(folder / "validation.csv")
+    val = read_csv(folder / "validation.csv")
     best = max(val, key=lambda r: float(r["mean_return"]))  # max keeps the first of equals
     return int(val[-1]["step"]), int(best["step"]), float(best["mean_return"])
 
@@ -52,7 +46,7 @@ def per_seed() -> str:
                      f"{diffs[-1]:+.2f}", f"{a['mean_steps_to_reward']:.2f} / {b['mean_steps_to_reward']:.2f}",
                      f"{a['false_reward_rate']:.3f} / {b['false_reward_rate']:.3f}"])
     header = ["seed", "steps A / B", "best.pt's step A / B", "its return on plants 0-29 A / B",
-              "A on plants 30-79 (± 95 % over plants)", "B on plants 30-79", "B − A",
+              "A on plants 30-79 (± 95 % over plants)", "B on plants 30-79 (± 95 % over plants)", "B − A",
               "steps to the first reward A / B", "false-reward rate A / B"]
     out = markdown_table(header, rows)
     if diffs:
