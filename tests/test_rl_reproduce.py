@@ -244,14 +244,14 @@ def test_dry_run_lists_every_stage():
 
 
 def test_a_scale_says_what_it_costs_before_it_runs(tmp_path):
-    """The training budgets are a floor under a run's time: the cpu scale's 5 seeds x (25 + 8 + 8) minutes,
+    """The training budgets are a floor under a run's time: the cpu scale's 5 seeds x (25 + 25 + 25) minutes,
     printed with the measured time of a whole run before any command; a scale of steps says it has none."""
     cpu = SCALES["cpu"]
-    assert cpu.trainings() == 15 and cpu.training_minutes() == 5 * (25 + 8 + 8)
+    assert cpu.trainings() == 15 and cpu.training_minutes() == 5 * (25 + 25 + 25)
     assert SCALES["smoke"].training_minutes() is None
     r = run("reproduce", "--out", "unused", "--scale", "cpu", "--dry-run")
     head = r.output.splitlines()[:2]
-    assert head[0] == "# scale cpu: 15 agent trainings, 205 min of training budgets (--max-minutes) before any evaluation"
+    assert head[0] == "# scale cpu: 15 agent trainings, 375 min of training budgets (--max-minutes) before any evaluation"
     assert head[1].startswith("# measured: about 7.5 h") and "docs/experiments/" in head[1]
     assert (Path(__file__).parents[1] / head[1].rsplit("(", 1)[1].rstrip(")")).exists()  # the record it names
 

@@ -32,8 +32,8 @@ Modules: ``scales`` (the scales as config instances, and the run folder's layout
 command of every stage), ``stages`` (the runner), ``report`` (REPORT.md).
 
 Scales (``SCALES``): ``smoke`` (minutes: every stage and every row of the report, at toy sizes),
-``cpu`` (the paper's dataset and detector, five seeds each of the paper's agent in 25 minutes and of the
-default preset and its truth-trained twin in 8 minutes, every evaluation on 100 final-test plants, on two
+``cpu`` (the paper's dataset and detector, five seeds each of the paper's agent, the
+default preset and its truth-trained twin, 25 minutes each, every evaluation on 100 final-test plants, on two
 cores) and ``full`` (the paper's scale: 10 000
 episodes of training, 800 px observations; a GPU).
 """

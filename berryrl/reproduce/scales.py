@@ -133,15 +133,15 @@ _FULL_TRAIN = dict(steps=1_000_000, validate_episodes=30, checkpoint_every=20_00
 
 
 def _agents(paper_obs: int, ours_obs: int, train: dict, paper_label: str, env: dict | None = None,
-            truth_seeds: tuple[int, ...] = (0,), paper_preset: str = "paper", paper_train: dict | None = None,
+            truth_seeds: tuple[int, ...] = (0,), paper_preset: str = "paper",
             paper_seeds: tuple[int, ...] = (0,), seeds: tuple[int, ...] = (0, 1, 2)) -> tuple[AgentSpec, ...]:
-    """A scale's three agents: the paper's (``paper_preset`` with ``paper_train``, by default ``train``,
-    over ``paper_seeds``), the default preset over ``seeds``, the same with the truth oracle (over
-    ``truth_seeds``: the cost table has a row for each seed the two share)."""
+    """A scale's three agents, each trained with ``train``: the paper's (``paper_preset``, over ``paper_seeds``),
+    the default preset over ``seeds``, the same with the truth oracle (over ``truth_seeds``: the cost table
+    has a row for each seed the two share)."""
     env = env or {}
     ours = _train(preset="berry", **train)
     return (
-        AgentSpec("paper", "paper", "detector", _train(preset=paper_preset, **(paper_train or train)),
+        AgentSpec("paper", "paper", "detector", _train(preset=paper_preset, **train),
                   {"image_size": paper_obs, **env}, paper_seeds, label=paper_label),
         AgentSpec("ours", "headline", "detector", ours, {"image_size": ours_obs, **env}, seeds,
                   label="our agent (preset berry: modern DDPG + the oracle's confidence)"),
@@ -178,17 +178,18 @@ SCALES: dict[str, Scale] = {
         # the paper's agent: the paper's observation and reward with the modern preset's DDPG (at 8 minutes it
         # scores 40.23 against the paper preset's 12.23) for 25 minutes (a 30-minute run of it had its best
         # checkpoint at 25 000 steps, about 24 minutes in: docs/experiments/2026-12-17-paper-agent-8min.md,
-        # docs/experiments/2026-12-17-reproduce-cpu-paper-30min.md)
-        agents=_agents(64, 64, _cpu_train(8), "the paper's agent (64 px image + pose, preset modern, 25 min)",
-                       paper_preset="modern", paper_train=_cpu_train(25), seeds=FIVE, truth_seeds=FIVE,
-                       paper_seeds=FIVE),
+        # docs/experiments/2026-12-17-reproduce-cpu-paper-30min.md); the preset berry for 25 minutes too (on 50
+        # validation plants 25 minutes beat 8 by 13.37 [5.31, 21.21]: docs/experiments/2026-12-24-berry-budget-25.md),
+        # its truth-trained twin with it (the cost table compares the two at one training)
+        agents=_agents(64, 64, _cpu_train(25), "the paper's agent (64 px image + pose, preset modern, 25 min)",
+                       paper_preset="modern", seeds=FIVE, truth_seeds=FIVE, paper_seeds=FIVE),
         episodes=100,
-        budget="2 CPU cores: the paper's dataset and detector, five seeds of each agent (the paper's agent 25 min, "
-               "the default preset and its truth-trained twin 8 min each), every evaluation on the 100 final-test "
-               "plants",
-        measured="about 7.5 h on 2 cores of an AMD EPYC without a GPU: the dataset 4 min, the detector 43, the "
-                 "agents with their evaluations 387 (the training budgets 205 of them), the baselines' evaluation "
-                 "15 (docs/experiments/2026-12-24-reproduce-cpu-five-seeds.md)"),
+        budget="2 CPU cores: the paper's dataset and detector, five seeds of each agent (25 min each), every "
+               "evaluation on the 100 final-test plants",
+        measured="about 7.5 h on 2 cores of an AMD EPYC without a GPU with the preset berry's two agents at 8 "
+                 "min (budgets 205 min; at 25 min they are 375, 170 more): the dataset 4 min, the detector 43, the "
+                 "agents with their evaluations 387, the baselines' evaluation 15 "
+                 "(docs/experiments/2026-12-24-reproduce-cpu-five-seeds.md)"),
     "full": Scale(
         name="full",
         collect={},
