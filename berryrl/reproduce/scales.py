@@ -124,8 +124,8 @@ _SMOKE_ENV = {"max_steps": 8}
 
 def _cpu_train(minutes: int) -> dict:
     """The cpu scale's training options for a ``minutes`` budget (the paper preset's 10k random warm-up
-    steps would fill an 8-minute budget: 2k, as the modern preset's), best.pt on the protocol's 30
-    validation plants."""
+    steps would take about a third of a 25-minute budget: 2k, as the modern preset's), best.pt on the
+    protocol's 30 validation plants."""
     return dict(steps=400_000, warmup=2000, validate_episodes=30, checkpoint_every=2500, max_minutes=minutes)
 
 
@@ -179,7 +179,8 @@ SCALES: dict[str, Scale] = {
         # scores 40.23 against the paper preset's 12.23) for 25 minutes (a 30-minute run of it had its best
         # checkpoint at 25 000 steps, about 24 minutes in: docs/experiments/2026-12-17-paper-agent-8min.md,
         # docs/experiments/2026-12-17-reproduce-cpu-paper-30min.md); the preset berry for 25 minutes too (on 50
-        # validation plants 25 minutes beat 8 by 13.37 [5.31, 21.21]: docs/experiments/2026-12-24-berry-budget-25.md),
+        # validation plants 25 minutes beat 8, paired mean return +13.37, 95 % stratified-bootstrap interval over 5
+        # seeds x 50 plants [5.31, 21.21]: docs/experiments/2026-12-24-berry-budget-25.md),
         # its truth-trained twin with it (the cost table compares the two at one training)
         agents=_agents(64, 64, _cpu_train(25), "the paper's agent (64 px image + pose, preset modern, 25 min)",
                        paper_preset="modern", seeds=FIVE, truth_seeds=FIVE, paper_seeds=FIVE),

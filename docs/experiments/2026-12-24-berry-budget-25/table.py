@@ -1,4 +1,5 @@
-"""The tables of docs/experiments/2026-12-24-berry-budget-25.md, from the files in this folder.
+"""The per-seed table of docs/experiments/2026-12-24-berry-budget-25.md, from the files in this folder
+(its pooled tables are copied from stats/ and test-stats-*/, berryrl stats' output).
 
     python docs/experiments/2026-12-24-berry-budget-25/table.py
 
