@@ -229,9 +229,9 @@ def stats(rows, baselines, policy, versus, reps, seed, out):
 @click.option("--out", required=True, type=click.Path(file_okay=False), help="Output folder of the whole run.")
 @click.option("--scale", default="smoke", show_default=True, type=click.Choice(["smoke", "cpu", "full"]),
               help="smoke: every stage at toy sizes, minutes; cpu: the paper's dataset and detector, the paper's "
-                   "agent, the preset berry and its truth-trained twin, five seeds each at 25 min (375 min of "
-                   "training budgets), 100 final-test plants, on 2 cores (about 7.5 h measured with the preset "
-                   "berry's two at 8 min; berryrl.reproduce.SCALES); full: the paper's scale, for a GPU machine.")
+                   "agent, the preset berry and its truth-trained twin, five seeds each at 25 min, 100 final-test "
+                   "plants, on 2 cores (about 7.5 h measured with the preset berry's two at 8 min; --dry-run "
+                   "prints the budgets; berryrl.reproduce.SCALES); full: the paper's scale, for a GPU machine.")
 @click.option("--stage", "stages", multiple=True, type=click.Choice(["dataset", "detector", "agents", "evaluations",
                                                                      "report"]),
               help="Run only this stage (repeatable) [default: every stage not finished yet].")

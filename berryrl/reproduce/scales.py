@@ -188,7 +188,7 @@ SCALES: dict[str, Scale] = {
         budget="2 CPU cores: the paper's dataset and detector, five seeds of each agent (25 min each), every "
                "evaluation on the 100 final-test plants",
         measured="about 7.5 h on 2 cores of an AMD EPYC without a GPU with the preset berry's two agents at 8 "
-                 "min (budgets 205 min; at 25 min they are 375, 170 more): the dataset 4 min, the detector 43, the "
+                 "min (budgets 205 min then): the dataset 4 min, the detector 43, the "
                  "agents with their evaluations 387, the baselines' evaluation 15 "
                  "(docs/experiments/2026-12-24-reproduce-cpu-five-seeds.md)"),
     "full": Scale(
