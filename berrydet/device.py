@@ -32,9 +32,16 @@ def device_count(device: str | None) -> tuple[str, int]:
 
 def native_bf16() -> bool:
     """Whether this CPU computes bf16 natively (AMX tiles or AVX512-BF16), so that bf16 autocast is faster
-    than fp32 (without it, bf16 is emulated and slower)."""
+    than fp32 (without it, bf16 is emulated and slower), and torch and oneDNN are not held below those
+    instructions (``ATEN_CPU_CAPABILITY``, ``ONEDNN_MAX_CPU_ISA``: a run held to an older CPU's kernels,
+    ``berryrl.reproduce.simd``, computes as that CPU would, in fp32; held at AVX2 on an AVX512-BF16 CPU,
+    bf16 training steps took about 9x as long as unheld)."""
     cpu = getattr(torch, "cpu", None)
-    return any(bool(getattr(cpu, f, lambda: False)()) for f in ("_is_amx_tile_supported", "_is_avx512_bf16_supported"))
+    if not any(bool(getattr(cpu, f, lambda: False)()) for f in ("_is_amx_tile_supported", "_is_avx512_bf16_supported")):
+        return False
+    isa = os.environ.get("ONEDNN_MAX_CPU_ISA", "ALL").upper()
+    return str(torch.backends.cpu.get_cpu_capability()).upper().startswith("AVX512") and (
+        isa == "ALL" or "BF16" in isa or "AMX" in isa)
 
 
 def autocast_dtype(device: torch.device, precision: str = "auto") -> torch.dtype | None:

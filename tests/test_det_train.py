@@ -32,7 +32,7 @@ def test_overfitting_a_handful_of_images_finds_their_boxes(tiny_dataset, name):
     m = YOLO(name, 2, kmeans_anchors(ds.box_sizes(), 5, stride=stride).tolist(), 0.5)
     assert m.stride == stride
     opt = torch.optim.AdamW(m.parameters(), 2e-3, weight_decay=0.0)
-    for _ in range(200):
+    for _ in range(300):  # at 200, yolov2-tiny's loss spiked with AVX-512's kernels (14 of 20 found; 20 at 300)
         loss, _ = region_loss(m(x), tg, m.anchors, seen=10**6, stride=m.stride)
         opt.zero_grad()
         loss.backward()

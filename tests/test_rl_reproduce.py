@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import re
 import shutil
 from pathlib import Path
@@ -14,7 +15,7 @@ from click.testing import CliRunner
 
 from berryrl.cli import main
 from berryrl.errors import RLError
-from berryrl.reproduce import SCALES, STAGES, cost_seeds, plan, reproduce, write_report
+from berryrl.reproduce import SCALES, STAGES, cost_seeds, plan, reproduce, simd, write_report
 
 pytestmark = pytest.mark.slow  # the smoke scale: about 24 subprocesses, two minutes
 
@@ -42,6 +43,8 @@ def test_every_stage_ran_and_is_marked(smoke):
             assert (smoke / "agents" / f"{spec.name}-s{seed}" / "best.pt").exists()
     for name in ("pr_curve_ripe.png", "avg_return.png", "timesteps_to_reward.png", "trajectories_agent.png"):
         assert (smoke / "figures" / name).stat().st_size > 1000
+    for stage in STAGES[:-1]:  # the vector instructions each stage's numbers were computed with
+        assert json.loads((smoke / "stages" / f"{stage}.json").read_text())["simd"] == simd.level()
 
 
 def test_report_rows_come_from_the_files(smoke):
@@ -231,6 +234,54 @@ def test_a_moved_run_whose_files_come_out_other_stops_in_one_line(smoke, tmp_pat
     assert "other bytes: detector/best.pt" in errors[0] and "remake" in errors[0]
     assert sorted(p.relative_to(out) for p in (out / "detector").rglob("*")) == before  # nothing moved in
     assert (out / "remake" / "detector" / "detector" / "best.pt").exists()  # what was made, kept to look at
+
+
+def _lowest():
+    """This machine's SIMD level held at its lowest (numpy's baseline, torch's DEFAULT kernels), or skip."""
+    here = simd.level()
+    if here["torch_cpu"] not in ("AVX2", "AVX512"):
+        pytest.skip(f"torch's kernels here are {here['torch_cpu']}: no lower level to hold")
+    return {**here, "numpy_targets": [], "torch_cpu": "DEFAULT"}
+
+
+def test_a_stage_made_at_a_lower_simd_level_is_made_again_at_it(smoke, tmp_path):
+    low = _lowest()
+    out = tmp_path / "low"
+    shutil.copytree(smoke, out, ignore=shutil.ignore_patterns("best.pt", "last.pt"))
+    mark_path = out / "stages" / "detector.json"
+    mark = json.loads(mark_path.read_text())
+    mark["simd"] = low  # as if trained on a CPU without AVX2
+    mark["products"]["detector/best.pt"] = "0" * 64  # whose bytes these are not
+    mark_path.write_text(json.dumps(mark))
+    (out / "stages" / "evaluations.json").unlink()
+    shutil.rmtree(out / "eval" / "baselines-detector")
+    r = run("reproduce", "--out", out, "--scale", "smoke")
+    errors = [line for line in r.output.splitlines() if line.startswith("error:")]
+    assert r.exit_code == 2 and len(errors) == 1, r.output
+    assert f"made at {simd.describe(low)}, here {simd.describe(simd.level())}" in errors[0]
+    log = (out / "logs" / "evaluations.log").read_text()
+    assert "held there here (" in log and "ATEN_CPU_CAPABILITY='default'" in log
+    # the detector was trained again at that level, not at this machine's (torch's kernels round otherwise)
+    assert (out / "remake" / "detector" / "detector" / "best.pt").read_bytes() != (smoke / "detector" / "best.pt").read_bytes()
+
+
+def test_simd_levels_held_in_a_subprocess_and_refused_above_this_machine():
+    import subprocess
+    import sys
+
+    low = _lowest()
+    extra, why = simd.env_for(low)
+    assert why is None and extra["ATEN_CPU_CAPABILITY"] == "default" and extra["ONEDNN_MAX_CPU_ISA"] == "SSE41"
+    code = "import json; from berryrl.reproduce.simd import level; print(json.dumps(level()))"
+    got = subprocess.run([sys.executable, "-c", code], env={**os.environ, **extra}, capture_output=True, text=True,
+                         check=True)
+    assert json.loads(got.stdout) == low  # numpy and torch in the subprocess compute at that level
+    here = simd.level()
+    assert simd.env_for(here) == ({}, None) and simd.env_for(None) == ({}, None)
+    assert "lacks" in simd.env_for({**here, "numpy_targets": [*here["numpy_targets"], "NOT_A_CPU"]})[1]
+    above = {**low, "torch_cpu": "AVX512"}
+    assert "kernels" in simd.env_for(above, {**here, "torch_cpu": "AVX2"})[1]
+    assert "made it" in simd.env_for({**here, "torch": "0.0"})[1]
 
 
 def test_dry_run_lists_every_stage():

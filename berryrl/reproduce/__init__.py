@@ -24,12 +24,14 @@ refused, in one line.
 A run moves to another machine with its small files (everything but ``*.pt``, ``dataset/images/`` and
 ``dataset/annotations/``): the markers of the dataset and detector stages record their files' SHA-256 (``products``), and a later
 command that needs files that are not here has them made again in ``OUT/remake/STAGE``, where they
-must come out byte for byte the same (the same machine type), else the run stops in one line; an agent
+must come out byte for byte the same (the same machine type, or one whose CPU is held to the vector
+instructions the stage's marker records, ``simd``), else the run stops in one line; an agent
 whose checkpoint is gone before its evaluations ran is trained again (its earlier folder kept in
 ``agents/lost/``).
 
 Modules: ``scales`` (the scales as config instances, and the run folder's layout), ``plan`` (every
-command of every stage), ``stages`` (the runner), ``report`` (REPORT.md).
+command of every stage), ``stages`` (the runner), ``simd`` (the SIMD level a stage ran at, and how another
+CPU is held to it), ``report`` (REPORT.md).
 
 Scales (``SCALES``): ``smoke`` (minutes: every stage and every row of the report, at toy sizes),
 ``cpu`` (the paper's dataset and detector, five seeds each of the paper's agent, the

@@ -20,6 +20,7 @@ from ..report import file_sha256
 from .plan import command_line, plan
 from .report import write_report
 from .scales import DATASET, DETECTOR, REPORT_FORMAT, SCALES, STAGES, Scale
+from .simd import describe, env_for, level
 
 __all__ = ["reproduce"]
 
@@ -98,6 +99,24 @@ def _finished_command(cmd: list[str], out: Path) -> bool:
 FOLDER_OF = {"dataset": DATASET, "detector": DETECTOR}  # the stages whose files later stages read, and where
 
 
+def _held(want: dict | None, env: dict, log, what: str) -> tuple[dict, dict]:
+    """The environment that runs a byte-checked stage's commands (``FOLDER_OF``) at the SIMD level
+    ``want`` it was made or begun at (``simd.env_for``), and the level they then run at. Where this
+    machine cannot hold that level, it runs at its own, and the log says why."""
+    here = level()
+    extra, why = env_for(want, here)
+    if why:
+        log.write(f"# {what}: made at {describe(want)}; run here at {describe(here)}: {why}\n")
+        return env, here
+    if extra:
+        given = env.get("NPY_DISABLE_CPU_FEATURES", "").split()  # what the caller had disabled stays disabled
+        if "NPY_DISABLE_CPU_FEATURES" in extra:
+            extra["NPY_DISABLE_CPU_FEATURES"] = " ".join(dict.fromkeys(given + extra["NPY_DISABLE_CPU_FEATURES"].split()))
+        log.write(f"# {what}: made at {describe(want)}, held there here ("
+                  + " ".join(f"{k}={v!r}" for k, v in extra.items()) + ")\n")
+    return {**env, **extra}, (want if extra else here)
+
+
 def _products(stage: str, root: Path) -> dict[str, str]:
     """The files of a finished stage that later stages read, each with its SHA-256: the manifest and COCO
     files of the dataset (its images follow from them), the detector's best.pt (the reward oracle, whose
@@ -136,7 +155,9 @@ def _remake(stage: str, out: Path, commands: dict, log, env: dict, progress) -> 
     recorded files byte for byte, and then the files this folder lacks are moved in; the files it has are
     left as they are. Different bytes (another machine type, another version) are an RLError."""
     folder = FOLDER_OF[stage]
-    want = json.loads((out / "stages" / f"{stage}.json").read_text()).get("products") or {}
+    mark = json.loads((out / "stages" / f"{stage}.json").read_text())
+    want = mark.get("products") or {}
+    stage_env, _ = _held(mark.get("simd"), env, log, f"{stage} (made again)")
     where = out / "remake" / stage
     if where.exists():
         shutil.rmtree(where)
@@ -151,15 +172,16 @@ def _remake(stage: str, out: Path, commands: dict, log, env: dict, progress) -> 
         if progress:
             progress(f"{stage} (its files are not here: made again in remake/{stage}): {command_line(cmd)}")
         log.write(f"# {stage}: {folder}/ lacks its files; made again in remake/{stage}\n")
-        _run(cmd, where, log, env)
+        _run(cmd, where, log, stage_env)
     got = _products(stage, where)
     bad = sorted(k for k in want if got.get(k) != want[k])
     if not want or bad:
         what = f"{bad[0]} (SHA-256 {got.get(bad[0], 'none')[:12]}, the run's {want[bad[0]][:12]})" if bad else \
             "nothing to compare (its stage marker records no files)"
-        raise RLError(f"{out / folder} lacks its files and making them again here gave other bytes: {what}; "
-                      f"the rest of the run needs the run's own: put them back in {out / folder} (what was made "
-                      f"is in {where})")
+        levels = f"made at {describe(mark.get('simd'))}, here {describe(level())}"
+        raise RLError(f"{out / folder} lacks its files and making them again here gave other bytes: {what} "
+                      f"({levels}); the rest of the run needs the run's own: put them back in {out / folder} "
+                      f"(what was made is in {where})")
     for f in sorted((where / folder).rglob("*")):
         target = out / folder / f.relative_to(where / folder)
         if f.is_file() and not target.exists():
@@ -245,7 +267,7 @@ def reproduce(out, scale: str = "smoke", stages: list[str] | None = None, progre
         done = out / "stages" / f"{stage}.json"
         if done.exists() and stage != "report":  # the report is always written afresh from the files
             continue
-        t0 = time.monotonic()
+        t0, simd = time.monotonic(), None
         if stage == "report":
             if progress:
                 progress("report: REPORT.md")
@@ -257,6 +279,10 @@ def reproduce(out, scale: str = "smoke", stages: list[str] | None = None, progre
             state = json.loads(partial.read_text()) if partial.exists() else {"done": [], "minutes": 0.0}
             finished, t0 = state["done"], t0 - 60.0 * state["minutes"]  # a resumed stage's minutes add up
             with open(out / "logs" / f"{stage}.log", "a") as log:
+                if stage in FOLDER_OF:  # byte-checked: a resumed stage goes on at the level it began at
+                    stage_env, simd = _held(state.get("simd"), env, log, stage)
+                else:
+                    stage_env, simd = env, level()
                 _retrain_lost(commands[stage], finished, out, log)
                 for cmd in commands[stage]:
                     line = command_line(cmd)
@@ -267,13 +293,13 @@ def reproduce(out, scale: str = "smoke", stages: list[str] | None = None, progre
                     cmd = _resumable(cmd, out)
                     if progress:
                         progress(f"{stage}: {command_line(cmd)}")
-                    _run(cmd, out, log, env)
+                    _run(cmd, out, log, stage_env)
                     ran.append(command_line(cmd))
                     finished.append(line)
-                    atomic_write_json(partial, {"stage": stage, "done": finished,
+                    atomic_write_json(partial, {"stage": stage, "done": finished, "simd": simd,
                                                 "minutes": (time.monotonic() - t0) / 60.0}, indent=2)
         atomic_write_json(done, {"stage": stage, "commands": [command_line(c) for c in commands.get(stage, [])],
                                  "ran_now": ran, "minutes": (time.monotonic() - t0) / 60.0,
-                                 "products": _products(stage, out)}, indent=2)
+                                 "products": _products(stage, out), **({"simd": simd} if simd else {})}, indent=2)
         (out / "stages" / f"{stage}.partial.json").unlink(missing_ok=True)
     return out / "REPORT.md"

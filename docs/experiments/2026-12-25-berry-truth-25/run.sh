@@ -10,6 +10,10 @@ export LP_NUM_THREADS=2
 log() { echo "$(date -u +%FT%TZ) $*" >> run.log; }
 TEST="--policies agent,hybrid --plants test --episodes 100 --render-size 320 --quiet"
 DET="--detector $RUN/detector/best.pt --oracle-size 320"
+# The oracle must be reproduce-cpu-five-seeds' own (its run/stages/detector.json): a remade one is checked.
+ORACLE_SHA=daba2842e115ec1ad619538208c34a8c3673694539336518f42111a284f2e31f
+oracle() { echo "$ORACLE_SHA  $RUN/detector/best.pt" | sha256sum -c --quiet - \
+  || { echo "$RUN/detector/best.pt is not the run's oracle (SHA-256 $ORACLE_SHA)" >&2; exit 2; }; }
 for s in ${SEEDS:-0 1 2 3 4}; do
   a=agents/ours-truth25-s$s
   if [ ! -f $a/.done ]; then
@@ -19,10 +23,14 @@ for s in ${SEEDS:-0 1 2 3 4}; do
       --checkpoint-every 2500 --seed $s --out $a --quiet
     touch $a/.done; log done $a
   fi
-  [ -f eval/ours-truth25-s$s-detector/results.json ] || { berryrl eval --agent $a/best.pt $DET $TEST \
-    --out eval/ours-truth25-s$s-detector; log eval ours-truth25-s$s-detector; }
   [ -f eval/ours-truth25-s$s-truth/results.json ] || { berryrl eval --agent $a/best.pt --oracle truth $TEST \
     --out eval/ours-truth25-s$s-truth; log eval ours-truth25-s$s-truth; }
-  [ -f eval/ours25-s$s-truth/results.json ] || { berryrl eval --agent $B/agents/ours25-s$s/best.pt --oracle truth $TEST \
-    --out eval/ours25-s$s-truth; log eval ours25-s$s-truth; }
+  [ -f eval/ours-truth25-s$s-detector/results.json ] || { oracle; berryrl eval --agent $a/best.pt $DET $TEST \
+    --out eval/ours-truth25-s$s-detector; log eval ours-truth25-s$s-detector; }
+  # berry-budget-25 kept its agents' small files only: where its checkpoint is not on this machine, this
+  # evaluation is not made (logged), and the two above still are.
+  if [ -f eval/ours25-s$s-truth/results.json ]; then :
+  elif [ -f $B/agents/ours25-s$s/best.pt ]; then berryrl eval --agent $B/agents/ours25-s$s/best.pt --oracle truth $TEST \
+    --out eval/ours25-s$s-truth; log eval ours25-s$s-truth
+  else log skipped ours25-s$s-truth: no $B/agents/ours25-s$s/best.pt; fi
 done

@@ -1,0 +1,27 @@
+#!/bin/bash
+# What this record ran, on a CPU with AVX-512 (numpy X86_V3+X86_V4+AVX512_ICL, torch AVX512, AVX512-BF16).
+# RUN0: reproduce-cpu-five-seeds' run folder (its stage markers); W: a scratch folder.
+set -e
+RUN0=${RUN0:-docs/experiments/2026-12-24-reproduce-cpu-five-seeds/run}; W=${W:-simd-levels}
+HERE=$(cd "$(dirname "$0")" && pwd)
+HOLD_NPY="X86_V4 AVX512_ICL"   # numpy 2.4's dispatch targets above AVX2
+export LP_NUM_THREADS=2
+# 1. the paper recipe's 7000 images, native and with numpy held at AVX2; hashed against the run's marker
+mkdir -p $W/native $W/held
+(cd $W/native && berrydata collect --recipe paper --out dataset --quiet)
+(cd $W/held && NPY_DISABLE_CPU_FEATURES="$HOLD_NPY" berrydata collect --recipe paper --out dataset --quiet)
+sha256sum $W/native/dataset/dataset.json $W/native/dataset/annotations/*.json $W/held/dataset/dataset.json \
+  $W/held/dataset/annotations/*.json; cat $RUN0/stages/dataset.json      # -> dataset_hashes.txt
+# 2. 2 plants x 20 views of each recipe, one worker, native and held, every file hashed -> small_hashes.txt
+for v in native held; do for r in paper field tabletop; do
+  E=""; [ $v = held ] && E="$HOLD_NPY"
+  LP_NUM_THREADS=1 NPY_DISABLE_CPU_FEATURES="$E" berrydata collect --recipe $r --plants 2 --renderer gl --workers 1 \
+    --overwrite --quiet --out $W/small-$v-$r
+  (cd $W/small-$v-$r && find . -type f | sort | xargs sha1sum) > $W/small-$v-$r.txt
+done; done
+# 3. the detector stage's training, first steps (probes.txt) and first epoch (detector-held-fp32-epoch1.csv),
+#    in the held dataset's folder, with numpy, torch and oneDNN held at AVX2 and fp32
+(cd $W/held && python $HERE/steps_probe.py 4 && env "NPY_DISABLE_CPU_FEATURES=$HOLD_NPY" ATEN_CPU_CAPABILITY=avx2 \
+  ONEDNN_MAX_CPU_ISA=AVX2 python $HERE/steps_probe.py 4)
+(cd $W/held && env "NPY_DISABLE_CPU_FEATURES=$HOLD_NPY" ATEN_CPU_CAPABILITY=avx2 ONEDNN_MAX_CPU_ISA=AVX2 \
+  berrydet train dataset --out detector --config yolov2 --width 0.5 --epochs 6 --quiet --precision fp32)  # stopped after epoch 1
