@@ -25,3 +25,17 @@ done; done
   ONEDNN_MAX_CPU_ISA=AVX2 python $HERE/steps_probe.py 4)
 (cd $W/held && env "NPY_DISABLE_CPU_FEATURES=$HOLD_NPY" ATEN_CPU_CAPABILITY=avx2 ONEDNN_MAX_CPU_ISA=AVX2 \
   berrydet train dataset --out detector --config yolov2 --width 0.5 --epochs 6 --quiet --precision fp32)  # stopped after epoch 1
+# 4. the runner end to end: a smoke run made at the lowest level (numpy baseline, torch DEFAULT), moved with its
+#    small files and a command still to run that needs the detector, resumed natively; and the same with the
+#    markers' simd removed (what the runner did before) -> runner_e2e.txt
+mkdir -p $W/e2e && cd $W/e2e
+env NPY_DISABLE_CPU_FEATURES="X86_V3 X86_V4 AVX512_ICL" ATEN_CPU_CAPABILITY=default ONEDNN_MAX_CPU_ISA=SSE41 \
+  berryrl reproduce --out low --scale smoke
+for d in moved control; do mkdir $d
+  tar -C low --exclude='*.pt' --exclude=./dataset/images --exclude=./dataset/annotations -cf - . | tar -C $d -xf -
+  rm $d/stages/evaluations.json $d/stages/report.json; rm -rf $d/eval/baselines-detector; done
+python -c "import json, pathlib
+for f in pathlib.Path('control/stages').glob('*.json'):
+    m = json.loads(f.read_text()); m.pop('simd', None); f.write_text(json.dumps(m, indent=2))"
+berryrl reproduce --out moved --scale smoke          # exit 0: made again held, the run's bytes
+berryrl reproduce --out control --scale smoke || true  # exit 2: other bytes
