@@ -265,6 +265,20 @@ def test_a_stage_made_at_a_lower_simd_level_is_made_again_at_it(smoke, tmp_path)
     assert (out / "remake" / "detector" / "detector" / "best.pt").read_bytes() != (smoke / "detector" / "best.pt").read_bytes()
 
 
+def test_a_stage_begun_at_a_lower_simd_level_goes_on_at_it(tmp_path):
+    low = _lowest()
+    out = tmp_path / "begun"
+    reproduce(out, "smoke", stages=[], progress=None)  # the folder made, no stage run
+    partial = out / "stages" / "dataset.partial.json"  # as a machine without AVX2 leaves a cut collection
+    partial.write_text(json.dumps({"stage": "dataset", "done": [], "minutes": 0.0, "simd": low}))
+    reproduce(out, "smoke", stages=["dataset"], progress=None)
+    assert "held there here (" in (out / "logs" / "dataset.log").read_text()
+    assert json.loads((out / "stages" / "dataset.json").read_text())["simd"] == low and not partial.exists()
+    fresh = tmp_path / "fresh"  # a stage begun here records this machine's level before its first command
+    reproduce(fresh, "smoke", stages=["dataset"], progress=None)
+    assert json.loads((fresh / "stages" / "dataset.json").read_text())["simd"] == simd.level()
+
+
 def test_simd_levels_held_in_a_subprocess_and_refused_above_this_machine():
     import subprocess
     import sys

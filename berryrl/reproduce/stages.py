@@ -281,6 +281,8 @@ def reproduce(out, scale: str = "smoke", stages: list[str] | None = None, progre
             with open(out / "logs" / f"{stage}.log", "a") as log:
                 if stage in FOLDER_OF:  # byte-checked: a resumed stage goes on at the level it began at
                     stage_env, simd = _held(state.get("simd"), env, log, stage)
+                    if "simd" not in state:  # recorded before its first command, which may be cut and resumed
+                        atomic_write_json(partial, {"stage": stage, **state, "simd": simd}, indent=2)
                 else:
                     stage_env, simd = env, level()
                 _retrain_lost(commands[stage], finished, out, log)
