@@ -39,7 +39,7 @@ def native_bf16() -> bool:
     cpu = getattr(torch, "cpu", None)
     if not any(bool(getattr(cpu, f, lambda: False)()) for f in ("_is_amx_tile_supported", "_is_avx512_bf16_supported")):
         return False
-    isa = os.environ.get("ONEDNN_MAX_CPU_ISA", "ALL").upper()
+    isa = (os.environ.get("ONEDNN_MAX_CPU_ISA") or os.environ.get("DNNL_MAX_CPU_ISA") or "ALL").upper()  # DNNL_: its old name
     return str(torch.backends.cpu.get_cpu_capability()).upper().startswith("AVX512") and (
         isa == "ALL" or "BF16" in isa or "AMX" in isa)
 

@@ -241,7 +241,7 @@ def _lowest():
     here = simd.level()
     if here["torch_cpu"] not in ("AVX2", "AVX512"):
         pytest.skip(f"torch's kernels here are {here['torch_cpu']}: no lower level to hold")
-    return {**here, "numpy_targets": [], "torch_cpu": "DEFAULT"}
+    return {**here, "numpy_targets": [], "opencv_targets": [], "torch_cpu": "DEFAULT", "bf16": False}
 
 
 def test_a_stage_made_at_a_lower_simd_level_is_made_again_at_it(smoke, tmp_path):
@@ -265,18 +265,76 @@ def test_a_stage_made_at_a_lower_simd_level_is_made_again_at_it(smoke, tmp_path)
     assert (out / "remake" / "detector" / "detector" / "best.pt").read_bytes() != (smoke / "detector" / "best.pt").read_bytes()
 
 
-def test_a_stage_begun_at_a_lower_simd_level_goes_on_at_it(tmp_path):
+def test_a_stage_begun_at_a_lower_simd_level_goes_on_at_it(tmp_path, monkeypatch):
+    from berryrl.reproduce import stages
+
     low = _lowest()
     out = tmp_path / "begun"
     reproduce(out, "smoke", stages=[], progress=None)  # the folder made, no stage run
     partial = out / "stages" / "dataset.partial.json"  # as a machine without AVX2 leaves a cut collection
     partial.write_text(json.dumps({"stage": "dataset", "done": [], "minutes": 0.0, "simd": low}))
+    calls, real_run = [], stages._run
+
+    def spy(cmd, where, log, env):  # each command's environment, and the partial marker as it runs
+        calls.append((env, json.loads(partial.read_text()) if partial.exists() else None))
+        return real_run(cmd, where, log, env)
+
+    monkeypatch.setattr(stages, "_run", spy)
     reproduce(out, "smoke", stages=["dataset"], progress=None)
+    assert calls and all(env.get("ATEN_CPU_CAPABILITY") == "default" and env.get("OPENCV_CPU_DISABLE")
+                         and set(env["NPY_DISABLE_CPU_FEATURES"].split()) >= set(simd.level()["numpy_targets"])
+                         for env, _ in calls)  # the collection ran held at the level it began at
     assert "held there here (" in (out / "logs" / "dataset.log").read_text()
     assert json.loads((out / "stages" / "dataset.json").read_text())["simd"] == low and not partial.exists()
+    calls.clear()
     fresh = tmp_path / "fresh"  # a stage begun here records this machine's level before its first command
+    partial = fresh / "stages" / "dataset.partial.json"
     reproduce(fresh, "smoke", stages=["dataset"], progress=None)
+    assert calls[0][1]["simd"] == simd.level() and "ATEN_CPU_CAPABILITY" not in calls[0][0]
     assert json.loads((fresh / "stages" / "dataset.json").read_text())["simd"] == simd.level()
+
+
+@pytest.mark.parametrize("simd_of", ["other-versions", "malformed"])
+def test_a_stage_begun_at_a_level_this_machine_cannot_go_on_at_is_refused(tmp_path, simd_of):
+    out = tmp_path / "begun"
+    reproduce(out, "smoke", stages=[], progress=None)
+    partial = out / "stages" / "dataset.partial.json"  # a collection cut on a machine of other libraries
+    (out / "dataset").mkdir()
+    (out / "dataset" / "part.txt").write_text("what the cut collection wrote")
+    begun = {**simd.level(), "torch": "0.0"} if simd_of == "other-versions" else "AVX2"
+    partial.write_text(json.dumps({"stage": "dataset", "done": [], "minutes": 0.0, "simd": begun}))
+    r = run("reproduce", "--out", out, "--scale", "smoke", "--stage", "dataset")
+    errors = [line for line in r.output.splitlines() if line.startswith("error:")]
+    assert r.exit_code == 2 and len(errors) == 1 and "Traceback" not in r.output, r.output
+    assert ("cannot go on at it" in errors[0] and "torch 0.0" in errors[0]) if simd_of == "other-versions" else \
+        "simd is not a SIMD level" in errors[0]
+    assert (out / "dataset" / "part.txt").exists() and json.loads(partial.read_text())["simd"] == begun  # kept
+    assert not (out / "stages" / "dataset.json").exists()
+
+
+def test_a_held_environment_drops_npy_enable_and_keeps_bf16_off(tmp_path):
+    import io
+    import subprocess
+    import sys
+
+    from berryrl.reproduce import stages
+
+    low = _lowest()
+    env, got, why = stages._held(low, {**os.environ, "NPY_ENABLE_CPU_FEATURES": " ".join(simd.level()["numpy_targets"])},
+                                 io.StringIO(), "dataset", tmp_path / "x.json")
+    assert why is None and got == low and "NPY_ENABLE_CPU_FEATURES" not in env
+    code = "import json; from berryrl.reproduce.simd import level; print(json.dumps(level()))"
+    ran = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    assert json.loads(ran.stdout) == low  # numpy loads (both variables at once stop it), at that level
+    here = simd.level()
+    if not here["bf16"]:
+        pytest.skip("this CPU has no native bf16 to keep off")
+    extra, why = simd.env_for({**here, "bf16": False})  # made on an AVX-512 CPU without bf16: fp32 there
+    assert why is None and extra == {"ONEDNN_MAX_CPU_ISA": "AVX512_CORE_VNNI"}
+    code = "from berrydet.device import native_bf16; print(native_bf16())"
+    ran = subprocess.run([sys.executable, "-c", code], env={**os.environ, **extra}, capture_output=True, text=True,
+                         check=True)
+    assert ran.stdout.strip() == "False"  # --precision auto trains in fp32 there, as that CPU did
 
 
 def test_simd_levels_held_in_a_subprocess_and_refused_above_this_machine():
@@ -296,6 +354,15 @@ def test_simd_levels_held_in_a_subprocess_and_refused_above_this_machine():
     above = {**low, "torch_cpu": "AVX512"}
     assert "kernels" in simd.env_for(above, {**here, "torch_cpu": "AVX2"})[1]
     assert "made it" in simd.env_for({**here, "torch": "0.0"})[1]
+    assert "numpy build" in simd.env_for({**here, "numpy_targets": ["NOT_A_TARGET"]})[1]
+    assert "baseline" in simd.env_for({**here, "numpy_baseline": ["X86_V4"]})[1]
+    assert "OpenCV 0.0" in simd.env_for({**here, "opencv": "0.0"})[1]
+    assert "bf16" in simd.env_for({**here, "bf16": True}, {**here, "bf16": False})[1]
+    old = {k: here[k] for k in ("numpy", "numpy_targets", "torch", "torch_cpu")}  # a marker of before: no more fields
+    assert simd.env_for(old) == ({}, None)
+    for bad in ("AVX2", {**here, "numpy_targets": "X86_V3"}, {"numpy": "2"}):
+        with pytest.raises(ValueError):
+            simd.env_for(bad)
 
 
 def test_dry_run_lists_every_stage():

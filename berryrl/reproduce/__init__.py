@@ -24,8 +24,9 @@ refused, in one line.
 A run moves to another machine with its small files (everything but ``*.pt``, ``dataset/images/`` and
 ``dataset/annotations/``): the markers of the dataset and detector stages record their files' SHA-256 (``products``), and a later
 command that needs files that are not here has them made again in ``OUT/remake/STAGE``, where they
-must come out byte for byte the same (the same machine type, or one whose CPU is held to the vector
-instructions the stage's marker records, ``simd``), else the run stops in one line; an agent
+must come out byte for byte the same (the same machine type; for the dataset also one whose CPU is
+held to the vector instructions the stage's marker records, ``simd``; a detector's training differs
+across CPU types even held), else the run stops in one line; an agent
 whose checkpoint is gone before its evaluations ran is trained again (its earlier folder kept in
 ``agents/lost/``).
 

@@ -20,7 +20,7 @@ from ..report import file_sha256
 from .plan import command_line, plan
 from .report import write_report
 from .scales import DATASET, DETECTOR, REPORT_FORMAT, SCALES, STAGES, Scale
-from .simd import describe, env_for, level
+from .simd import DROP, describe, env_for, level
 
 __all__ = ["reproduce"]
 
@@ -99,22 +99,28 @@ def _finished_command(cmd: list[str], out: Path) -> bool:
 FOLDER_OF = {"dataset": DATASET, "detector": DETECTOR}  # the stages whose files later stages read, and where
 
 
-def _held(want: dict | None, env: dict, log, what: str) -> tuple[dict, dict]:
+def _held(want: dict | None, env: dict, log, what: str, source: Path) -> tuple[dict, dict, str | None]:
     """The environment that runs a byte-checked stage's commands (``FOLDER_OF``) at the SIMD level
-    ``want`` it was made or begun at (``simd.env_for``), and the level they then run at. Where this
-    machine cannot hold that level, it runs at its own, and the log says why."""
+    ``want`` it was made or begun at (``simd.env_for``; ``source``: the marker that records it), the
+    level they then run at, and why not that one: where this machine cannot hold it, they run at its
+    own, and the log says why. A marker whose level is not one is an RLError."""
     here = level()
-    extra, why = env_for(want, here)
+    try:
+        extra, why = env_for(want, here)
+    except ValueError as e:
+        raise RLError(f"{source}: its simd is not a SIMD level ({e}); restore it, or delete the marker to "
+                      "make the stage afresh") from None
     if why:
         log.write(f"# {what}: made at {describe(want)}; run here at {describe(here)}: {why}\n")
-        return env, here
+        return env, here, why
     if extra:
         given = env.get("NPY_DISABLE_CPU_FEATURES", "").split()  # what the caller had disabled stays disabled
         if "NPY_DISABLE_CPU_FEATURES" in extra:
             extra["NPY_DISABLE_CPU_FEATURES"] = " ".join(dict.fromkeys(given + extra["NPY_DISABLE_CPU_FEATURES"].split()))
         log.write(f"# {what}: made at {describe(want)}, held there here ("
                   + " ".join(f"{k}={v!r}" for k, v in extra.items()) + ")\n")
-    return {**env, **extra}, (want if extra else here)
+        env = {k: v for k, v in env.items() if k not in DROP or "NPY_DISABLE_CPU_FEATURES" not in extra}
+    return {**env, **extra}, (want if extra else here), None
 
 
 def _products(stage: str, root: Path) -> dict[str, str]:
@@ -157,7 +163,7 @@ def _remake(stage: str, out: Path, commands: dict, log, env: dict, progress) -> 
     folder = FOLDER_OF[stage]
     mark = json.loads((out / "stages" / f"{stage}.json").read_text())
     want = mark.get("products") or {}
-    stage_env, _ = _held(mark.get("simd"), env, log, f"{stage} (made again)")
+    stage_env, _, _ = _held(mark.get("simd"), env, log, f"{stage} (made again)", out / "stages" / f"{stage}.json")
     where = out / "remake" / stage
     if where.exists():
         shutil.rmtree(where)
@@ -280,7 +286,11 @@ def reproduce(out, scale: str = "smoke", stages: list[str] | None = None, progre
             finished, t0 = state["done"], t0 - 60.0 * state["minutes"]  # a resumed stage's minutes add up
             with open(out / "logs" / f"{stage}.log", "a") as log:
                 if stage in FOLDER_OF:  # byte-checked: a resumed stage goes on at the level it began at
-                    stage_env, simd = _held(state.get("simd"), env, log, stage)
+                    stage_env, simd, why = _held(state.get("simd"), env, log, stage, partial)
+                    if why and "simd" in state:  # begun at a level this machine cannot go on at
+                        raise RLError(f"{stage} was begun at {describe(state['simd'])} and this machine cannot "
+                                      f"go on at it ({why}); go on on a machine that can, or delete "
+                                      f"{out / FOLDER_OF[stage]} and {partial} to make it afresh here")
                     if "simd" not in state:  # recorded before its first command, which may be cut and resumed
                         atomic_write_json(partial, {"stage": stage, **state, "simd": simd}, indent=2)
                 else:
