@@ -39,3 +39,12 @@ for f in pathlib.Path('control/stages').glob('*.json'):
     m = json.loads(f.read_text()); m.pop('simd', None); f.write_text(json.dumps(m, indent=2))"
 berryrl reproduce --out moved --scale smoke          # exit 0: made again held, the run's bytes
 berryrl reproduce --out control --scale smoke || true  # exit 2: other bytes
+# 5. OpenCV's dispatch (the camera effects of the recipes field and tabletop): 2 plants x 20 views with numpy held
+#    at AVX2, OpenCV native (AVX-512) against OpenCV held too (OPENCV_CPU_DISABLE) -> opencv_hashes.txt
+export LP_NUM_THREADS=1
+for r in field tabletop; do for o in "" "AVX_VNNI,AVX512-SKX,AVX512-CLX"; do
+  env "NPY_DISABLE_CPU_FEATURES=$HOLD_NPY" ${o:+OPENCV_CPU_DISABLE=$o} berrydata collect --recipe $r --plants 2 \
+    --renderer gl --workers 1 --overwrite --out $W/cv-$r-${o:+held} > /dev/null
+  (cd $W/cv-$r-${o:+held} && find . -type f | sort | xargs sha1sum) > $W/cv-$r-${o:+held}.txt
+done; echo "$r: $(diff $W/cv-$r-.txt $W/cv-$r-held.txt | grep -c '^>') of $(wc -l < $W/cv-$r-held.txt) files differ"
+done | tee $HERE/opencv_hashes.txt
