@@ -3,6 +3,7 @@
 # RUN0: reproduce-cpu-five-seeds' run folder (its stage markers); W: a scratch folder.
 set -e
 RUN0=${RUN0:-docs/experiments/2026-12-24-reproduce-cpu-five-seeds/run}; W=${W:-simd-levels}
+W=$(realpath -m "$W")   # steps below change folder
 HERE=$(cd "$(dirname "$0")" && pwd)
 HOLD_NPY="X86_V4 AVX512_ICL"   # numpy 2.4's dispatch targets above AVX2
 export LP_NUM_THREADS=2
