@@ -22,3 +22,12 @@ berrydet eval $r/best.pt datasets/field --split test --img 416 --out $r/eval-fie
 keep $r det-field-s8-seed2 eval-field-val-416=field-val-416 eval-field-val-416-tta=field-val-416-tta \
     eval-field-val-512=field-val-512 eval-field-val-512-tta=field-val-512-tta eval-field-val-608=field-val-608 \
     eval-field-val-608-tta=field-val-608-tta eval-field-test-416=field-test-416 eval-field-test-512-tta=field-test-512-tta
+# RULE-CURVE.txt: 30 real photos from its weights (oneDNN held below bf16: --precision auto is fp32, as for seed 0)
+ONEDNN_MAX_CPU_ISA=AVX512_CORE_VNNI python -m research.field_learning_curve datasets/field $r/best.pt \
+    runs/curve-field-s8-seed2 --sizes 30 --starts synthetic
+c=runs/curve-field-s8-seed2
+berrydet eval $c/synthetic-30/best.pt $c/field-30 --split val --img 512 --out $c/synthetic-30/eval-val-512
+berrydet eval $c/synthetic-30/best.pt $c/field-30 --split val --img 608 --out $c/synthetic-30/eval-val-608
+mkdir -p $D/curve-field-s8-seed2
+keep $c/synthetic-30 curve-field-s8-seed2/synthetic-30 eval-val=val eval-val-512=val-512 eval-val-608=val-608 eval-test=test
+cp $c/curve.json $D/curve-field-s8-seed2/
