@@ -114,12 +114,10 @@ def _held(want: dict | None, env: dict, log, what: str, source: Path) -> tuple[d
         log.write(f"# {what}: made at {describe(want)}; run here at {describe(here)}: {why}\n")
         return env, here, why
     if extra:
-        given = env.get("NPY_DISABLE_CPU_FEATURES", "").split()  # what the caller had disabled stays disabled
-        if "NPY_DISABLE_CPU_FEATURES" in extra:
-            extra["NPY_DISABLE_CPU_FEATURES"] = " ".join(dict.fromkeys(given + extra["NPY_DISABLE_CPU_FEATURES"].split()))
         log.write(f"# {what}: made at {describe(want)}, held there here ("
                   + " ".join(f"{k}={v!r}" for k, v in extra.items()) + ")\n")
-        env = {k: v for k, v in env.items() if k not in DROP or "NPY_DISABLE_CPU_FEATURES" not in extra}
+        if "NPY_DISABLE_CPU_FEATURES" in extra:  # it names every target of the build left off, the caller's too
+            env = {k: v for k, v in env.items() if k not in DROP}
     return {**env, **extra}, (want if extra else here), None
 
 
