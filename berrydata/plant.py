@@ -95,6 +95,12 @@ class PlantConfig:
     ripe_count: tuple[float, float] = (4.0, 1.0)  # N(mean, std), truncated to integers >= 0
     unripe_count: tuple[float, float] = (3.0, 1.0)  # pinks
     green_count: tuple[float, float] = (3.0, 1.0)
+    # -- full-grown green-white berries (ours; none in the original, whose green berries are all small): the
+    # green stage's colour at white_scale (U(range), the stage ranges' scale), labelled unripe, as a field's
+    # berries look for days before they turn: the commonest large pale berry of field photographs. Their
+    # stages come after the others': (0, 0) draws nothing and a plant draws what it drew before.
+    white_count: tuple[float, float] = (0.0, 0.0)  # N(mean, std), truncated to integers >= 0
+    white_scale: tuple[float, float] = (0.45, 0.95)
     berry_radius_unit: float = 0.05  # metres: radius = scale * unit
     scale_gain: float = 0.4  # scale = gain * U(stage range) + N(0, scale_noise), floored
     scale_noise: float = 0.05
@@ -146,8 +152,8 @@ class PlantConfig:
     runner_length: tuple[float, float] = (0.15, 0.45)  # U(range) metres from the crown to the daughter plant
 
     def __post_init__(self):
-        for name in ("ripe_count", "unripe_count", "green_count", "stem_length", "leaf_stems",
-                     "leaf_length", "leaflet_scale", "berry_height", "leaf_pitch", "flower_count", "flower_radius",
+        for name in ("ripe_count", "unripe_count", "green_count", "white_count", "white_scale", "stem_length",
+                     "leaf_stems", "leaf_length", "leaflet_scale", "berry_height", "leaf_pitch", "flower_count", "flower_radius",
                      "flower_reach", "flower_height", "hang_length", "berry_gloss", "berry_elongation",
                      "runner_count", "runner_length"):
             v = getattr(self, name)
@@ -170,9 +176,13 @@ class PlantConfig:
             lo, hi = getattr(self, name)
             if not 0 < lo <= hi:
                 raise RecipeError(f"plant.{name} must satisfy 0 < low <= high metres, got {getattr(self, name)}")
+        lo, hi = self.white_scale
+        if not 0 < lo <= hi <= 2:
+            raise RecipeError(f"plant.white_scale must satisfy 0 < low <= high <= 2, got {self.white_scale}")
         if not (isinstance(self.bud_share, (int, float)) and 0 <= self.bud_share <= 1):
             raise RecipeError(f"plant.bud_share must be in [0, 1], got {self.bud_share!r}")
-        for name in ("ripe_count", "unripe_count", "green_count", "leaf_stems", "flower_count", "runner_count"):
+        for name in ("ripe_count", "unripe_count", "green_count", "white_count", "leaf_stems", "flower_count",
+                     "runner_count"):
             m, s = getattr(self, name)
             if m < 0 or s < 0:
                 raise RecipeError(f"plant.{name} must have mean >= 0 and std >= 0, got {getattr(self, name)}")
@@ -401,12 +411,15 @@ def generate_plant(cfg: PlantConfig, rng: np.random.Generator, plant_id: int = 0
     stages += [int(rng.choice(RIPE_STAGES)) for _ in range(_count(rng, cfg.ripe_count))]
     stages += [int(rng.choice(PINK_STAGES)) for _ in range(_count(rng, cfg.unripe_count))]
     stages += [GREEN_STAGES[0] for _ in range(_count(rng, cfg.green_count))]
+    sizes = [STAGES[st].scale_range for st in stages]
+    white = _count(rng, cfg.white_count)
+    stages += [GREEN_STAGES[0]] * white
+    sizes += [cfg.white_scale] * white
     berries: list[Berry] = []
     placed_c: list[np.ndarray] = []
     placed_r: list[float] = []
     dropped = 0
-    for stage in stages:
-        lo, hi = STAGES[stage].scale_range
+    for stage, (lo, hi) in zip(stages, sizes):
         scale = max(cfg.scale_floor, cfg.scale_gain * rng.uniform(lo, hi) + rng.normal(0.0, cfg.scale_noise))
         radius = scale * cfg.berry_radius_unit
         ok = False
