@@ -392,6 +392,29 @@ def test_runners_are_drawn_last_lie_on_the_bed_and_end_in_a_daughter_plant():
         PlantConfig(runner_count=(-1.0, 0.0))
 
 
+def test_white_berries_are_full_grown_green_berries_drawn_after_the_others():
+    from berrydata.plant import GREEN_STAGES, STAGES
+
+    base, cfg = PlantConfig(), PlantConfig(white_count=(3.0, 0.0), white_scale=(0.8, 0.95))
+    assert PlantConfig(white_count=(0.0, 0.0)) == base
+    extra = []
+    for pid in range(6):
+        a, p = generate_plant(base, plant_rng(0, pid), pid), generate_plant(cfg, plant_rng(0, pid), pid)
+        n = len(a.berries)
+        assert [(x.stage, x.center, x.radius) for x in a.berries] == [(x.stage, x.center, x.radius) for x in p.berries[:n]]
+        assert 1 <= len(p.berries) - n <= 3  # three drawn, each placed unless it found no room
+        assert all(x.stage == GREEN_STAGES[0] for x in p.berries[n:])
+        extra += [x.radius for x in p.berries[n:]]
+    small = [x.radius for pid in range(6) for x in generate_plant(base, plant_rng(0, pid), pid).berries
+             if x.stage == GREEN_STAGES[0]]
+    assert STAGES[GREEN_STAGES[0]].label == "unripe"
+    # scale = gain * U(0.8, 0.95) + N(0, noise): about three times a small green berry's U(0.1, 0.3)
+    assert min(extra) > max(small) and np.median(extra) > 2.5 * np.median(small)
+    for bad in ({"white_count": (-1.0, 0.0)}, {"white_scale": (0.9, 0.5)}, {"white_scale": (0.0, 0.5)}):
+        with pytest.raises(RecipeError, match="white_"):
+            PlantConfig(**bad)
+
+
 def test_a_field_of_view_range_draws_each_views_lens_last():
     fixed = CameraConfig(distance=(0.5, 1.0), aspect=(0.8, 1.2))
     wide = CameraConfig(distance=(0.5, 1.0), aspect=(0.8, 1.2), fov=(45.0, 80.0))
