@@ -16,3 +16,7 @@ berrydet eval $r/best.pt datasets/field --split test --img 416 --out $r/eval-fie
 for s in R RT; do
     berrydet eval $r/best.pt runs/labels-completed/field-$s --split test --img 512 --tta --out $r/eval-field-test-512-tta-$s
 done
+python docs/experiments/2026-12-18-field-rows/keep.py $r det-field-white eval-field-val-512-tta=field-val-512-tta \
+    eval-field-test-512-tta=field-test-512-tta eval-field-test-416=field-test-416 \
+    eval-field-test-512-tta-R=field-test-512-tta-R eval-field-test-512-tta-RT=field-test-512-tta-RT --into $D
+python $D/table.py | tee $D/table.txt
