@@ -14,6 +14,7 @@ from __future__ import annotations
 import contextlib
 import csv
 import math
+import sys
 import time
 from dataclasses import asdict
 from pathlib import Path
@@ -323,8 +324,8 @@ def _train(cfg: TrainConfig, d: Dist, progress: bool, log) -> dict:
                         best_map=best, history=history, steps=steps, seed=cfg.seed, args=asdict(cfg), **resume_state)
         if is_best:  # without the wall times: the same training writes the same bytes (its SHA-256 names the oracle)
             save_checkpoint(out / "best.pt", final, cfg.img, **extra, epoch=epoch, best_map=best,
-                            history=[{k: v for k, v in r.items() if k not in WALL_TIMES} for r in history],
-                            seed=cfg.seed, args=asdict(cfg))
+                            history=[{sys.intern(k): v for k, v in r.items() if k not in WALL_TIMES} for r in history],
+                            seed=cfg.seed, args={**asdict(cfg), "resume": False})  # resumed or not, one training
         log(f"epoch {epoch + 1}/{cfg.epochs}: loss {row['loss']:.3f}  val AP50 {m['AP50']:.3f}  AP {m['AP']:.3f}  "
             f"ripe AP50 {ripe:.3f}  {row['img_s']:.1f} img/s")
         d.barrier()

@@ -209,3 +209,42 @@ def test_tensorboard_holds_the_scalars_of_results_csv(tiny_dataset, tmp_path):
         assert got == pytest.approx([float(r[col]) for r in rows], rel=1e-5), tag
     assert [e.value for e in ea.Scalars("train/step_loss")] == pytest.approx([float(s["loss"]) for s in steps], rel=1e-5)
     assert [int(s["step"]) for s in steps] == list(range(1, len(steps) + 1))
+
+
+def test_a_cut_and_resumed_training_writes_the_best_checkpoint_of_one_run_in_one_go(tiny_dataset, tmp_path, monkeypatch):
+    """best.pt's SHA-256 names an oracle across machines (berryrl reproduce), so a training cut after an epoch
+    and resumed must write the same bytes as the same training run in one go."""
+    import hashlib
+    import shutil
+
+    import berrydet.train as T
+    from berrydet.config import CONFIGS, TrainConfig
+
+    out, _ = tiny_dataset
+    calls = []
+
+    def rising(ann, preds):  # a tiny training's AP stays 0: every epoch is made a new best, so best.pt is
+        calls.append(1)      # written after the resume too (the training itself is real)
+        return {"AP": 0.1 * len(calls), "AP50": 0.2 * len(calls), "per_class": {"ripe": {"AP50": 0.3 * len(calls)}}}
+
+    monkeypatch.setattr(T, "coco_metrics", rising)
+
+    class Cut(Exception):
+        pass
+
+    def cut_after_epoch_2(msg):
+        if msg.startswith("epoch 2/"):
+            raise Cut
+
+    cfg = dict(CONFIGS["yolov2"], config="yolov2", data=str(out), out=str(tmp_path / "run"), img=64, width=0.25,
+               epochs=3, batch=4, workers=0, seed=0, tensorboard=False)
+    T.train(TrainConfig(**cfg), progress=False, log=lambda *_: None)
+    shutil.move(tmp_path / "run", tmp_path / "one-go")  # the same --out, so that args are the same
+    calls.clear()
+    with pytest.raises(Cut):
+        T.train(TrainConfig(**cfg), progress=False, log=cut_after_epoch_2)
+    T.train(TrainConfig(**cfg, resume=True), progress=False, log=lambda *_: None)
+    ck = load_checkpoint(tmp_path / "run" / "best.pt")
+    assert ck["epoch"] == 2 and not ck["args"]["resume"]
+    digest = [hashlib.sha256((tmp_path / d / "best.pt").read_bytes()).hexdigest() for d in ("one-go", "run")]
+    assert digest[0] == digest[1]
