@@ -322,10 +322,13 @@ def _train(cfg: TrainConfig, d: Dist, progress: bool, log) -> dict:
             "train_state_dict": {k: v.detach().cpu() for k, v in model.state_dict().items()}, "ema_updates": ema.updates}
         save_checkpoint(out / "last.pt", final, cfg.img, **extra, epoch=epoch, optimizer=opt.state_dict(),
                         best_map=best, history=history, steps=steps, seed=cfg.seed, args=asdict(cfg), **resume_state)
-        if is_best:  # without the wall times: the same training writes the same bytes (its SHA-256 names the oracle)
+        # best.pt: the same training writes the same bytes, in one go or cut and resumed (its SHA-256 names the
+        # oracle): no wall times, args with resume false, and the history's keys interned (rows loaded from
+        # last.pt have keys of their own, which the pickle would share otherwise than the code's literals)
+        if is_best:
             save_checkpoint(out / "best.pt", final, cfg.img, **extra, epoch=epoch, best_map=best,
                             history=[{sys.intern(k): v for k, v in r.items() if k not in WALL_TIMES} for r in history],
-                            seed=cfg.seed, args={**asdict(cfg), "resume": False})  # resumed or not, one training
+                            seed=cfg.seed, args={**asdict(cfg), "resume": False})
         log(f"epoch {epoch + 1}/{cfg.epochs}: loss {row['loss']:.3f}  val AP50 {m['AP50']:.3f}  AP {m['AP']:.3f}  "
             f"ripe AP50 {ripe:.3f}  {row['img_s']:.1f} img/s")
         d.barrier()

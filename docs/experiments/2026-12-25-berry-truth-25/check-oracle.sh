@@ -4,8 +4,8 @@
 # - dataset/dataset.json: the manifest records every plant parameter, and the plant's white_count and
 #   white_scale came after the run. With those two keys taken out (they are at their defaults, which draw
 #   no berry), its SHA-256 must be the run's; the three COCO files must be the run's bytes as they are.
-# - detector/best.pt: its args record a training run through (resume: false), where the run's was resumed
-#   after its fourth epoch, so the file has other bytes. Its results.csv must be the run's (no wall times)
+# - detector/best.pt: trained in one go, where the run's was cut after its fourth epoch and resumed, so
+#   the file has other bytes (the record's "Why the checkpoint's bytes differ"). Its results.csv must be the run's (no wall times)
 #   and its evaluation on the test split (the stage's own command) must write the run's metrics.json and
 #   pr_curve.csv byte for byte: every detection's score on 1400 images is then the run's.
 # Prints the best.pt's SHA-256 to give run.sh as ORACLE_SHA; exit 2 on any difference.

@@ -11,7 +11,7 @@ log() { echo "$(date -u +%FT%TZ) $*" >> run.log; }
 TEST="--policies agent,hybrid --plants test --episodes 100 --render-size 320 --quiet"
 DET="--detector $RUN/detector/best.pt --oracle-size 320"
 # The oracle must be reproduce-cpu-five-seeds' own (its run/stages/detector.json): a remade one is checked.
-# A remade oracle whose file has other bytes (its args record a fresh training where the run's was resumed)
+# A remade oracle whose file has other bytes (trained in one go where the run's was cut and resumed)
 # is named by ORACLE_SHA once its test metrics.json and pr_curve.csv are the run's byte for byte (check-oracle.sh).
 ORACLE_SHA=${ORACLE_SHA:-daba2842e115ec1ad619538208c34a8c3673694539336518f42111a284f2e31f}
 oracle() { echo "$ORACLE_SHA  $RUN/detector/best.pt" | sha256sum -c --quiet - \
