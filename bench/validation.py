@@ -1,15 +1,20 @@
 """Benchmark of berryrl's validation (not a test): seconds for one validation of an agent on the protocol's
-30 validation plants, its environments stepped one at a time or together.
+30 validation plants, its environments stepped one at a time or together, in this process alone or shared
+with worker processes.
 
     python bench/validation.py [--detector runs/paper-tiny05/best.pt] [--oracle-size 320] [--envs 1,8]
-                               [--episodes 30] [--repeats 2] [--threads 2]
+                               [--workers 1] [--episodes 30] [--repeats 2] [--threads 2]
 
 Each configuration runs ``berryrl.ddpg.validate`` (what ``berryrl train`` runs at each checkpoint) with
 the same agent (the preset berry's networks, a seeded fresh agent: its episodes are the ones an early
 checkpoint runs) on the same plants, alternating configurations in each repeat; the median is printed,
 with the mean return to show that the configurations ran the same episodes (up to the last bits of
-a batched network). ``--envs 1`` is validation one plant after another, as before environments were
-stepped together. Without --detector the truth oracle rewards, on renders of --render-size.
+a batched network). ``--envs N``: N environments in this process, on every torch thread (``--envs 1``
+is validation one plant after another, as before environments were stepped together; 8 is
+``berryrl train --validation-workers 0``). ``--workers P``: as ``berryrl train --validation-workers P``
+runs it, the plants dealt into P + 1 shares of ``VALIDATION_ENVS // (P + 1)`` environments, one here
+and one in each process of a ``ValidationPool``, the torch threads divided among them. Without
+--detector the truth oracle rewards, on renders of --render-size.
 """
 
 from __future__ import annotations
@@ -31,18 +36,21 @@ def main():
     from berryrl import ddpg
     from berryrl.agent import Agent
     from berryrl.env import ViewpointEnv
+    from berryrl.validation import ValidationPool, shares_of
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--detector", default=None)
     ap.add_argument("--oracle-size", type=int, default=None)
     ap.add_argument("--render-size", type=int, default=320)
-    ap.add_argument("--envs", default="1,8")
+    ap.add_argument("--envs", default="1,8", help="environment counts in this process alone ('' for none)")
+    ap.add_argument("--workers", default="1", help="pool sizes, as --validation-workers ('' for none)")
     ap.add_argument("--episodes", type=int, default=30)
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
     args = ap.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
+    threads = torch.get_num_threads()
     oracle = args.detector or "truth"
     opts = dict(image_size=64, observe_confidence=True, max_steps=100)
     opts.update({"oracle_size": args.oracle_size} if args.detector else {"render_size": args.render_size})
@@ -51,27 +59,44 @@ def main():
     shape, joints = probe.observation_space["image"].shape, probe.observation_space["joints"].shape[0]
     probe.close()
     agent = Agent(ddpg.preset("berry"), shape, joints, "cpu", seed=0)
-    counts = [int(x) for x in args.envs.split(",")]
-    envs = {n: [make_env() for _ in range(n)] for n in counts}
-    for n in counts:  # a warm-up plant each (contexts, shaders, first allocations)
-        ddpg.validate(envs[n], agent, 1, seed=99)
+    configs = []  # (name, environments here, pool or None, torch threads here)
+    for n in [int(x) for x in args.envs.split(",") if x]:
+        configs.append((f"{n} envs here", [make_env() for _ in range(n)], None, threads))
+    for p in [int(x) for x in args.workers.split(",") if x]:
+        per = max(1, ddpg.VALIDATION_ENVS // (p + 1))
+        shares = shares_of(args.episodes, p + 1)
+        pool = ValidationPool(make_env, agent, p, envs=min(len(shares[1]), per), threads=max(1, threads // (p + 1)))
+        configs.append((f"{p} worker(s), {per} envs a share", [make_env() for _ in range(min(len(shares[0]), per))],
+                        pool, max(1, threads // (p + 1))))
+
+    def run(cfg, episodes, seed=0):
+        _, envs, pool, t = cfg
+        torch.set_num_threads(t)
+        try:
+            return ddpg.validate(envs, agent, episodes, seed, pool)
+        finally:
+            torch.set_num_threads(threads)
+
+    for c in configs:  # a warm-up each (contexts, shaders, first allocations; the pool's workers started)
+        run(c, 1 + (c[2].processes if c[2] else 0), seed=99)
     print(f"oracle {oracle}{f' at {args.oracle_size} px' if args.oracle_size else ''}; {args.episodes} validation "
-          f"plants; torch threads {torch.get_num_threads()}; median of {args.repeats}")
-    secs, ret = {n: [] for n in counts}, {}
+          f"plants; torch threads {threads}; median of {args.repeats}")
+    secs, ret = {c[0]: [] for c in configs}, {}
     for _ in range(args.repeats):
-        for n in counts:
+        for c in configs:
             t = time.perf_counter()
-            v = ddpg.validate(envs[n], agent, args.episodes)
-            secs[n].append(time.perf_counter() - t)
-            ret[n] = v["mean_return"]
-    base = statistics.median(secs[counts[0]])
-    print(f"{'envs':>5} {'seconds':>8} {'vs ' + str(counts[0]):>7} {'mean return':>12}")
-    for n in counts:
-        m = statistics.median(secs[n])
-        print(f"{n:>5} {m:>8.1f} {base / m:>6.2f}x {ret[n]:>12.3f}   (runs: {', '.join(f'{x:.1f}' for x in secs[n])})")
-    for es in envs.values():
-        for e in es:
+            v = run(c, args.episodes)
+            secs[c[0]].append(time.perf_counter() - t)
+            ret[c[0]] = v["mean_return"]
+    base = statistics.median(secs[configs[0][0]])
+    print(f"{'configuration':>30} {'seconds':>8} {'vs first':>8} {'mean return':>12}")
+    for name, envs, pool, _ in configs:
+        m = statistics.median(secs[name])
+        print(f"{name:>30} {m:>8.1f} {base / m:>7.2f}x {ret[name]:>12.3f}   (runs: {', '.join(f'{x:.1f}' for x in secs[name])})")
+        for e in envs:
             e.close()
+        if pool is not None:
+            pool.close()
 
 
 if __name__ == "__main__":

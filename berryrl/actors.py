@@ -191,9 +191,7 @@ class ActorProcess:
         self.actors = int(actors)
         self.episodes_per_process = episodes_per_process or PLANTS_PER_PROCESS
         self.ctx = mp.get_context("spawn")
-        img_shape = agent.image_shape
-        self.actor_kwargs = dict(channels=img_shape[2], size=img_shape[0], joints_dim=agent.joints_dim,
-                                 hidden=cfg.hidden, filters=cfg.filters, convs=cfg.convs)
+        self.actor_kwargs = agent.actor_kwargs()
         params = {k: v.detach().clone().cpu().share_memory_() for k, v in agent.actor.state_dict().items()}
         self.shared = {"params": params, "lock": self.ctx.Lock(), "version": self.ctx.Value("l", 0)}
         self.taken = self.ctx.Value("l", 0)  # global steps claimed by the actors

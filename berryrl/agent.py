@@ -12,7 +12,7 @@ import torch.nn.functional as F
 from berrydet.device import conv_memory_format
 
 from .config import DDPGConfig
-from .networks import Actor, Critic, random_shift, to_tensor_images
+from .networks import Actor, Critic, act_batch, random_shift, to_tensor_images
 
 __all__ = ["Agent"]
 
@@ -87,9 +87,14 @@ class Agent:
     @torch.no_grad()
     def act_many(self, observations: list) -> np.ndarray:
         """Deterministic actions (N, 2) for N observations, in one forward pass."""
-        img = to_tensor_images(np.stack([o["image"] for o in observations]), self.device)
-        j = torch.from_numpy(np.stack([np.asarray(o["joints"], np.float32) for o in observations])).to(self.device)
-        return self.actor(img, j).cpu().numpy().astype(np.float64)
+        return act_batch(self.actor, observations, self.device)
+
+    def actor_kwargs(self) -> dict:
+        """The arguments of an ``Actor`` that loads this actor's state dict in another process (with an
+        encoder of its own where this actor reads the critic's)."""
+        c = self.cfg
+        return dict(channels=self.image_shape[2], size=self.image_shape[0], joints_dim=self.joints_dim,
+                    hidden=c.hidden, filters=c.filters, convs=c.convs)
 
     # -- learning ------------------------------------------------------------------------------
     def _tensors(self, b: dict):

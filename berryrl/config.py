@@ -170,6 +170,9 @@ class TrainConfig:
     validate_episodes: int = setting(MIN_VALIDATION_PLANTS, "Validation plants run at each checkpoint; the best "
                                      "by mean return is kept as best.pt (0: off). The protocol chooses on at least "
                                      "30 (docs/berryrl.md).", min=0)
+    validation_workers: int = setting(1, "Worker processes that share each validation with this one, the "
+                                      "plants dealt in turn (0: all in this process). The number of shares "
+                                      "sets a validation's batches, so its numbers to the last bits.", min=0)
     keep_checkpoints: bool = setting(False, "Also keep every checkpoint as checkpoints/agent-STEP.pt.")
     device: str | None = setting(None, "torch device of the learner.", shown="cuda when present, else cpu")
     oracle_device: str | None = setting(None, "torch device of the detector oracle in the actors.",

@@ -56,6 +56,7 @@ from .env import PAPER_EPISODE_STEPS
 from .errors import RLError
 from .replay import Replay
 from .runlog import RunLog
+from .validation import ValidationPool, shares_of
 
 __all__ = ["DDPGConfig", "PRESETS", "preset", "Agent", "train", "validate", "run"]
 
@@ -66,19 +67,19 @@ __all__ = ["DDPGConfig", "PRESETS", "preset", "Agent", "train", "validate", "run
 VALIDATION_ENVS = 8  # environments a validation steps together (one batched actor and oracle call a step)
 
 
-def validate(env, agent: Agent, episodes: int, seed: int = 0) -> dict:
+def validate(env, agent: Agent, episodes: int, seed: int = 0, pool=None) -> dict:
     """The deterministic actor on validation plants VALID_PLANT_BASE + k (never trained on, never used
     by the final evaluation), episode k reset with seed + k: mean return, mean steps to the first
-    reward, share without one. ``env``: an environment, or several stepped together (``env.rollouts``)."""
-    from .env import VALID_PLANT_BASE, rollouts
+    reward, share without one. ``env``: an environment, or several stepped together (``env.rollouts``).
+    With ``pool`` (``berryrl.validation.ValidationPool`` of P processes) the plants are dealt into
+    P + 1 shares, share 0 run in ``env`` here and the others in the pool's workers at the same time."""
+    from .env import VALID_PLANT_BASE
+    from .validation import episodes_summary, validate_shares
 
     envs = list(env) if isinstance(env, (list, tuple)) else [env]
-    eps = rollouts(envs, agent.act_many, [seed + k for k in range(episodes)],
-                   [VALID_PLANT_BASE + k for k in range(episodes)])
-    got = [e.first_reward for e in eps if e.first_reward > 0]
-    return {"mean_return": float(np.mean([e.ret for e in eps])),
-            "mean_steps_to_reward": float(np.mean(got)) if got else float("nan"),
-            "share_without_reward": 1.0 - len(got) / episodes}
+    eps = validate_shares([envs], agent, [seed + k for k in range(episodes)],
+                          [VALID_PLANT_BASE + k for k in range(episodes)], pool)
+    return episodes_summary(eps)
 
 
 def _demo_replay(demos: list, img_shape, joints_dim: int, seed: int) -> Replay:
@@ -98,7 +99,8 @@ def train(make_env: Callable, cfg: DDPGConfig, steps: int, out, seed: int = defa
           episodes_per_process: int | None = None, progress: bool = True, max_minutes: float | None = None,
           validate_episodes: int = default_of(TrainConfig, "validate_episodes"), keep_checkpoints: bool = False,
           make_validation_env: Callable | None = None, demos: list | None = None, actors: int = 1,
-          run_config=None, budget_used_s: float = 0.0) -> dict:
+          run_config=None, budget_used_s: float = 0.0,
+          validation_workers: int = default_of(TrainConfig, "validation_workers")) -> dict:
     """Train for ``steps`` environment steps; the run folder ``out`` gets progress.csv, returns.png and
     validation.csv (``RunLog``), agent.pt (latest, every ``checkpoint_every`` steps and at the end) and
     config.json; with ``validate_episodes`` > 0 each checkpoint is also run on that many validation
@@ -106,7 +108,11 @@ def train(make_env: Callable, cfg: DDPGConfig, steps: int, out, seed: int = defa
     checkpoint as checkpoints/agent-<step>.pt (for a later choice, e.g. ``research.select_snapshot``).
     Validation runs in up to ``VALIDATION_ENVS`` environments of ``make_validation_env()`` (default
     ``make_env``; the CLI gives it the paper's 100-step episodes when training episodes are shorter),
-    stepped together on every core (the actor processes wait meanwhile). ``demos`` (``berryrl.demos.Demonstration``
+    stepped together, the actor processes waiting meanwhile: with ``validation_workers`` P > 0 (and at
+    least two validation plants) the plants are dealt into P + 1 shares, run at once here and in a
+    ``berryrl.validation.ValidationPool`` of P processes (started at the first validation, kept to the
+    end), each share in ``VALIDATION_ENVS // (P + 1)`` environments with the cores' torch threads
+    divided among them; with 0, all here in ``VALIDATION_ENVS`` environments on every core. ``demos`` (``berryrl.demos.Demonstration``
     list) fill the fixed demonstration replay that ``cfg.demo_share`` of every batch is drawn from.
 
     Its defaults are ``berryrl.config.TrainConfig``'s (``run`` trains one of those).
@@ -162,6 +168,9 @@ def train(make_env: Callable, cfg: DDPGConfig, steps: int, out, seed: int = defa
     step, episode, last_ckpt, validated = step0, episode0, step0, None
     base_updates = agent.updates
     venvs: list = []
+    pool = None
+    workers = validation_workers if validate_episodes >= 2 else 0
+    per_share = max(1, VALIDATION_ENVS // (workers + 1))
     bar = None
     if progress:
         from tqdm import tqdm
@@ -182,15 +191,20 @@ def train(make_env: Callable, cfg: DDPGConfig, steps: int, out, seed: int = defa
             agent.update(b)
 
     def checkpoint():
-        nonlocal validated, venvs, last_ckpt
+        nonlocal validated, venvs, last_ckpt, pool
         extra = {"steps": step, "episodes": episode, "budget_used_s": budget_used_s + time.monotonic() - start}
         if validate_episodes > 0 and step > warmup and validated != step:
             validated = step
-            venvs = venvs or [(make_validation_env or make_env)() for _ in range(min(validate_episodes, VALIDATION_ENVS))]
+            shares = shares_of(validate_episodes, workers + 1)
+            make = make_validation_env or make_env
+            if workers and pool is None:  # its workers build their environments while this one does
+                pool = ValidationPool(make, agent, workers, envs=min(len(shares[1]), per_share),
+                                      threads=max(1, threads // (workers + 1)))
+            venvs = venvs or [make() for _ in range(min(len(shares[0]), per_share))]
             learner_threads = torch.get_num_threads()
-            torch.set_num_threads(threads)  # the actors wait for the learner meanwhile: every core
+            torch.set_num_threads(max(1, threads // (workers + 1)))  # the actors wait meanwhile: every core
             try:
-                v = validate(venvs, agent, validate_episodes, seed)
+                v = validate(venvs, agent, validate_episodes, seed, pool)
             finally:
                 torch.set_num_threads(learner_threads)
             if log.validation(step, v):
@@ -248,6 +262,8 @@ def train(make_env: Callable, cfg: DDPGConfig, steps: int, out, seed: int = defa
             env.close()
         for env in venvs:
             env.close()
+        if pool is not None:
+            pool.close()
         log.close()
     wall = time.perf_counter() - t0
     return {"steps": step, "episodes": episode, "updates": agent.updates, "wall_s": wall,
@@ -297,4 +313,4 @@ def run(cfg, oracle: str, env_cfg, progress: bool = True) -> dict:
                  resume=cfg.resume, checkpoint_every=cfg.checkpoint_every, env_options=options, progress=progress,
                  max_minutes=cfg.max_minutes, validate_episodes=cfg.validate_episodes,
                  keep_checkpoints=cfg.keep_checkpoints, make_validation_env=make_validation_env, demos=demo_list,
-                 actors=cfg.actors, run_config=cfg, budget_used_s=planning_s)
+                 actors=cfg.actors, run_config=cfg, budget_used_s=planning_s, validation_workers=cfg.validation_workers)

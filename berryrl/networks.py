@@ -14,7 +14,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-__all__ = ["Encoder", "Actor", "Critic", "random_shift", "to_tensor_images"]
+__all__ = ["Encoder", "Actor", "Critic", "random_shift", "to_tensor_images", "act_batch"]
 
 
 def _fan_in_init(layer: nn.Module) -> None:
@@ -119,3 +119,11 @@ def random_shift(x: torch.Tensor, pad: int, gen: torch.Generator | None = None) 
 def to_tensor_images(img: np.ndarray, device) -> torch.Tensor:
     """(B, H, W, C) uint8 -> (B, C, H, W) float in [0, 1] (the original fed raw 0-255 values)."""
     return torch.from_numpy(np.ascontiguousarray(img)).to(device).permute(0, 3, 1, 2).float().div_(255.0)
+
+
+@torch.no_grad()
+def act_batch(actor: nn.Module, observations: list, device) -> np.ndarray:
+    """``actor``'s deterministic actions (N, 2) for N observations, in one forward pass."""
+    img = to_tensor_images(np.stack([o["image"] for o in observations]), device)
+    j = torch.from_numpy(np.stack([np.asarray(o["joints"], np.float32) for o in observations])).to(device)
+    return actor(img, j).cpu().numpy().astype(np.float64)
