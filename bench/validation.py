@@ -36,7 +36,7 @@ def main():
     from berryrl import ddpg
     from berryrl.agent import Agent
     from berryrl.env import ViewpointEnv
-    from berryrl.validation import ValidationPool, shares_of
+    from berryrl.validation import Validator, validate
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--detector", default=None)
@@ -59,44 +59,33 @@ def main():
     shape, joints = probe.observation_space["image"].shape, probe.observation_space["joints"].shape[0]
     probe.close()
     agent = Agent(ddpg.preset("berry"), shape, joints, "cpu", seed=0)
-    configs = []  # (name, environments here, pool or None, torch threads here)
+    configs = []  # (name, worker processes, (plants, seed) -> validate's dict, close)
     for n in [int(x) for x in args.envs.split(",") if x]:
-        configs.append((f"{n} envs here", [make_env() for _ in range(n)], None, threads))
+        envs = [make_env() for _ in range(n)]
+        configs.append((f"{n} envs here", 0, lambda k, seed=0, envs=envs: validate(envs, agent, k, seed),
+                        lambda envs=envs: [e.close() for e in envs]))
     for p in [int(x) for x in args.workers.split(",") if x]:
-        per = max(1, ddpg.VALIDATION_ENVS // (p + 1))
-        shares = shares_of(args.episodes, p + 1)
-        pool = ValidationPool(make_env, agent, p, envs=min(len(shares[1]), per), threads=max(1, threads // (p + 1)))
-        configs.append((f"{p} worker(s), {per} envs a share", [make_env() for _ in range(min(len(shares[0]), per))],
-                        pool, max(1, threads // (p + 1))))
+        v = Validator(make_env, args.episodes, p, threads)
+        configs.append((f"{p} worker(s), {v.envs_here} envs a share", v.workers,
+                        lambda k, seed=0, v=v: v(agent, seed, k), v.close))
 
-    def run(cfg, episodes, seed=0):
-        _, envs, pool, t = cfg
-        torch.set_num_threads(t)
-        try:
-            return ddpg.validate(envs, agent, episodes, seed, pool)
-        finally:
-            torch.set_num_threads(threads)
-
-    for c in configs:  # a warm-up each (contexts, shaders, first allocations; the pool's workers started)
-        run(c, 1 + (c[2].processes if c[2] else 0), seed=99)
+    for _, workers, run, _ in configs:  # a warm-up plant a process (contexts, shaders, first allocations)
+        run(1 + workers, seed=99)
     print(f"oracle {oracle}{f' at {args.oracle_size} px' if args.oracle_size else ''}; {args.episodes} validation "
           f"plants; torch threads {threads}; median of {args.repeats}")
     secs, ret = {c[0]: [] for c in configs}, {}
     for _ in range(args.repeats):
-        for c in configs:
+        for name, _, run, _ in configs:
             t = time.perf_counter()
-            v = run(c, args.episodes)
-            secs[c[0]].append(time.perf_counter() - t)
-            ret[c[0]] = v["mean_return"]
+            r = run(args.episodes)
+            secs[name].append(time.perf_counter() - t)
+            ret[name] = r["mean_return"]
     base = statistics.median(secs[configs[0][0]])
     print(f"{'configuration':>30} {'seconds':>8} {'vs first':>8} {'mean return':>12}")
-    for name, envs, pool, _ in configs:
+    for name, _, _, close in configs:
         m = statistics.median(secs[name])
         print(f"{name:>30} {m:>8.1f} {base / m:>7.2f}x {ret[name]:>12.3f}   (runs: {', '.join(f'{x:.1f}' for x in secs[name])})")
-        for e in envs:
-            e.close()
-        if pool is not None:
-            pool.close()
+        close()
 
 
 if __name__ == "__main__":

@@ -56,7 +56,7 @@ from .env import PAPER_EPISODE_STEPS
 from .errors import RLError
 from .replay import Replay
 from .runlog import RunLog
-from .validation import ValidationPool, shares_of
+from .validation import VALIDATION_ENVS, Validator, validate  # noqa: F401 (ddpg.validate and VALIDATION_ENVS, as before)
 
 __all__ = ["DDPGConfig", "PRESETS", "preset", "Agent", "train", "validate", "run"]
 
@@ -64,24 +64,6 @@ __all__ = ["DDPGConfig", "PRESETS", "preset", "Agent", "train", "validate", "run
 # ---------------------------------------------------------------------------------------------------
 # the training loop
 # ---------------------------------------------------------------------------------------------------
-VALIDATION_ENVS = 8  # environments a validation steps together (one batched actor and oracle call a step)
-
-
-def validate(env, agent: Agent, episodes: int, seed: int = 0, pool=None) -> dict:
-    """The deterministic actor on validation plants VALID_PLANT_BASE + k (never trained on, never used
-    by the final evaluation), episode k reset with seed + k: mean return, mean steps to the first
-    reward, share without one. ``env``: an environment, or several stepped together (``env.rollouts``).
-    With ``pool`` (``berryrl.validation.ValidationPool`` of P processes) the plants are dealt into
-    P + 1 shares, share 0 run in ``env`` here and the others in the pool's workers at the same time."""
-    from .env import VALID_PLANT_BASE
-    from .validation import episodes_summary, validate_shares
-
-    envs = list(env) if isinstance(env, (list, tuple)) else [env]
-    eps = validate_shares([envs], agent, [seed + k for k in range(episodes)],
-                          [VALID_PLANT_BASE + k for k in range(episodes)], pool)
-    return episodes_summary(eps)
-
-
 def _demo_replay(demos: list, img_shape, joints_dim: int, seed: int) -> Replay:
     """[demonstrations] the fixed replay of planner demonstrations."""
     n = sum(len(d.steps) for d in demos)
@@ -106,13 +88,13 @@ def train(make_env: Callable, cfg: DDPGConfig, steps: int, out, seed: int = defa
     config.json; with ``validate_episodes`` > 0 each checkpoint is also run on that many validation
     plants and the best by mean return is kept as best.pt. ``keep_checkpoints`` also keeps every
     checkpoint as checkpoints/agent-<step>.pt (for a later choice, e.g. ``research.select_snapshot``).
-    Validation runs in up to ``VALIDATION_ENVS`` environments of ``make_validation_env()`` (default
-    ``make_env``; the CLI gives it the paper's 100-step episodes when training episodes are shorter),
-    stepped together, the actor processes waiting meanwhile: with ``validation_workers`` P > 0 (and at
-    least two validation plants) the plants are dealt into P + 1 shares, run at once here and in a
-    ``berryrl.validation.ValidationPool`` of P processes (started at the first validation, kept to the
-    end), each share in ``VALIDATION_ENVS // (P + 1)`` environments with the cores' torch threads
-    divided among them; with 0, all here in ``VALIDATION_ENVS`` environments on every core. ``demos`` (``berryrl.demos.Demonstration``
+    Validation (``berryrl.validation.Validator``) runs in environments of ``make_validation_env()``
+    (default ``make_env``; the CLI gives it the paper's 100-step episodes when training episodes are
+    shorter), stepped together, the actor processes waiting meanwhile: with ``validation_workers`` P > 0
+    (and at least two validation plants) the plants are dealt into P + 1 shares, run at once here and in
+    a ``ValidationPool`` of P processes (started at the first validation, kept to the end), each share in
+    ``VALIDATION_ENVS // (P + 1)`` environments with the cores' torch threads divided among them; with
+    0, all here in ``VALIDATION_ENVS`` environments on every core. ``demos`` (``berryrl.demos.Demonstration``
     list) fill the fixed demonstration replay that ``cfg.demo_share`` of every batch is drawn from.
 
     Its defaults are ``berryrl.config.TrainConfig``'s (``run`` trains one of those).
@@ -167,10 +149,6 @@ def train(make_env: Callable, cfg: DDPGConfig, steps: int, out, seed: int = defa
     t0 = time.perf_counter()
     step, episode, last_ckpt, validated = step0, episode0, step0, None
     base_updates = agent.updates
-    venvs: list = []
-    pool = None
-    workers = validation_workers if validate_episodes >= 2 else 0
-    per_share = max(1, VALIDATION_ENVS // (workers + 1))
     bar = None
     if progress:
         from tqdm import tqdm
@@ -191,22 +169,11 @@ def train(make_env: Callable, cfg: DDPGConfig, steps: int, out, seed: int = defa
             agent.update(b)
 
     def checkpoint():
-        nonlocal validated, venvs, last_ckpt, pool
+        nonlocal validated, last_ckpt
         extra = {"steps": step, "episodes": episode, "budget_used_s": budget_used_s + time.monotonic() - start}
         if validate_episodes > 0 and step > warmup and validated != step:
             validated = step
-            shares = shares_of(validate_episodes, workers + 1)
-            make = make_validation_env or make_env
-            if workers and pool is None:  # its workers build their environments while this one does
-                pool = ValidationPool(make, agent, workers, envs=min(len(shares[1]), per_share),
-                                      threads=max(1, threads // (workers + 1)))
-            venvs = venvs or [make() for _ in range(min(len(shares[0]), per_share))]
-            learner_threads = torch.get_num_threads()
-            torch.set_num_threads(max(1, threads // (workers + 1)))  # the actors wait meanwhile: every core
-            try:
-                v = validate(venvs, agent, validate_episodes, seed, pool)
-            finally:
-                torch.set_num_threads(learner_threads)
+            v = validator(agent, seed)  # the actors wait meanwhile: every core
             if log.validation(step, v):
                 save_agent(out / "best.pt", agent, env_options or {}, {**extra, "validation": v, "log": log.state_dict()})
         extra["log"] = log.state_dict()
@@ -218,6 +185,7 @@ def train(make_env: Callable, cfg: DDPGConfig, steps: int, out, seed: int = defa
 
     env_seed = seed + 1000 * (episode0 + 1)
     threads = torch.get_num_threads()
+    validator = Validator(make_validation_env or make_env, validate_episodes, validation_workers, threads)
     envs = []
     if parallel:
         source = ActorProcess(make_env, cfg, agent, steps, warmup, env_seed, seed, deadline, episodes_per_process,
@@ -260,10 +228,7 @@ def train(make_env: Callable, cfg: DDPGConfig, steps: int, out, seed: int = defa
         torch.set_num_threads(threads)
         for env in envs:
             env.close()
-        for env in venvs:
-            env.close()
-        if pool is not None:
-            pool.close()
+        validator.close()
         log.close()
     wall = time.perf_counter() - t0
     return {"steps": step, "episodes": episode, "updates": agent.updates, "wall_s": wall,

@@ -1,6 +1,8 @@
-"""A validation shared with worker processes: ``ValidationPool``.
+"""An agent's validation on the validation plants: ``validate``, in this process alone or shared with the
+worker processes of a ``ValidationPool``; ``Validator``, a training run's validations as ``berryrl train
+--validation-workers`` lays them out (the shares, their environments and torch threads).
 
-``ddpg.validate`` runs an agent's deterministic actor on the validation plants. In one process its
+``validate`` runs an agent's deterministic actor on the validation plants. In one process its
 environments step together, one batched actor and oracle call a step, but the rest of a step (the
 scene's draw calls, the visibility, Python) runs on one core. With a ``ValidationPool`` of P worker
 processes, the plants are dealt into P + 1 shares (plant k to share k mod (P + 1)): share 0 runs in
@@ -27,7 +29,10 @@ from berrydet.device import conv_memory_format
 
 from .networks import Actor, act_batch
 
-__all__ = ["ValidationPool", "shares_of", "validate_shares", "episodes_summary"]
+__all__ = ["VALIDATION_ENVS", "Validator", "ValidationPool", "validate", "shares_of", "validate_shares",
+           "episodes_summary"]
+
+VALIDATION_ENVS = 8  # environments a validation steps together, over all its shares (one batched actor and oracle call a step)
 
 
 def shares_of(n: int, shares: int) -> list[list[int]]:
@@ -79,6 +84,7 @@ class ValidationPool:
                                          self._results[w]))
                        for w in range(processes)]
         self._closed = False
+        self._sent = [False] * processes
         for p in self._procs:
             p.start()
 
@@ -99,15 +105,16 @@ class ValidationPool:
     def submit(self, agent, seeds: list, plant_ids: list) -> None:
         """Worker w runs the episodes of ``seeds[w]`` on ``plant_ids[w]`` with ``agent``'s actor as it is now."""
         params = actor_params(agent)
+        self._sent = [bool(seeds[w]) for w in range(self.processes)]
         for w in range(self.processes):
-            if seeds[w]:
+            if self._sent[w]:
                 self._jobs[w].put((params, [int(s) for s in seeds[w]], [int(p) for p in plant_ids[w]]))
 
-    def collect(self, seeds: list) -> list[list]:
-        """Each worker's episodes of the last ``submit`` (``seeds``: the same lists), in its plants' order."""
+    def collect(self) -> list[list]:
+        """Each worker's episodes of the last ``submit``, in its plants' order."""
         out = []
         for w in range(self.processes):
-            if not seeds[w]:
+            if not self._sent[w]:
                 out.append([])
                 continue
             kind, payload = self._get(w)
@@ -157,7 +164,7 @@ def validate_shares(share_envs: list, agent, seeds: list[int], plant_ids: list[i
     got = [rollouts(share_envs[w], agent.act_many, seeds_w[w], plants_w[w]) if shares[w] else []
            for w in range(here)]
     if pool is not None:
-        got += pool.collect(seeds_w[here:])
+        got += pool.collect()
     out: list = [None] * len(plant_ids)
     for s, eps in zip(shares, got):
         for k, e in zip(s, eps):
@@ -171,3 +178,57 @@ def episodes_summary(eps: list) -> dict:
     return {"mean_return": float(np.mean([e.ret for e in eps])),
             "mean_steps_to_reward": float(np.mean(got)) if got else float("nan"),
             "share_without_reward": 1.0 - len(got) / len(eps)}
+
+
+def validate(env, agent, episodes: int, seed: int = 0, pool: ValidationPool | None = None) -> dict:
+    """The deterministic actor on validation plants VALID_PLANT_BASE + k (never trained on, never used
+    by the final evaluation), episode k reset with seed + k: mean return, mean steps to the first
+    reward, share without one. ``env``: an environment, or several stepped together (``env.rollouts``).
+    With ``pool`` (a ``ValidationPool`` of P processes) the plants are dealt into P + 1 shares, share 0
+    run in ``env`` here and the others in the pool's workers at the same time."""
+    from .env import VALID_PLANT_BASE
+
+    envs = list(env) if isinstance(env, (list, tuple)) else [env]
+    eps = validate_shares([envs], agent, [seed + k for k in range(episodes)],
+                          [VALID_PLANT_BASE + k for k in range(episodes)], pool)
+    return episodes_summary(eps)
+
+
+class Validator:
+    """A training run's validation on ``episodes`` validation plants, as ``berryrl train
+    --validation-workers workers`` runs it: with ``workers`` P > 0 (and at least two plants) the plants
+    dealt into P + 1 shares, one here and one in each process of a ``ValidationPool``, each in
+    ``VALIDATION_ENVS // (P + 1)`` environments of ``make_env()`` (no more than its plants), with
+    ``threads`` torch threads divided among them; with 0, all here in ``VALIDATION_ENVS`` environments on
+    every thread. The environments and the pool are made at the first call and kept to ``close()``."""
+
+    def __init__(self, make_env: Callable, episodes: int, workers: int, threads: int):
+        self.make_env, self.episodes = make_env, int(episodes)
+        self.workers = int(workers) if episodes >= 2 else 0
+        shares = shares_of(self.episodes, self.workers + 1)
+        per = max(1, VALIDATION_ENVS // (self.workers + 1))
+        self.envs_here = min(len(shares[0]), per)
+        self.envs_a_worker = min(len(shares[1]), per) if self.workers else 0
+        self.threads = max(1, int(threads) // (self.workers + 1))
+        self.envs: list = []
+        self.pool: ValidationPool | None = None
+
+    def __call__(self, agent, seed: int = 0, episodes: int | None = None) -> dict:
+        """``validate``'s dict; ``episodes``: other than its own plants, in the same environments (a warm-up)."""
+        if self.workers and self.pool is None:  # its workers build their environments while this one does
+            self.pool = ValidationPool(self.make_env, agent, self.workers, envs=self.envs_a_worker, threads=self.threads)
+        self.envs = self.envs or [self.make_env() for _ in range(self.envs_here)]
+        before = torch.get_num_threads()
+        torch.set_num_threads(self.threads)
+        try:
+            return validate(self.envs, agent, self.episodes if episodes is None else episodes, seed, self.pool)
+        finally:
+            torch.set_num_threads(before)
+
+    def close(self) -> None:
+        for env in self.envs:
+            env.close()
+        self.envs = []
+        if self.pool is not None:
+            self.pool.close()
+            self.pool = None

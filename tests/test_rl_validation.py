@@ -66,7 +66,7 @@ def test_a_worker_that_cannot_build_its_environments_fails_in_one_line():
     with ValidationPool(bad, agent, processes=1, envs=1) as pool:
         pool.submit(agent, [[0]], [[VALID_PLANT_BASE]])
         with pytest.raises(RuntimeError, match="validation process 0 failed: .*no_such_option"):
-            pool.collect([[0]])
+            pool.collect()
 
 
 @pytest.mark.slow
